@@ -1,0 +1,70 @@
+"""The ``softfmu`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import SoftFMUError
+
+
+def _demo(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .models import SoftRobot3D
+    from .params import Robot3DParams
+    from .plotting import plot_shapes_3d, plot_trajectories
+
+    n = args.segments
+    params = Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))
+    robot = SoftRobot3D(params)
+    q0 = np.tile([0.4, -0.3, 0.0], n)
+    print(f"simulating the {n}-segment 3D robot, hanging, released from a bent state for {args.t_end} s ...")
+    res = robot.simulate(q0, np.zeros(3 * n), args.t_end, 1e-3)
+    out = Path(args.out)
+    E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(res["q"][::10], res["qd"][::10], strict=True)])
+    f1 = plot_trajectories(
+        res["t"], {"q": res["q"], "qd": res["qd"]}, out / "robot3d_free_response.png",
+        title=f"3D PCC robot, {n} segments: free response", ylabels=["q [rad, m]", "q̇ [1/s, m/s]"],
+    )
+    idx = np.linspace(0, len(res["t"]) - 1, 9).astype(int)
+    f2 = plot_shapes_3d([robot.backbone(res["q"][i]) for i in idx], [res["t"][i] for i in idx],
+                        out / "robot3d_shapes.png", title="backbone shapes")
+    st = res["stats"]
+    print(f"done: {st.accepted} substeps accepted, {st.rejected} rejected; energy {E[0]:.4f} J -> {E[-1]:.4f} J")
+    print(f"wrote {f1}\nwrote {f2}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="softfmu", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="simulate the 3D robot and write plots")
+    d.add_argument("--segments", type=int, default=4)
+    d.add_argument("--t-end", type=float, default=3.0)
+    d.add_argument("--out", default="out")
+    d.set_defaults(func=_demo)
+    b = sub.add_parser("bench", help="measure µs per dynamics evaluation and per integration step")
+    b.add_argument("--segments", type=int, nargs="*", default=[1, 2, 4, 8])
+    b.add_argument("--repeat", type=int, default=5)
+    b.set_defaults(func=_bench)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except SoftFMUError as exc:
+        print(f"softfmu: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("softfmu: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

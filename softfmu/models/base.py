@@ -1,0 +1,152 @@
+"""What every model offers: the terms of eq. (6), forward dynamics, energy, integration.
+
+Subclasses set ``KIND`` (the kernel registry name), ``Params`` and implement
+:meth:`check_state`.  Shapes: q, qd : (nq,); tau : (nu,); f_ext : (n_ext,) world-frame tip
+forces (``dim`` per tip).  Units SI.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ParameterError, StateError
+from ..params import ModelParams
+from ..runtime.cache import Backend, KernelSet
+from ..runtime.integrator import Integrator, IntegratorSettings
+
+_KERNEL_SETS: dict[tuple[str, int, str], KernelSet] = {}
+
+
+def kernel_set(kind: str, n: int, backend: Backend = "auto") -> KernelSet:
+    key = (kind, n, backend)
+    if key not in _KERNEL_SETS:
+        _KERNEL_SETS[key] = KernelSet(kind, n, backend)
+    return _KERNEL_SETS[key]
+
+
+class Model:
+    KIND: ClassVar[str]
+    Params: ClassVar[type[ModelParams]]
+    DIM: ClassVar[int]  # dimension of the workspace (3 or 2)
+
+    def __init__(self, params: ModelParams, backend: Backend = "auto") -> None:
+        if not isinstance(params, self.Params):
+            raise ParameterError(
+                f"{type(self).__name__} needs {self.Params.__name__}, got {type(params).__name__}"
+            )
+        self.params = params
+        self.p = params.vector()
+        self.n = params.n_segments
+        self.kernels = kernel_set(self.KIND, self.n, backend)
+        sig = self.kernels.signature("dyn")
+        self.nq = sig.in_shapes[0][0] // 2
+        self.nu_total = sig.in_shapes[1][0]
+        self.n_ext = self.DIM * self.n_tips
+        self.nu = self.nu_total - self.n_ext
+
+    @property
+    def n_tips(self) -> int:
+        return self.n
+
+    def with_params(self, params: ModelParams) -> Model:
+        """The same model (sharing kernels) with other parameters."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        if not isinstance(params, self.Params) or params.n_segments != self.n:
+            raise ParameterError(f"with_params needs {self.Params.__name__} of {self.n} segments")
+        other.params, other.p = params, params.vector()
+        return other
+
+    # -- helpers -----------------------------------------------------------------------
+    def _vec(self, v: Any, size: int, name: str) -> np.ndarray:
+        if v is None:
+            return np.zeros(size)
+        arr = np.asarray(v, dtype=float).reshape(-1)
+        if arr.size != size:
+            raise ParameterError(f"{name} must have {size} entries, got {arr.size}")
+        return arr
+
+    def _x(self, q: Any, qd: Any) -> np.ndarray:
+        return np.concatenate([self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd")])
+
+    def _u(self, tau: Any, f_ext: Any) -> np.ndarray:
+        return np.concatenate([self._vec(tau, self.nu, "tau"), self._vec(f_ext, self.n_ext, "f_ext")])
+
+    # -- the terms of eq. (6) ----------------------------------------------------------
+    def terms(self, q: Any, qd: Any = None) -> dict[str, np.ndarray]:
+        """B, C q̇ ("Cqd"), G, A, J_tip at (q, q̇); plus K and D (diagonal, as vectors)."""
+        B, Cqd, G, A, J = self.kernels["terms"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)
+        return {"B": B, "Cqd": Cqd, "G": G, "A": A, "J_tip": J, "K": self.K, "D": self.D}
+
+    def B(self, q: Any) -> np.ndarray:
+        return self.terms(q)["B"]
+
+    def C(self, q: Any, qd: Any) -> np.ndarray:
+        """Coriolis matrix from the Christoffel symbols of B."""
+        return self.kernels["C"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)[0]
+
+    def G(self, q: Any) -> np.ndarray:
+        return self.terms(q)["G"]
+
+    def A(self, q: Any) -> np.ndarray:
+        return self.terms(q)["A"]
+
+    def J_tip(self, q: Any) -> np.ndarray:
+        return self.terms(q)["J_tip"]
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.asarray(self.params.k, dtype=float).copy()  # type: ignore[attr-defined]
+
+    @property
+    def D(self) -> np.ndarray:
+        return np.asarray(self.params.beta, dtype=float).copy()  # type: ignore[attr-defined]
+
+    def forward_dynamics(self, q: Any, qd: Any, tau: Any = None, f_ext: Any = None) -> np.ndarray:
+        """q̈ = B⁻¹(A τ + J_tipᵀ f_ext − C q̇ − G − K q − D q̇)."""
+        x = self._x(q, qd)
+        self.check_state(x)
+        return self.kernels["dyn"](x, self._u(tau, f_ext), self.p)[0]
+
+    def energy(self, q: Any, qd: Any) -> dict[str, float]:
+        """Kinetic T, gravitational U_g and elastic U_e energy [J]; E = T + U_g + U_e."""
+        T, Ug, Ue = (float(v[0]) for v in self.kernels["energy"](self._x(q, qd), self.p))
+        return {"T": T, "U_g": Ug, "U_e": Ue, "E": T + Ug + Ue}
+
+    # -- integration -------------------------------------------------------------------
+    def integrator(self, settings: IntegratorSettings | None = None) -> Integrator:
+        """A fresh integrator over this model's ``step`` kernel (own buffers)."""
+        return Integrator(self.kernels["step"].clone(), self.p, settings, self.check_state)
+
+    def simulate(
+        self,
+        q0: Any,
+        qd0: Any,
+        t_end: float,
+        dt: float,
+        tau: Any = None,
+        f_ext: Any = None,
+        settings: IntegratorSettings | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Response to constant inputs, sampled every dt: {"t", "q", "qd"} (rows = samples)."""
+        n_steps = int(round(t_end / dt))
+        if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
+            raise ParameterError(f"t_end must be a positive multiple of dt, got t_end={t_end}, dt={dt}")
+        integ = self.integrator(settings)
+        x = self._x(q0, qd0)
+        self.check_state(x)
+        u = self._u(tau, f_ext)
+        xs = np.empty((n_steps + 1, 2 * self.nq))
+        xs[0] = x
+        for k in range(n_steps):
+            x = integ.advance(x, u, dt)
+            xs[k + 1] = x
+        t = np.arange(n_steps + 1) * dt
+        return {"t": t, "q": xs[:, : self.nq], "qd": xs[:, self.nq :], "stats": integ.stats}  # type: ignore[dict-item]
+
+    def check_state(self, x: np.ndarray) -> None:
+        if not np.all(np.isfinite(x)):
+            bad = int(np.flatnonzero(~np.isfinite(x))[0])
+            raise StateError(f"state entry {bad + 1} is not finite ({x[bad]})")

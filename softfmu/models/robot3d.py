@@ -1,0 +1,50 @@
+"""The 3D PCC soft robot of n segments (the paper's main model, eq. (6))."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import StateError
+from ..params import Robot3DParams
+from .base import Model
+
+
+class SoftRobot3D(Model):
+    """n constant-curvature segments, q_i = (Δx, Δy, δL), convention C− (model.md §1).
+
+    Inputs: tau (3n,) per segment (τ_x, τ_y [N·m] about the tip axes, τ_L [N] along the
+    tip tangent), f_ext (3n,) [N] world-frame force at each segment tip.
+    """
+
+    KIND: ClassVar[str] = "robot3d"
+    Params = Robot3DParams
+    DIM: ClassVar[int] = 3
+
+    def check_state(self, x: np.ndarray) -> None:
+        super().check_state(x)
+        q = x[: self.nq]
+        L = q[2::3] + np.asarray(self.params.L0)
+        if np.any(L <= 0):
+            i = int(np.flatnonzero(L <= 0)[0])
+            raise StateError(
+                f"segment {i + 1}: δL must be > −L0 = {-self.params.L0[i]:g} m "
+                f"(segment length L0 + δL > 0), got δL = {q[3 * i + 2]:g} m"
+            )
+
+    # -- kinematics --------------------------------------------------------------------
+    def forward_kinematics(self, q: Any) -> dict[str, np.ndarray]:
+        """World frame quantities: tips (n,3), R_tips (n,3,3), coms (n,3), R_mids (n,3,3)."""
+        tips, R, coms, Rm = self.kernels["fk"](self._vec(q, self.nq, "q"), self.p)
+        n = self.n
+        return {
+            "tips": tips.T,
+            "R_tips": R.reshape(3, n, 3).transpose(1, 0, 2),
+            "coms": coms.T,
+            "R_mids": Rm.reshape(3, n, 3).transpose(1, 0, 2),
+        }
+
+    def backbone(self, q: Any) -> np.ndarray:
+        """Points along the arcs, (n·(N+1), 3), N samples per segment, base first."""
+        return self.kernels["backbone"](self._vec(q, self.nq, "q"), self.p)[0].T

@@ -1,0 +1,222 @@
+"""Validated, frozen parameter sets of the models.
+
+One class per model; each lists its fields once (:class:`Field`), and that list is the single
+source of truth for validation, for the order of the flat parameter vector the compiled
+kernels take, and (later) for FMU parameter names.  A bad value is rejected once, here, with a
+message that names the field, the element, the rule, the unit and the value::
+
+    segment 2: L0 must be > 0 m, got -0.1
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, TypeVar
+
+import numpy as np
+
+from .errors import ParameterError
+
+Rule = Literal["positive", "nonnegative", "finite"]
+Per = Literal["segment", "coordinate", "axis", "scalar"]
+
+_RULE_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "finite": "finite"}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One physical parameter: a vector with one entry per segment, coordinate or axis."""
+
+    name: str
+    per: Per
+    unit: str
+    rule: Rule
+    description: str
+
+
+P = TypeVar("P", bound="ModelParams")
+
+
+class ModelParams:
+    """Base of the parameter classes: validation, flat vector, uniform construction.
+
+    Subclasses are frozen dataclasses whose attributes are read-only float arrays, and set
+    ``FIELDS``, ``DOF_PER_SEGMENT``, ``COORDINATE_NAMES`` and ``N_AXES``.
+    """
+
+    FIELDS: ClassVar[tuple[Field, ...]]
+    DOF_PER_SEGMENT: ClassVar[int]
+    COORDINATE_NAMES: ClassVar[tuple[str, ...]]
+    N_AXES: ClassVar[int]
+
+    # -- sizes -------------------------------------------------------------------------
+    @property
+    def n_segments(self) -> int:
+        return int(np.asarray(getattr(self, self.FIELDS[0].name)).size)
+
+    @property
+    def nq(self) -> int:
+        return self.n_segments * self.DOF_PER_SEGMENT
+
+    @classmethod
+    def field_size(cls, field: Field, n_segments: int) -> int:
+        return {
+            "segment": n_segments,
+            "coordinate": n_segments * cls.DOF_PER_SEGMENT,
+            "axis": cls.N_AXES,
+            "scalar": 1,
+        }[field.per]
+
+    @classmethod
+    def vector_size(cls, n_segments: int) -> int:
+        return sum(cls.field_size(f, n_segments) for f in cls.FIELDS)
+
+    @classmethod
+    def layout(cls, n_segments: int) -> list[tuple[Field, slice]]:
+        """(field, slice into the flat vector) in kernel order."""
+        out, start = [], 0
+        for f in cls.FIELDS:
+            size = cls.field_size(f, n_segments)
+            out.append((f, slice(start, start + size)))
+            start += size
+        return out
+
+    # -- validation --------------------------------------------------------------------
+    def _element_label(self, field: Field, idx: int) -> str:
+        if field.per == "segment":
+            return f"segment {idx + 1}"
+        if field.per == "coordinate":
+            seg, j = divmod(idx, self.DOF_PER_SEGMENT)
+            return f"coordinate {idx + 1} (segment {seg + 1}, {self.COORDINATE_NAMES[j]})"
+        if field.per == "axis":
+            return f"component {idx + 1}"
+        return "value"
+
+    def __post_init__(self) -> None:
+        first = self.FIELDS[0]
+        n = np.atleast_1d(np.asarray(getattr(self, first.name), dtype=float)).size
+        if n < 1:
+            raise ParameterError(f"{first.name} must have at least one segment, got none")
+        for field in self.FIELDS:
+            raw = getattr(self, field.name)
+            try:
+                arr = np.array(raw, dtype=float).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(
+                    f"{field.name} must be a number or a sequence of numbers, got {raw!r}"
+                ) from exc
+            size = self.field_size(field, n)
+            if arr.size == 1 and size > 1:
+                arr = np.full(size, arr[0])
+            if arr.size != size:
+                raise ParameterError(
+                    f"{field.name} must have {size} entries (one per {field.per}, "
+                    f"{n} segments), got {arr.size}"
+                )
+            for idx, value in enumerate(arr):
+                ok = math.isfinite(value) and (
+                    field.rule == "finite"
+                    or (field.rule == "positive" and value > 0)
+                    or (field.rule == "nonnegative" and value >= 0)
+                )
+                if not ok:
+                    unit = f" {field.unit}" if field.unit else ""
+                    raise ParameterError(
+                        f"{self._element_label(field, idx)}: {field.name} must be "
+                        f"{_RULE_TEXT[field.rule]}{'' if field.rule == 'finite' else unit}, "
+                        f"got {value:g}"
+                    )
+            arr.setflags(write=False)
+            object.__setattr__(self, field.name, arr)
+
+    # -- conversions -------------------------------------------------------------------
+    def vector(self) -> np.ndarray:
+        """The flat parameter vector in kernel order (see :meth:`layout`)."""
+        return np.concatenate([np.asarray(getattr(self, f.name)) for f in self.FIELDS])
+
+    @classmethod
+    def from_vector(cls: type[P], p: np.ndarray, n_segments: int) -> P:
+        p = np.asarray(p, dtype=float).reshape(-1)
+        if p.size != cls.vector_size(n_segments):
+            raise ParameterError(
+                f"parameter vector must have {cls.vector_size(n_segments)} entries "
+                f"for {n_segments} segments, got {p.size}"
+            )
+        return cls(**{f.name: p[s] for f, s in cls.layout(n_segments)})
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            type(other) is type(self)
+            and other.n_segments == self.n_segments  # type: ignore[attr-defined]
+            and bool(np.array_equal(other.vector(), self.vector()))  # type: ignore[attr-defined]
+        )
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, self.vector().tobytes()))
+
+    def replace(self: P, **changes: Any) -> P:
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in self.FIELDS}
+
+
+def _uniform(cls: type[P], n_segments: int, values: dict[str, Any]) -> P:
+    if not isinstance(n_segments, int | np.integer) or n_segments < 1:
+        raise ParameterError(f"n_segments must be an integer >= 1, got {n_segments!r}")
+    kwargs = {}
+    for f in cls.FIELDS:
+        v = np.array(values[f.name], dtype=float).reshape(-1)
+        size = cls.field_size(f, int(n_segments))
+        kwargs[f.name] = np.full(size, v[0]) if v.size == 1 and size > 1 else v
+    return cls(**kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class Robot3DParams(ModelParams):
+    """Parameters of the 3D PCC robot of n segments (model.md §1–3).
+
+    m : (n,) [kg] lumped mass of each segment (at the arc's centre of mass)
+    L0 : (n,) [m] rest length of each segment
+    k : (3n,) [N·m/rad for Δx, Δy; N/m for δL] stiffness per coordinate
+    beta : (3n,) [N·m·s/rad; N·s/m] damping per coordinate
+    inertia : (n,) [kg·m²] rotational inertia of each mass link about the transverse axes of
+        its mid-arc frame (0 = the paper's point mass)
+    g : (3,) [m/s²] gravity vector in the base frame S_0
+    """
+
+    m: Any
+    L0: Any
+    k: Any
+    beta: Any
+    inertia: Any
+    g: Any
+
+    FIELDS: ClassVar[tuple[Field, ...]] = (
+        Field("m", "segment", "kg", "positive", "mass of the segment"),
+        Field("L0", "segment", "m", "positive", "rest length of the segment"),
+        Field("k", "coordinate", "N·m/rad or N/m", "nonnegative", "stiffness"),
+        Field("beta", "coordinate", "N·m·s/rad or N·s/m", "nonnegative", "damping"),
+        Field("inertia", "segment", "kg·m²", "nonnegative",
+              "rotational inertia of the mass link about its transverse axes"),
+        Field("g", "axis", "m/s²", "finite", "gravity vector in the base frame"),
+    )
+    DOF_PER_SEGMENT: ClassVar[int] = 3
+    COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("Δx", "Δy", "δL")
+    N_AXES: ClassVar[int] = 3
+
+    @classmethod
+    def uniform(
+        cls,
+        n_segments: int,
+        m: float = 1.0,
+        L0: float = 1.0,
+        k: float = 1.0,
+        beta: float = 0.1,
+        inertia: float = 0.0,
+        g: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    ) -> Robot3DParams:
+        """n identical segments (the paper's scenario-3 values by default, point masses)."""
+        return _uniform(cls, n_segments, dict(m=m, L0=L0, k=k, beta=beta, inertia=inertia, g=g))

@@ -1,0 +1,136 @@
+"""Adaptive integration of ẋ = (q̇, q̈) over one interval [t, t + H] (the plant FMU's step).
+
+Substeps are ROS34PW2 steps (the compiled ``step`` kernel: L-stable, order 3, embedded order
+2), with the standard step-size controller on the scaled RMS error norm.  The last substep
+lands exactly on t + H; the proposed next substep is kept between calls (and is part of the
+state an FMU must save).  Inputs u are held constant over the interval.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import ParameterError, StateError
+from .kernel import Function
+
+
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """rtol, atol : error tolerances (scaled RMS norm ≤ 1 per substep)
+    h_init : first substep [s] (None: the interval itself, shrunk by the controller)
+    h_max : largest substep [s] (None: no limit)
+    max_substeps : per interval, before the run is declared diverged
+    """
+
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    h_init: float | None = None
+    h_max: float | None = None
+    h_min: float = 1e-12
+    max_substeps: int = 100_000
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "atol", "h_min"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"integrator: {name} must be > 0, got {v!r}")
+        for name in ("h_init", "h_max"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"integrator: {name} must be > 0 s or None, got {v!r}")
+        if self.max_substeps < 1:
+            raise ParameterError(f"integrator: max_substeps must be >= 1, got {self.max_substeps}")
+
+    def with_(self, **kw: object) -> IntegratorSettings:
+        return replace(self, **kw)  # type: ignore[arg-type]
+
+
+_SAFETY, _FAC_MIN, _FAC_MAX = 0.9, 0.2, 5.0
+_EXPONENT = -1.0 / 3.0  # 1/(embedded order + 1)
+
+
+@dataclass
+class IntegratorStats:
+    accepted: int = 0
+    rejected: int = 0
+
+
+class Integrator:
+    """Integrates one model with fixed parameters; ``advance`` is the interval step.
+
+    step : the model's compiled ``step(x, u, p, h) -> (x_new, err)`` kernel
+    check : called with each accepted state, raises :class:`StateError` when it is invalid
+    """
+
+    def __init__(
+        self,
+        step: Function,
+        p: np.ndarray,
+        settings: IntegratorSettings | None = None,
+        check: Callable[[np.ndarray], None] | None = None,
+    ) -> None:
+        self.settings = settings or IntegratorSettings()
+        self._step = step
+        self._x, self._u, self._p, self._h = step.inputs
+        self._p[:] = p
+        self._x_new, self._err = step.outputs
+        self._check = check
+        self.h_next: float | None = self.settings.h_init
+        self.stats = IntegratorStats()
+
+    def set_parameters(self, p: np.ndarray) -> None:
+        self._p[:] = p
+
+    def advance(self, x: np.ndarray, u: np.ndarray, H: float) -> np.ndarray:
+        """State at t + H from x at t, with u held; raises StateError on divergence."""
+        s = self.settings
+        if not H > 0:
+            raise ParameterError(f"interval H must be > 0 s, got {H!r}")
+        xk = np.array(x, dtype=float)
+        self._u[:] = u
+        done = 0.0
+        h = min(self.h_next or H, s.h_max or math.inf)
+        n_sub = 0
+        while done < H:
+            n_sub += 1
+            if n_sub > s.max_substeps:
+                raise StateError(
+                    f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
+                    f"(last substep {h:.3g} s): the state diverges or the problem is too stiff"
+                )
+            last = h >= (H - done) * (1 - 1e-12)
+            h_try = (H - done) if last else h
+            self._x[:] = xk
+            self._h[0] = h_try
+            self._step.eval()
+            x_new = self._x_new
+            scale = s.atol + s.rtol * np.maximum(np.abs(xk), np.abs(x_new))
+            e = float(np.sqrt(np.mean((self._err / scale) ** 2)))
+            if not math.isfinite(e):
+                e = math.inf
+            if e <= 1.0:
+                xk = x_new.copy()
+                done = H if last else done + h_try
+                self.stats.accepted += 1
+                if not np.all(np.isfinite(xk)):
+                    raise StateError("integrator: the state became non-finite")
+                if self._check is not None:
+                    self._check(xk)
+                fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**_EXPONENT))
+                # a truncated final substep says nothing about the natural size: keep h
+                h = max(h, h_try * fac) if last else h_try * fac
+            else:
+                self.stats.rejected += 1
+                fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**_EXPONENT)
+                h = h_try * fac
+                if h < s.h_min:
+                    raise StateError(
+                        f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {e:.3g})"
+                    )
+            h = min(h, s.h_max or math.inf)
+        self.h_next = h
+        return xk

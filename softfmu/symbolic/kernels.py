@@ -1,0 +1,81 @@
+"""The CasADi functions every model provides, built from its :class:`Mechanics`.
+
+Signature conventions (shared with :mod:`softfmu.runtime`):
+
+* x = (q, q̇) : (2 nq,)   u = (τ, f_ext) : (nu + dim·n_tips,)   p : model parameter vector
+* ``dyn(x, u, p) -> q̈``  forward dynamics (Cholesky of B)
+* ``step(x, u, p, h) -> (x_new, err)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below
+* ``terms(q, qd, p) -> (B, C q̇, G, A, J_tip)``, ``C(q, qd, p) -> C`` (Christoffel),
+  ``energy(x, p) -> (T, U_g, U_e)``
+
+The step is a Rosenbrock–W method: it keeps order 3 whatever matrix replaces the Jacobian, so
+the matrix is chosen to capture exactly what makes these models stiff (model.md §3): the
+linear spring and damper acting through the badly conditioned inertia,
+W = [[0, I], [−B⁻¹K, −B⁻¹D]], with B taken at the step start.  A stage
+(I/(hγ) − W)(u_q, u_v) = (r_q, r_v) then reduces, without ever inverting B, to
+
+    (B + hγ D + h²γ² K) u_v = hγ (B r_v − hγ K r_q),    u_q = hγ (r_q + u_v)
+
+whose matrix is symmetric positive definite (one Cholesky factorisation per step).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .. import ros34pw2 as tab
+from .lagrangian import Mechanics, dynamics
+from .linalg import chol_factor, chol_solve, chol_solve_factored
+
+SX = ca.SX
+
+
+def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
+    """All standard functions of one model; ``name`` prefixes every function name."""
+    d = dynamics(mech)
+    q, qd, p = mech.q, mech.qd, mech.p
+    nu = mech.A.shape[1]
+    tau = SX.sym("tau", nu)
+    f_ext = SX.sym("f_ext", mech.dim * len(mech.tips))
+    x, u = ca.vertcat(q, qd), ca.vertcat(tau, f_ext)
+    rhs = mech.A @ tau + d.J_tip.T @ f_ext - d.Cqd - d.G - mech.k * q - mech.beta * qd
+    qdd = chol_solve(d.B, rhs)
+
+    f: dict[str, ca.Function] = {}
+    f["dyn"] = ca.Function(f"{name}_dyn", [x, u, p], [qdd], ["x", "u", "p"], ["qdd"])
+    f["terms"] = ca.Function(
+        f"{name}_terms",
+        [q, qd, p],
+        [d.B, d.Cqd, d.G, mech.A, d.J_tip],
+        ["q", "qd", "p"],
+        ["B", "Cqd", "G", "A", "J_tip"],
+    )
+    f["C"] = ca.Function(f"{name}_C", [q, qd, p], [d.christoffel_C()], ["q", "qd", "p"], ["C"])
+    f["energy"] = ca.Function(
+        f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
+    )
+    f["step"] = _step(mech, x, u, qdd, d.B, name)
+    return f
+
+
+def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Function:
+    n = mech.nq
+    h = SX.sym("h")
+    hg = h * tab.GAMMA
+    K, D = mech.k, mech.beta
+    L = chol_factor(B + hg * ca.diag(D) + hg**2 * ca.diag(K))
+    # each stage's f is the same SX graph substituted at a new state; keeps the code compact
+    dyn = ca.Function("dyn", [x, u, mech.p], [qdd])
+    U: list[SX] = []
+    for i in range(tab.STAGES):
+        xi = x + sum((a * U[j] for j, a in enumerate(tab.A[i]) if a != 0.0), SX.zeros(2 * n))
+        f_val = ca.vertcat(xi[n:], qdd if i == 0 else dyn(xi, u, mech.p))
+        r = f_val + sum((c / h * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), SX.zeros(2 * n))
+        rq, rv = r[:n], r[n:]
+        uv = chol_solve_factored(L, hg * (B @ rv - hg * (K * rq)))
+        U.append(ca.vertcat(hg * (rq + uv), uv))
+    x_new = x + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), SX.zeros(2 * n))
+    err = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), SX.zeros(2 * n))
+    return ca.Function(
+        f"{name}_step", [x, u, mech.p, h], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"]
+    )

@@ -1,0 +1,34 @@
+"""Model name → builder of its CasADi functions (the only place that lists the models)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import casadi as ca
+
+Builder = Callable[[int], dict[str, ca.Function]]
+
+
+def _robot3d(n: int) -> dict[str, ca.Function]:
+    from . import kernels, robot3d
+
+    mech, kin = robot3d.mechanics(n)
+    fns = kernels.build(mech, f"robot3d_n{n}")
+    fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
+    return fns
+
+
+BUILDERS: dict[str, Builder] = {"robot3d": _robot3d}
+
+
+def build(kind: str, n: int) -> dict[str, ca.Function]:
+    if kind not in BUILDERS:
+        raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")
+    fns = BUILDERS[kind](n)
+    # dense outputs: the runtime exchanges plain column-major arrays
+    out = {}
+    for key, f in fns.items():
+        ins = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
+        res = f.call(ins)
+        out[key] = ca.Function(f.name(), ins, [ca.densify(r) for r in res], f.name_in(), f.name_out())
+    return out

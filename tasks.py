@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""The project's two entry points, usable on a fresh machine with only Python 3.11 and pip.
+
+    python3 tasks.py main    # set up, then run the main job (simulate the 3D robot, write plots)
+    python3 tasks.py test    # set up, then lint, type-check and run the test suite
+    python3 tasks.py bench   # set up, then run the benchmark
+
+Set-up creates ./.venv and installs the package (editable) with its dev tools once; later runs
+reuse it.  Any further arguments are passed to the command (e.g. ``test -k kinematics``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+PY = VENV / "bin" / "python"
+STAMP = VENV / ".softfmu-installed"
+
+
+def run(*cmd: str | Path) -> None:
+    print("+", " ".join(str(c) for c in cmd), flush=True)
+    subprocess.run([str(c) for c in cmd], check=True, cwd=ROOT)
+
+
+def setup() -> None:
+    if not PY.exists():
+        run(sys.executable, "-m", "venv", VENV)
+    pyproject = (ROOT / "pyproject.toml").stat().st_mtime
+    if not STAMP.exists() or STAMP.stat().st_mtime < pyproject:
+        run(PY, "-m", "pip", "install", "--quiet", "--upgrade", "pip")
+        run(PY, "-m", "pip", "install", "--quiet", "-e", ".[dev]")
+        STAMP.touch()
+
+
+def main() -> int:
+    task, args = (sys.argv[1] if len(sys.argv) > 1 else "help"), sys.argv[2:]
+    if task not in ("main", "test", "bench"):
+        print(__doc__)
+        return 2
+    setup()
+    env_bin = VENV / "bin"
+    os.environ["PATH"] = f"{env_bin}{os.pathsep}{os.environ.get('PATH', '')}"
+    try:
+        if task == "main":
+            run(env_bin / "softfmu", "demo", *args)
+        elif task == "bench":
+            run(env_bin / "softfmu", "bench", *args)
+        else:
+            run(env_bin / "ruff", "check", "softfmu", "tests", "tasks.py")
+            run(env_bin / "mypy")
+            run(PY, "-m", "pytest", "-q", *args)
+    except subprocess.CalledProcessError as exc:
+        return exc.returncode or 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
