@@ -59,5 +59,8 @@ def main(args: argparse.Namespace) -> int:
     for n in args.segments:
         for backend in ("c", "casadi"):
             r = bench_robot3d(n, backend, args.repeat)
-            print(f"{n:>3} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}", flush=True)
+            print(
+                f"{n:>3} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}",
+                flush=True,
+            )
     return 0

@@ -23,16 +23,25 @@ def _demo(args: argparse.Namespace) -> int:
     print(f"simulating the {n}-segment 3D robot, hanging, released from a bent state for {args.t_end} s ...")
     res = robot.simulate(q0, np.zeros(3 * n), args.t_end, 1e-3)
     out = Path(args.out)
-    E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(res["q"][::10], res["qd"][::10], strict=True)])
+    E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(res.q[::10], res.qd[::10], strict=True)])
     f1 = plot_trajectories(
-        res["t"], {"q": res["q"], "qd": res["qd"]}, out / "robot3d_free_response.png",
-        title=f"3D PCC robot, {n} segments: free response", ylabels=["q [rad, m]", "q̇ [1/s, m/s]"],
+        res.t,
+        {"q": res.q, "qd": res.qd},
+        out / "robot3d_free_response.png",
+        title=f"3D PCC robot, {n} segments: free response",
+        ylabels=["q [rad, m]", "q̇ [1/s, m/s]"],
     )
-    idx = np.linspace(0, len(res["t"]) - 1, 9).astype(int)
-    f2 = plot_shapes_3d([robot.backbone(res["q"][i]) for i in idx], [res["t"][i] for i in idx],
-                        out / "robot3d_shapes.png", title="backbone shapes")
-    st = res["stats"]
-    print(f"done: {st.accepted} substeps accepted, {st.rejected} rejected; energy {E[0]:.4f} J -> {E[-1]:.4f} J")
+    idx = np.linspace(0, len(res.t) - 1, 9).astype(int)
+    f2 = plot_shapes_3d(
+        [robot.backbone(res.q[i]) for i in idx],
+        [res.t[i] for i in idx],
+        out / "robot3d_shapes.png",
+        title="backbone shapes",
+    )
+    st = res.stats
+    print(
+        f"done: {st.accepted} substeps accepted, {st.rejected} rejected; energy {E[0]:.4f} J -> {E[-1]:.4f} J"
+    )
     print(f"wrote {f1}\nwrote {f2}")
     return 0
 

@@ -199,8 +199,13 @@ class Robot3DParams(ModelParams):
         Field("L0", "segment", "m", "positive", "rest length of the segment"),
         Field("k", "coordinate", "N·m/rad or N/m", "nonnegative", "stiffness"),
         Field("beta", "coordinate", "N·m·s/rad or N·s/m", "nonnegative", "damping"),
-        Field("inertia", "segment", "kg·m²", "nonnegative",
-              "rotational inertia of the mass link about its transverse axes"),
+        Field(
+            "inertia",
+            "segment",
+            "kg·m²",
+            "nonnegative",
+            "rotational inertia of the mass link about its transverse axes",
+        ),
         Field("g", "axis", "m/s²", "finite", "gravity vector in the base frame"),
     )
     DOF_PER_SEGMENT: ClassVar[int] = 3

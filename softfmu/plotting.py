@@ -38,7 +38,14 @@ def plot_shapes_3d(shapes: Sequence[np.ndarray], times: Sequence[float], path: P
     cmap = plt.get_cmap("viridis")
     for i, (pts, t) in enumerate(zip(shapes, times, strict=True)):
         c = cmap(i / max(1, len(shapes) - 1))
-        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=c, lw=1.5, label=f"t = {t:.2f} s" if i % max(1, len(shapes) // 5) == 0 else None)
+        ax.plot(
+            pts[:, 0],
+            pts[:, 1],
+            pts[:, 2],
+            color=c,
+            lw=1.5,
+            label=f"t = {t:.2f} s" if i % max(1, len(shapes) // 5) == 0 else None,
+        )
     allp = np.vstack(shapes)
     span = (allp.max(0) - allp.min(0)).max() / 2
     mid = (allp.max(0) + allp.min(0)) / 2

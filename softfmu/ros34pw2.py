@@ -38,7 +38,9 @@ _b = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, 0.4
 _bhat = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 
 _Gi = np.linalg.inv(_Gamma)
-A: tuple[tuple[float, ...], ...] = tuple(tuple(float(v) for v in row[:i]) for i, row in enumerate(_alpha @ _Gi))
+A: tuple[tuple[float, ...], ...] = tuple(
+    tuple(float(v) for v in row[:i]) for i, row in enumerate(_alpha @ _Gi)
+)
 C: tuple[tuple[float, ...], ...] = tuple(
     tuple(float(v) for v in row[:i]) for i, row in enumerate(np.diag(1 / np.diag(_Gamma)) - _Gi)
 )

@@ -123,12 +123,15 @@ def test_A_columns_are_tip_torque_and_tangent_force_maps() -> None:
         assert np.abs(A - expected).max() < 5e-9
 
 
-@pytest.mark.parametrize("fn, exact", [
-    (smooth.sinc_w, lambda x: np.sin(x) / x),
-    (smooth.g_w, lambda x: (x - np.sin(x)) / x**3),
-    (smooth.u_w, lambda x: (np.sin(x) / x - np.cos(x)) / x**2),
-    (smooth.cos_w, np.cos),
-])
+@pytest.mark.parametrize(
+    "fn, exact",
+    [
+        (smooth.sinc_w, lambda x: np.sin(x) / x),
+        (smooth.g_w, lambda x: (x - np.sin(x)) / x**3),
+        (smooth.u_w, lambda x: (np.sin(x) / x - np.cos(x)) / x**2),
+        (smooth.cos_w, np.cos),
+    ],
+)
 def test_series_and_closed_form_agree_at_switch(fn: object, exact: object) -> None:
     w = ca.SX.sym("w")
     F = ca.Function("f", [w], [fn(w)])  # type: ignore[operator]

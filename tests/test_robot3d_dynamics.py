@@ -66,7 +66,10 @@ def test_gravity_is_gradient_of_potential(n: int) -> None:
     G = r.G(q)
     eps = 1e-6
     fd = np.array(
-        [(r.energy(q + eps * e, 0 * q)["U_g"] - r.energy(q - eps * e, 0 * q)["U_g"]) / (2 * eps) for e in np.eye(3 * n)]
+        [
+            (r.energy(q + eps * e, 0 * q)["U_g"] - r.energy(q - eps * e, 0 * q)["U_g"]) / (2 * eps)
+            for e in np.eye(3 * n)
+        ]
     )
     assert np.abs(G - fd).max() < 1e-7 * max(1.0, np.abs(G).max())
 
@@ -84,7 +87,7 @@ def test_power_balance(n: int) -> None:
         E = [r.energy(q + s * eps * qd, qd + s * eps * qdd)["E"] for s in (1, -1)]
         dE = (E[0] - E[1]) / (2 * eps)
         T = r.terms(q, qd)
-        power = qd @ (T["A"] @ tau + T["J_tip"].T @ f - T["D"] * qd)
+        power = qd @ (T["A"] @ tau + T["J_tip"].T @ f - T["D"] @ qd)
         assert abs(dE - power) < 1e-6 * max(1.0, abs(power))
 
 
@@ -124,7 +127,11 @@ def test_compiled_equals_fallback(n: int) -> None:
         assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max())
         x = np.r_[q, qd]
         u = np.r_[tau, f]
-        for oc, ov in zip(rc.kernels["step"](x, u, p.vector(), 1e-3), rv.kernels["step"](x, u, p.vector(), 1e-3), strict=True):
+        for oc, ov in zip(
+            rc.kernels["step"](x, u, p.vector(), 1e-3),
+            rv.kernels["step"](x, u, p.vector(), 1e-3),
+            strict=True,
+        ):
             assert np.abs(oc - ov).max() <= 1e-12 * max(1.0, np.abs(ov).max())
 
 

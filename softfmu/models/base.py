@@ -7,6 +7,7 @@ forces (``dim`` per tip).  Units SI.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -14,7 +15,18 @@ import numpy as np
 from ..errors import ParameterError, StateError
 from ..params import ModelParams
 from ..runtime.cache import Backend, KernelSet
-from ..runtime.integrator import Integrator, IntegratorSettings
+from ..runtime.integrator import Integrator, IntegratorSettings, IntegratorStats
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """t : (N,) [s]; q, qd : (N, nq); stats: integrator substep counts."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    stats: IntegratorStats
+
 
 _KERNEL_SETS: dict[tuple[str, int, str], KernelSet] = {}
 
@@ -76,9 +88,9 @@ class Model:
 
     # -- the terms of eq. (6) ----------------------------------------------------------
     def terms(self, q: Any, qd: Any = None) -> dict[str, np.ndarray]:
-        """B, C q̇ ("Cqd"), G, A, J_tip at (q, q̇); plus K and D (diagonal, as vectors)."""
-        B, Cqd, G, A, J = self.kernels["terms"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)
-        return {"B": B, "Cqd": Cqd, "G": G, "A": A, "J_tip": J, "K": self.K, "D": self.D}
+        """B, C q̇ ("Cqd"), G, A, J_tip, K, D at (q, q̇) (K, D as nq × nq matrices)."""
+        out = self.kernels["terms"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)
+        return dict(zip(self.kernels.signature("terms").out_names, out, strict=True))
 
     def B(self, q: Any) -> np.ndarray:
         return self.terms(q)["B"]
@@ -98,11 +110,13 @@ class Model:
 
     @property
     def K(self) -> np.ndarray:
-        return np.asarray(self.params.k, dtype=float).copy()  # type: ignore[attr-defined]
+        """Stiffness matrix (nq × nq)."""
+        return self.terms(np.zeros(self.nq))["K"]
 
     @property
     def D(self) -> np.ndarray:
-        return np.asarray(self.params.beta, dtype=float).copy()  # type: ignore[attr-defined]
+        """Damping matrix (nq × nq)."""
+        return self.terms(np.zeros(self.nq))["D"]
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any = None, f_ext: Any = None) -> np.ndarray:
         """q̈ = B⁻¹(A τ + J_tipᵀ f_ext − C q̇ − G − K q − D q̇)."""
@@ -129,8 +143,8 @@ class Model:
         tau: Any = None,
         f_ext: Any = None,
         settings: IntegratorSettings | None = None,
-    ) -> dict[str, np.ndarray]:
-        """Response to constant inputs, sampled every dt: {"t", "q", "qd"} (rows = samples)."""
+    ) -> Trajectory:
+        """Response to constant inputs, sampled every dt (rows of q, qd = samples)."""
         n_steps = int(round(t_end / dt))
         if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
             raise ParameterError(f"t_end must be a positive multiple of dt, got t_end={t_end}, dt={dt}")
@@ -144,7 +158,7 @@ class Model:
             x = integ.advance(x, u, dt)
             xs[k + 1] = x
         t = np.arange(n_steps + 1) * dt
-        return {"t": t, "q": xs[:, : self.nq], "qd": xs[:, self.nq :], "stats": integ.stats}  # type: ignore[dict-item]
+        return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], integ.stats)
 
     def check_state(self, x: np.ndarray) -> None:
         if not np.all(np.isfinite(x)):

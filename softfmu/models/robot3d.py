@@ -22,6 +22,8 @@ class SoftRobot3D(Model):
     Params = Robot3DParams
     DIM: ClassVar[int] = 3
 
+    params: Robot3DParams
+
     def check_state(self, x: np.ndarray) -> None:
         super().check_state(x)
         q = x[: self.nq]

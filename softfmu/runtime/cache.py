@@ -124,7 +124,7 @@ class KernelSet:
 
         self.dir.mkdir(parents=True, exist_ok=True)
         fns = registry.build(self.kind, self.n)
-        meta = {"kind": self.kind, "n": self.n, "functions": {}}
+        meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}}
         for key, f in fns.items():
             f.save(str(self.dir / f"{key}.casadi.tmp"))
             os.replace(self.dir / f"{key}.casadi.tmp", self.dir / f"{key}.casadi")
@@ -166,9 +166,7 @@ class KernelSet:
 
         cc = compiler()
         if cc is None:
-            raise BuildError(
-                "no C compiler found (set CC or install gcc); use backend='casadi' instead"
-            )
+            raise BuildError("no C compiler found (set CC or install gcc); use backend='casadi' instead")
         f = self.casadi_function(key)
         c_file = self.dir / f"{key}.c"
         with tempfile.TemporaryDirectory(dir=self.dir) as tmp:

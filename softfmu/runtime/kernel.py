@@ -76,8 +76,7 @@ class Function:
     def _check(self, args: Sequence[Any]) -> list[np.ndarray]:
         if len(args) != len(self.sig.in_names):
             raise TypeError(
-                f"{self.sig.name} takes {len(self.sig.in_names)} inputs "
-                f"{self.sig.in_names}, got {len(args)}"
+                f"{self.sig.name} takes {len(self.sig.in_names)} inputs {self.sig.in_names}, got {len(args)}"
             )
         out = []
         for name, shape, a in zip(self.sig.in_names, self.sig.in_shapes, args, strict=True):

@@ -5,7 +5,7 @@ Signature conventions (shared with :mod:`softfmu.runtime`):
 * x = (q, q̇) : (2 nq,)   u = (τ, f_ext) : (nu + dim·n_tips,)   p : model parameter vector
 * ``dyn(x, u, p) -> q̈``  forward dynamics (Cholesky of B)
 * ``step(x, u, p, h) -> (x_new, err)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below
-* ``terms(q, qd, p) -> (B, C q̇, G, A, J_tip)``, ``C(q, qd, p) -> C`` (Christoffel),
+* ``terms(q, qd, p) -> (B, C q̇, G, A, J_tip, K, D)``, ``C(q, qd, p) -> C`` (Christoffel),
   ``energy(x, p) -> (T, U_g, U_e)``
 
 The step is a Rosenbrock–W method: it keeps order 3 whatever matrix replaces the Jacobian, so
@@ -38,7 +38,7 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
     tau = SX.sym("tau", nu)
     f_ext = SX.sym("f_ext", mech.dim * len(mech.tips))
     x, u = ca.vertcat(q, qd), ca.vertcat(tau, f_ext)
-    rhs = mech.A @ tau + d.J_tip.T @ f_ext - d.Cqd - d.G - mech.k * q - mech.beta * qd
+    rhs = mech.A @ tau + d.J_tip.T @ f_ext - d.Cqd - d.G - mech.K @ q - mech.D @ qd
     qdd = chol_solve(d.B, rhs)
 
     f: dict[str, ca.Function] = {}
@@ -46,9 +46,9 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
     f["terms"] = ca.Function(
         f"{name}_terms",
         [q, qd, p],
-        [d.B, d.Cqd, d.G, mech.A, d.J_tip],
+        [d.B, d.Cqd, d.G, mech.A, d.J_tip, mech.K, mech.D],
         ["q", "qd", "p"],
-        ["B", "Cqd", "G", "A", "J_tip"],
+        ["B", "Cqd", "G", "A", "J_tip", "K", "D"],
     )
     f["C"] = ca.Function(f"{name}_C", [q, qd, p], [d.christoffel_C()], ["q", "qd", "p"], ["C"])
     f["energy"] = ca.Function(
@@ -62,8 +62,8 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
     n = mech.nq
     h = SX.sym("h")
     hg = h * tab.GAMMA
-    K, D = mech.k, mech.beta
-    L = chol_factor(B + hg * ca.diag(D) + hg**2 * ca.diag(K))
+    K, D = mech.K, mech.D
+    L = chol_factor(B + hg * D + hg**2 * K)
     # each stage's f is the same SX graph substituted at a new state; keeps the code compact
     dyn = ca.Function("dyn", [x, u, mech.p], [qdd])
     U: list[SX] = []
@@ -72,7 +72,7 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
         f_val = ca.vertcat(xi[n:], qdd if i == 0 else dyn(xi, u, mech.p))
         r = f_val + sum((c / h * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), SX.zeros(2 * n))
         rq, rv = r[:n], r[n:]
-        uv = chol_solve_factored(L, hg * (B @ rv - hg * (K * rq)))
+        uv = chol_solve_factored(L, hg * (B @ rv - hg * (K @ rq)))
         U.append(ca.vertcat(hg * (rq + uv), uv))
     x_new = x + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), SX.zeros(2 * n))
     err = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), SX.zeros(2 * n))

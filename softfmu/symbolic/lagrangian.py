@@ -58,7 +58,7 @@ class Mechanics:
     masses : lumped masses (:class:`PointMass`)
     bodies : rotational inertias (:class:`Body`)
     gravity : (dim,) gravity vector
-    k, beta : (nq,) diagonal stiffness and damping
+    K, D : (nq × nq) symmetric positive semidefinite stiffness and damping matrices
     A : (nq × nu) actuation matrix
     tips : points where external forces (world frame, dim each) act, as :class:`PointMass`
         with m unused (their Jacobians J_tip)
@@ -69,8 +69,8 @@ class Mechanics:
     p: SX
     masses: list[PointMass]
     gravity: SX
-    k: SX
-    beta: SX
+    K: SX
+    D: SX
     A: SX
     tips: list[PointMass]
     bodies: list[Body] = field(default_factory=list)
@@ -154,7 +154,7 @@ def dynamics(mech: Mechanics) -> Dynamics:
         B += Jw.T @ I @ Jw
     T = 0.5 * ca.dot(qd, B @ qd)
     G = ca.gradient(U_g, q)
-    U_e = 0.5 * ca.dot(mech.k, q**2)
+    U_e = 0.5 * ca.dot(q, mech.K @ q)
     J_tip = (
         ca.vertcat(*[t.J if t.J is not None else ca.jacobian(t.pos, q) for t in mech.tips])
         if mech.tips

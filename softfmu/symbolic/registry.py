@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 
@@ -26,9 +27,9 @@ def build(kind: str, n: int) -> dict[str, ca.Function]:
         raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")
     fns = BUILDERS[kind](n)
     # dense outputs: the runtime exchanges plain column-major arrays
-    out = {}
+    out: dict[str, ca.Function] = {}
     for key, f in fns.items():
-        ins = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
+        ins: Any = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
         res = f.call(ins)
         out[key] = ca.Function(f.name(), ins, [ca.densify(r) for r in res], f.name_in(), f.name_out())
     return out

@@ -83,7 +83,8 @@ def kinematics(q: SX, qd: SX, L0: SX, n: int) -> Kinematics3D:
     z3 = SX.zeros(3)
     base = _Motion(SX.eye(3), z3, z3, z3, z3, z3)
     parent = base
-    tips, coms = [], []
+    tips: list[_Motion] = []
+    coms: list[_Motion] = []
     # per segment j: Jacobian columns of its own tip frame motion, for downstream points
     cols_t: list[tuple[SX, SX]] = []  # (R_{j−1} ∂t_j, Ω_j) each 3×3
     J_tip, J_com, J_mid = [], [], []
@@ -150,8 +151,8 @@ def mechanics(n: int) -> tuple[Mechanics, Kinematics3D]:
         p=p,
         masses=masses,
         gravity=P["g"],
-        k=P["k"],
-        beta=P["beta"],
+        K=ca.diag(P["k"]),
+        D=ca.diag(P["beta"]),
         A=actuation(q, P["L0"], n),
         tips=tips,
         bodies=bodies,

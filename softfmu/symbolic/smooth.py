@@ -23,7 +23,7 @@ SX = ca.SX
 
 def _piecewise(w: SX, coeffs: list[float], exact: Callable[[SX], SX]) -> SX:
     ws = ca.fmin(w, W_SWITCH)
-    series = coeffs[-1]
+    series: SX = SX(coeffs[-1])
     for c in reversed(coeffs[:-1]):
         series = series * ws + c
     x = ca.sqrt(ca.fmax(w, W_SWITCH))
