@@ -11,11 +11,12 @@ Builder = Callable[[int], dict[str, ca.Function]]
 
 
 def _robot3d(n: int) -> dict[str, ca.Function]:
-    from . import kernels, robot3d
+    from . import augmented, kernels, robot3d
 
     mech, kin = robot3d.mechanics(n)
     fns = kernels.build(mech, f"robot3d_n{n}")
     fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
+    fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
     return fns
 
 
