@@ -14,8 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .models import SoftRobot3D
-from .params import Robot3DParams
+from .models import AffinePendulum, Model, PCCPendulum, PlanarPCC, SoftRobot3D
+from .params import AffinePendulumParams, PendulumParams, PlanarParams, Robot3DParams
 
 
 def _median_us(fn: Callable[[], object], number: int, repeat: int) -> float:
@@ -53,6 +53,73 @@ def bench_robot3d(n: int, backend: str, repeat: int) -> dict[str, float]:
     return {"f_us": f_us, "step_us": step_us, "substeps": substeps}
 
 
+def bench_model(model: Model, x: np.ndarray, repeat: int) -> dict[str, float]:
+    """µs per ``dyn`` evaluation and per 1 ms :meth:`Integrator.advance` (zero inputs), with
+    the substeps per interval, as :func:`bench_robot3d`: one interval from x first (it
+    resolves the initial layer of the stiff modes, a one-off cost reported as ``first_us``),
+    then the intervals that follow."""
+    u = np.zeros(model.nu_total)
+    dyn = model.kernels["dyn"].clone()
+    for buf, v in zip(dyn.inputs, (x, u, model.p), strict=True):
+        buf[:] = v
+    fast = dyn.backend == "c"
+    f_us = _median_us(dyn.eval, 2000 if fast else 50, repeat)
+    integ = model.integrator()
+    t0 = time.perf_counter()
+    state = {"x": integ.advance(x, u, 1e-3)}
+    first_us = (time.perf_counter() - t0) * 1e6
+
+    def one_step() -> None:
+        state["x"] = integ.advance(state["x"], u, 1e-3)
+
+    integ.stats.accepted = integ.stats.rejected = 0
+    number = 500 if fast else 10
+    step_us = _median_us(one_step, number, repeat)
+    substeps = (integ.stats.accepted + integ.stats.rejected) / (number * repeat)
+    return {"f_us": f_us, "step_us": step_us, "substeps": substeps, "first_us": first_us}
+
+
+def bench_planar(n: int, backend: str, repeat: int) -> dict[str, float]:
+    """Scenario-1 values (m = 10 g, L = 0.1 m, k = 1, β = 0.1, hanging, point masses), from a
+    bent, moving state."""
+    model = PlanarPCC(PlanarParams.uniform(n), backend=backend)  # type: ignore[arg-type]
+    rng = np.random.default_rng(0)
+    return bench_model(model, np.r_[rng.uniform(-1.0, 1.0, n), rng.uniform(-1.0, 1.0, n)], repeat)
+
+
+def bench_pendulum(kind: str, backend: str, repeat: int) -> dict[str, float]:
+    """Scenario-2 values (k = 4), from the paper's initial error (π/4, −π/4) (or π/4), at rest."""
+    if kind == "pendulum_affine":
+        model: Model = AffinePendulum(AffinePendulumParams.uniform(k=4.0), backend=backend)  # type: ignore[arg-type]
+        x = np.array([np.pi / 4, -np.pi / 4, 0.0, 0.0])
+    else:
+        model = PCCPendulum(PendulumParams.uniform(k=4.0), backend=backend)  # type: ignore[arg-type]
+        x = np.array([np.pi / 4, 0.0])
+    return bench_model(model, x, repeat)
+
+
+def _row(label: str, backend: str, r: dict[str, float]) -> None:
+    print(
+        f"{label:>16} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}"
+        f" {r['first_us']:>14.0f}",
+        flush=True,
+    )
+
+
+def main_planar_pendulum(args: argparse.Namespace) -> None:
+    print("planar PCC (scenario 1), soft pendulum (scenario 2, k = 4), medians over", args.repeat, "blocks")
+    print(
+        f"{'model':>16} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}"
+        f" {'µs first step':>14}"
+    )
+    for n in args.segments:
+        for backend in ("c", "casadi"):
+            _row(f"planar n={n}", backend, bench_planar(n, backend, args.repeat))
+    for kind in ("pendulum_affine", "pendulum_pcc"):
+        for backend in ("c", "casadi"):
+            _row(kind, backend, bench_pendulum(kind, backend, args.repeat))
+
+
 def main(args: argparse.Namespace) -> int:
     print("3D PCC robot (inertia = m L0²/12, hanging), medians over", args.repeat, "blocks")
     print(f"{'n':>3} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}")
@@ -63,4 +130,5 @@ def main(args: argparse.Namespace) -> int:
                 f"{n:>3} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}",
                 flush=True,
             )
+    main_planar_pendulum(args)
     return 0

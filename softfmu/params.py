@@ -225,3 +225,120 @@ class Robot3DParams(ModelParams):
     ) -> Robot3DParams:
         """n identical segments (the paper's scenario-3 values by default, point masses)."""
         return _uniform(cls, n_segments, dict(m=m, L0=L0, k=k, beta=beta, inertia=inertia, g=g))
+
+
+@dataclass(frozen=True, eq=False)
+class PlanarParams(ModelParams):
+    """Parameters of the planar PCC robot of n segments (model.md §4, scenario 1).
+
+    m : (n,) [kg] lumped mass of each segment (at the chord midpoint, model.md §4)
+    L0 : (n,) [m] length of each segment (constant: the planar model has no elongation)
+    k : (n,) [N·m/rad] bending stiffness per segment
+    beta : (n,) [N·m·s/rad] bending damping per segment
+    g : (2,) [m/s²] gravity vector in the base frame (the robot hangs along −y at θ = 0)
+    """
+
+    m: Any
+    L0: Any
+    k: Any
+    beta: Any
+    g: Any
+
+    FIELDS: ClassVar[tuple[Field, ...]] = (
+        Field("m", "segment", "kg", "positive", "mass of the segment"),
+        Field("L0", "segment", "m", "positive", "length of the segment"),
+        Field("k", "coordinate", "N·m/rad", "nonnegative", "bending stiffness"),
+        Field("beta", "coordinate", "N·m·s/rad", "nonnegative", "bending damping"),
+        Field("g", "axis", "m/s²", "finite", "gravity vector in the base frame"),
+    )
+    DOF_PER_SEGMENT: ClassVar[int] = 1
+    COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ",)
+    N_AXES: ClassVar[int] = 2
+
+    @classmethod
+    def uniform(
+        cls,
+        n_segments: int,
+        m: float = 0.01,
+        L0: float = 0.1,
+        k: float = 1.0,
+        beta: float = 0.1,
+        g: tuple[float, float] = (0.0, -9.81),
+    ) -> PlanarParams:
+        """n identical segments (the paper's scenario-1 values by default, hanging)."""
+        return _uniform(cls, n_segments, dict(m=m, L0=L0, k=k, beta=beta, g=g))
+
+
+@dataclass(frozen=True, eq=False)
+class _PendulumFields(ModelParams):
+    """The soft pendulum of [18] (model.md §4, scenario 2): one segment, upright along +y.
+
+    m : (1,) [kg] mass, all of it at the tip
+    L0 : (1,) [m] length of the pendulum
+    k : (1,) [N·m/rad] stiffness (the model's K is k H, H the 2×2 Hilbert matrix, or k for the
+        constant-curvature pendulum)
+    beta : (1,) [N·m·s/rad] damping (D = β H, or β)
+    D : (1,) [m] thickness: the tip mass is spread over a transverse segment of this length
+    g : (2,) [m/s²] gravity vector (upright is along +y; (0, −g) is the inverted pendulum)
+    """
+
+    m: Any
+    L0: Any
+    k: Any
+    beta: Any
+    D: Any
+    g: Any
+
+    FIELDS: ClassVar[tuple[Field, ...]] = (
+        Field("m", "segment", "kg", "positive", "tip mass"),
+        Field("L0", "segment", "m", "positive", "length of the pendulum"),
+        Field("k", "segment", "N·m/rad", "nonnegative", "stiffness"),
+        Field("beta", "segment", "N·m·s/rad", "nonnegative", "damping"),
+        Field("D", "segment", "m", "positive", "thickness of the tip mass (transverse extent)"),
+        Field("g", "axis", "m/s²", "finite", "gravity vector in the base frame"),
+    )
+    N_AXES: ClassVar[int] = 2
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.n_segments != 1:
+            raise ParameterError(
+                f"the soft pendulum has one segment: m must have 1 entry, got {self.n_segments}"
+            )
+
+    @classmethod
+    def uniform(
+        cls: type[P],
+        n_segments: int = 1,
+        m: float = 1.0,
+        L0: float = 1.0,
+        k: float = 1.0,
+        beta: float = 0.1,
+        D: float = 0.1,
+        g: tuple[float, float] = (0.0, -9.81),
+    ) -> P:
+        """The paper's scenario-2 values by default (k = 1; the stiffer case is k = 4)."""
+        if n_segments != 1:
+            raise ParameterError(f"the soft pendulum has one segment, got n_segments={n_segments!r}")
+        return _uniform(cls, 1, dict(m=m, L0=L0, k=k, beta=beta, D=D, g=g))
+
+    def convert(self, cls: type[P]) -> P:
+        """The same physical values as the other pendulum's parameter class."""
+        return cls(**{f.name: getattr(self, f.name) for f in self.FIELDS})
+
+
+@dataclass(frozen=True, eq=False)
+class PendulumParams(_PendulumFields):
+    """Parameters of the constant-curvature soft pendulum (q = θ0); fields as :class:`_PendulumFields`."""
+
+    DOF_PER_SEGMENT: ClassVar[int] = 1
+    COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ0",)
+
+
+@dataclass(frozen=True, eq=False)
+class AffinePendulumParams(_PendulumFields):
+    """Parameters of the affine-curvature soft pendulum (q = (θ0, θ1)); fields as
+    :class:`_PendulumFields`."""
+
+    DOF_PER_SEGMENT: ClassVar[int] = 2
+    COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ0", "θ1")

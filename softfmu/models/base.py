@@ -28,6 +28,9 @@ class Trajectory:
     stats: IntegratorStats
 
 
+#: outputs of ``terms`` that are matrices (kept 2-D even when they have one column)
+_MATRICES = frozenset({"B", "A", "J_tip", "K", "D"})
+
 _KERNEL_SETS: dict[tuple[str, int, str], KernelSet] = {}
 
 
@@ -90,14 +93,20 @@ class Model:
     def terms(self, q: Any, qd: Any = None) -> dict[str, np.ndarray]:
         """B, C q̇ ("Cqd"), G, A, J_tip, K, D at (q, q̇) (K, D as nq × nq matrices)."""
         out = self.kernels["terms"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)
-        return dict(zip(self.kernels.signature("terms").out_names, out, strict=True))
+        sig = self.kernels.signature("terms")
+        # single-column matrices (B of a 1-DoF model, A with one input) come back flat: reshape
+        return {
+            name: v.reshape(shape) if name in _MATRICES else v
+            for name, v, shape in zip(sig.out_names, out, sig.out_shapes, strict=True)
+        }
 
     def B(self, q: Any) -> np.ndarray:
         return self.terms(q)["B"]
 
     def C(self, q: Any, qd: Any) -> np.ndarray:
         """Coriolis matrix from the Christoffel symbols of B."""
-        return self.kernels["C"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)[0]
+        C = self.kernels["C"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)[0]
+        return C.reshape(self.nq, self.nq)
 
     def G(self, q: Any) -> np.ndarray:
         return self.terms(q)["G"]

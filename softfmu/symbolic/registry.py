@@ -23,6 +23,34 @@ def _robot3d(n: int) -> dict[str, ca.Function]:
 BUILDERS: dict[str, Builder] = {"robot3d": _robot3d}
 
 
+def _planar(n: int) -> dict[str, ca.Function]:
+    from . import kernels, planar
+
+    mech, kin = planar.mechanics(n)
+    fns = kernels.build(mech, f"planar_n{n}")
+    fns.update(planar.kinematic_functions(mech, kin, n, f"planar_n{n}"))
+    fns.update(planar.chain_functions(mech, n, f"planar_n{n}"))
+    return fns
+
+
+def _pendulum(kind: str) -> Builder:
+    def build_pendulum(n: int) -> dict[str, ca.Function]:
+        from . import kernels, pendulum
+
+        if n != 1:
+            raise ValueError(f"{kind} has one segment, got n={n}")
+        mech, kin = pendulum.affine_mechanics() if kind == "pendulum_affine" else pendulum.pcc_mechanics()
+        fns = kernels.build(mech, kind)
+        fns.update(pendulum.kinematic_functions(mech, kin, kind))
+        return fns
+
+    return build_pendulum
+
+
+BUILDERS.update({"planar": _planar})
+BUILDERS.update({kind: _pendulum(kind) for kind in ("pendulum_affine", "pendulum_pcc")})
+
+
 def build(kind: str, n: int) -> dict[str, ca.Function]:
     if kind not in BUILDERS:
         raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")

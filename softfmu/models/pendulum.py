@@ -1,0 +1,48 @@
+"""The soft inverted pendulum of [18] (the paper's scenario 2; model.md §4).
+
+Two plants with the same interface (one torque τ [N·m] in, q out, a 2-component world-frame
+force at the tip): :class:`AffinePendulum` (affine curvature, q = (θ0, θ1)) and
+:class:`PCCPendulum` (constant curvature, q = θ0).  Upright along +y at q = 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..params import AffinePendulumParams, PendulumParams
+from .base import Model
+
+
+class _SoftPendulum(Model):
+    DIM: ClassVar[int] = 2
+
+    def forward_kinematics(self, q: Any) -> dict[str, Any]:
+        """tip (2,) [m] and tip_angle [rad] (tangent angle, counter-clockwise from +y)."""
+        tip, angle = self.kernels["fk"](self._vec(q, self.nq, "q"), self.p)
+        return {"tip": tip, "tip_angle": float(angle[0])}
+
+    def tip(self, q: Any) -> np.ndarray:
+        """Tip position (2,) [m]."""
+        return self.forward_kinematics(q)["tip"]
+
+    def backbone(self, q: Any) -> np.ndarray:
+        """Points along the backbone, (N+1, 2) [m], s = 0, 1/N, …, 1."""
+        return self.kernels["backbone"](self._vec(q, self.nq, "q"), self.p)[0].T
+
+
+class AffinePendulum(_SoftPendulum):
+    """Affine curvature κ(s) = θ0 + θ1 s; q = (θ0 [rad], θ1 [rad]); input matrix (1, ½)ᵀ."""
+
+    KIND: ClassVar[str] = "pendulum_affine"
+    Params = AffinePendulumParams
+    params: AffinePendulumParams
+
+
+class PCCPendulum(_SoftPendulum):
+    """Constant curvature (θ1 ≡ 0); q = θ0 [rad]; input matrix 1."""
+
+    KIND: ClassVar[str] = "pendulum_pcc"
+    Params = PendulumParams
+    params: PendulumParams
