@@ -138,6 +138,30 @@ class Model:
         T, Ug, Ue = (float(v[0]) for v in self.kernels["energy"](self._x(q, qd), self.p))
         return {"T": T, "U_g": Ug, "U_e": Ue, "E": T + Ug + Ue}
 
+    # -- linear parameterization (model.md §5) ------------------------------------------
+    @property
+    def gravity_direction(self) -> np.ndarray:
+        """ĝ = g/|g| (0 without gravity): the known direction the regressor uses."""
+        g: np.ndarray = np.array(getattr(self.params, "g"), dtype=float)  # noqa: B009
+        norm = float(np.linalg.norm(g))
+        return g / norm if norm > 0 else np.zeros_like(g)
+
+    @property
+    def regressor_columns(self) -> list[str]:
+        """The parameter product each column of Y multiplies, e.g. ``m[2]*L0[1]*L0[2]``."""
+        return list(self.kernels.info["regressor_columns"])
+
+    def regressor(self, q: Any, qd: Any, qdr: Any, qddr: Any) -> np.ndarray:
+        """Y(q, q̇, q̇_r, q̈_r) (nq × n_π) with Y π = B q̈_r + C q̇_r + G + K q + D q̇_r."""
+        n = self.nq
+        args = (self._vec(v, n, name) for v, name in ((q, "q"), (qd, "qd"), (qdr, "qdr"), (qddr, "qddr")))
+        return self.kernels["Y"](*args, self.gravity_direction)[0]
+
+    def pi(self, params: ModelParams | None = None) -> np.ndarray:
+        """π(p): the parameter products of :attr:`regressor_columns` (own parameters by default)."""
+        p = self.p if params is None else params.vector()
+        return self.kernels["pi"](p)[0]
+
     # -- integration -------------------------------------------------------------------
     def integrator(self, settings: IntegratorSettings | None = None) -> Integrator:
         """A fresh integrator over this model's ``step`` kernel (own buffers)."""

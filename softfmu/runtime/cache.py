@@ -123,13 +123,18 @@ class KernelSet:
         from ..symbolic import registry
 
         self.dir.mkdir(parents=True, exist_ok=True)
-        fns = registry.build(self.kind, self.n)
-        meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}}
+        fns, info = registry.build(self.kind, self.n)
+        meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}, "info": info}
         for key, f in fns.items():
             f.save(str(self.dir / f"{key}.casadi.tmp"))
             os.replace(self.dir / f"{key}.casadi.tmp", self.dir / f"{key}.casadi")
             meta["functions"][key] = _signature(f).to_meta()
         _atomic_write(self.dir / "meta.json", json.dumps(meta, indent=1).encode())
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """Model information recorded at build time (e.g. regressor column names)."""
+        return dict(self.meta.get("info", {}))
 
     @property
     def names(self) -> list[str]:

@@ -7,17 +7,23 @@ from typing import Any
 
 import casadi as ca
 
-Builder = Callable[[int], dict[str, ca.Function]]
+#: a builder returns the model's functions, optionally with JSON-able information for the
+#: kernel metadata (e.g. ``{"regressor_columns": [...]}``)
+Built = dict[str, ca.Function] | tuple[dict[str, ca.Function], dict[str, Any]]
+Builder = Callable[[int], Built]
 
 
-def _robot3d(n: int) -> dict[str, ca.Function]:
-    from . import augmented, kernels, robot3d
+def _robot3d(n: int) -> Built:
+    from ..params import Robot3DParams
+    from . import augmented, kernels, regressor, robot3d
 
     mech, kin = robot3d.mechanics(n)
     fns = kernels.build(mech, f"robot3d_n{n}")
     fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
     fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
-    return fns
+    reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}")
+    fns.update(reg)
+    return fns, {"regressor_columns": columns}
 
 
 BUILDERS: dict[str, Builder] = {"robot3d": _robot3d}
@@ -51,14 +57,16 @@ BUILDERS.update({"planar": _planar})
 BUILDERS.update({kind: _pendulum(kind) for kind in ("pendulum_affine", "pendulum_pcc")})
 
 
-def build(kind: str, n: int) -> dict[str, ca.Function]:
+def build(kind: str, n: int) -> tuple[dict[str, ca.Function], dict[str, Any]]:
+    """The model's functions (dense outputs) and its metadata information."""
     if kind not in BUILDERS:
         raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")
-    fns = BUILDERS[kind](n)
+    built = BUILDERS[kind](n)
+    fns, info = built if isinstance(built, tuple) else (built, {})
     # dense outputs: the runtime exchanges plain column-major arrays
     out: dict[str, ca.Function] = {}
     for key, f in fns.items():
         ins: Any = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
         res = f.call(ins)
         out[key] = ca.Function(f.name(), ins, [ca.densify(r) for r in res], f.name_in(), f.name_out())
-    return out
+    return out, info

@@ -1,0 +1,212 @@
+"""The regressor Y(q, q̇, q̇_r, q̈_r) built automatically from a model (model.md §5).
+
+With every physical parameter unknown (masses m_i, rest lengths L0_j, link inertias, stiffness
+and damping per coordinate), the dynamics are linear in parameter *products*:
+
+* each mass position is affine in the rest lengths, p_i = Σ_j L0_j a_ij(q) + c_i(q), so the
+  kinetic energy is a sum of m_i L0_j L0_k, m_i L0_j and m_i times quadratic forms ½ q̇ᵀ M q̇;
+* a body's rotational inertia I_i gives ½ ω_iᵀ S ω_i (S its constant shape, e.g. diag(1, 1, 0));
+* the potential is a sum of m_i |g| L0_j and m_i |g| times −ĝᵀ a_ij, −ĝᵀ c_i (ĝ = g/|g| known);
+* K q and D q̇_r are linear in the stiffness and damping entries.
+
+A kinetic basis term ½ q̇ᵀ M q̇ contributes the column M q̈_r + C_M(q, q̇) q̇_r with C_M the
+Christoffel matrix of M:  M q̈_r + ½[∂(M q̇_r)/∂q q̇ + ∂(M q̇)/∂q q̇_r − ∇_q(q̇ᵀ M q̇_r)];
+a potential U gives ∇U.  Hence  Y π(p) = B q̈_r + C q̇_r + G + K q + D q̇_r  exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..params import ModelParams
+from .lagrangian import Mechanics, body_angular_jacobian
+from .params import views
+
+SX = ca.SX
+
+
+@dataclass
+class RegressorParts:
+    columns: list[SX]
+    pi: list[SX]
+    names: list[str]
+
+
+class _Vectors:
+    """Distinct position-like vectors a(q) with their Jacobian J = ∂a/∂q and the
+    "reference acceleration" α = J q̈_r + ∂²a[q̇, q̇_r] (the mixed second directional derivative).
+
+    For M = J_aᵀ J_b + J_bᵀ J_a the Christoffel column is J_aᵀ α_b + J_bᵀ α_a, and for
+    M = J_aᵀ J_a it is J_aᵀ α_a: the whole kinetic part of Y needs only these per-vector terms.
+    Vectors equal as functions (checked at random q; e.g. ∂p_i/∂L0_j is the same for every mass
+    i > j) are computed once.
+    """
+
+    def __init__(self, q: SX, qd: SX, qdr: SX, qddr: SX) -> None:
+        self.q, self.qd, self.qdr, self.qddr = q, qd, qdr, qddr
+        self.exprs: list[SX] = []
+        self.J: list[SX] = []
+        self.alpha: list[SX] = []
+        self._samples: list[np.ndarray] = []
+        rng = np.random.default_rng(12345)
+        self._q_samples = [rng.uniform(-1.2, 1.2, q.numel()) for _ in range(3)]
+
+    def index(self, a: SX) -> int:
+        f = ca.Function("a", [self.q], [a])
+        sample = np.concatenate([np.array(f(x)).ravel() for x in self._q_samples])
+        for k, other in enumerate(self._samples):
+            if other.shape == sample.shape and np.abs(other - sample).max() <= 1e-14 * (
+                1 + np.abs(sample).max()
+            ):
+                return k
+        J = ca.jacobian(a, self.q)
+        self.exprs.append(a)
+        self.J.append(J)
+        self.alpha.append(J @ self.qddr + ca.jtimes(ca.jtimes(a, self.q, self.qd), self.q, self.qdr))
+        self._samples.append(sample)
+        return len(self.exprs) - 1
+
+    def column(self, a: int, b: int) -> SX:
+        if a == b:
+            return self.J[a].T @ self.alpha[a]
+        return self.J[a].T @ self.alpha[b] + self.J[b].T @ self.alpha[a]
+
+
+def _index_of(expr: SX, p: SX) -> int | None:
+    """Index k if expr is exactly the symbol p[k]."""
+    if not expr.is_symbolic():
+        return None
+    for k in range(p.numel()):
+        if ca.is_equal(expr, p[k]):
+            return k
+    return None
+
+
+def regressor_parts(
+    mech: Mechanics, L0: SX, g: SX, gdir: SX, qdr: SX, qddr: SX, param_names: list[str]
+) -> RegressorParts:
+    """Columns of Y and the matching entries of π(p), with readable names.
+
+    L0 : (n,) the rest-length symbols (entries of mech.p); g : gravity vector symbols;
+    gdir : symbol of the known gravity direction ĝ; param_names : a name per entry of mech.p.
+    """
+    q, qd, p = mech.q, mech.qd, mech.p
+    vecs = _Vectors(q, qd, qdr, qddr)
+    cols: list[SX] = []
+    pis: list[SX] = []
+    names: list[str] = []
+    g_norm = ca.norm_2(g)
+    n_L = L0.numel()
+    zeros_L = SX.zeros(n_L)
+
+    def pname(expr: SX) -> str:
+        k = _index_of(expr, p)
+        return param_names[k] if k is not None else str(expr)
+
+    def add(col: SX, pi: SX, name: str) -> None:
+        cols.append(col)
+        pis.append(pi)
+        names.append(name)
+
+    for pm in mech.masses:
+        if ca.depends_on(pm.m, q):
+            raise ValueError("a lumped mass must not depend on q")
+        mname = pname(pm.m)
+        a = [ca.jacobian(pm.pos, L0[j]) for j in range(n_L)]
+        for j, aj in enumerate(a):
+            if ca.depends_on(aj, L0):
+                raise ValueError(f"mass {mname}: position is not affine in the rest lengths (L0[{j}])")
+        c = ca.substitute(pm.pos, L0, zeros_L)
+        if ca.depends_on(ca.vertcat(c, *a), p):
+            raise ValueError(f"mass {mname}: position depends on parameters other than the rest lengths")
+        live = [j for j in range(n_L) if not a[j].is_zero()]
+        ia = {j: vecs.index(a[j]) for j in live}
+        ic = vecs.index(c) if not c.is_zero() else None
+        Ln = [pname(L0[j]) for j in range(n_L)]
+        for x, j in enumerate(live):
+            for k in live[x:]:
+                add(vecs.column(ia[j], ia[k]), pm.m * L0[j] * L0[k], f"{mname}*{Ln[j]}*{Ln[k]}")
+        if ic is not None:
+            for j in live:
+                add(vecs.column(ia[j], ic), pm.m * L0[j], f"{mname}*{Ln[j]}")
+            add(vecs.column(ic, ic), pm.m, mname)
+        for j in live:
+            add(-vecs.J[ia[j]].T @ gdir, pm.m * g_norm * L0[j], f"{mname}*|g|*{Ln[j]}")
+        if ic is not None:
+            add(-vecs.J[ic].T @ gdir, pm.m * g_norm, f"{mname}*|g|")
+
+    for b, body in enumerate(mech.bodies):
+        I, R = body.inertia, body.orientation
+        scale = I[0, 0] if I.shape[0] > 1 else I
+        shape = _constant_shape(I, scale, p)
+        label = pname(scale) if _index_of(scale, p) is not None else f"I_body{b + 1}"
+        if R.shape == (3, 3):
+            if np.abs(shape - np.diag([1.0, 1.0, 0.0])).max() == 0:
+                # ½ I (ω_x² + ω_y²) = ½ I |ż|² with z the body's third axis: a vector term
+                add(vecs.column(*[vecs.index(R[:, 2])] * 2), scale, label)
+            else:
+                Jw = body.J if body.J is not None else body_angular_jacobian(R, q)
+                add(_kinetic_column(Jw.T @ SX(ca.DM(shape)) @ Jw, q, qd, qdr, qddr), scale, label)
+        else:  # planar: ½ I φ̇², φ the body angle
+            add(float(shape[0, 0]) * vecs.column(*[vecs.index(R)] * 2), scale, label)
+
+    for mat, vec, label in ((mech.K, q, "K"), (mech.D, qdr, "D")):
+        lin = ca.jacobian(mat @ vec, p)
+        if ca.depends_on(lin, p):
+            raise ValueError(f"{label} must be linear in the parameters")
+        for k in range(p.numel()):
+            col = lin[:, k]
+            if not col.is_zero():
+                add(col, p[k], param_names[k])
+    return RegressorParts(cols, pis, names)
+
+
+def _kinetic_column(M: SX, q: SX, qd: SX, qdr: SX, qddr: SX) -> SX:
+    """M q̈_r + C_M q̇_r for a general quadratic form (Christoffel, by AD)."""
+    return M @ qddr + 0.5 * (
+        ca.jtimes(M @ qdr, q, qd) + ca.jtimes(M @ qd, q, qdr) - ca.gradient(ca.dot(qd, M @ qdr), q)
+    )
+
+
+def _constant_shape(I: SX, scale: SX, p: SX) -> np.ndarray:
+    """S with I(p) = scale(p)·S, S constant (checked at random parameters)."""
+    f = ca.Function("I", [p], [I / scale])
+    rng = np.random.default_rng(0)
+    samples = [np.array(f(rng.uniform(0.5, 2.0, p.numel()))) for _ in range(3)]
+    if any(np.abs(s - samples[0]).max() > 1e-12 for s in samples[1:]):
+        raise ValueError("a body's inertia must be a scalar parameter times a constant matrix")
+    return samples[0]
+
+
+def build(
+    mech: Mechanics, L0: SX, g: SX, param_names: list[str], name: str
+) -> tuple[dict[str, ca.Function], list[str]]:
+    """``Y(q, qd, qdr, qddr, gdir) -> Y`` (nq × n_π), ``pi(p) -> π`` and the column names."""
+    n = mech.nq
+    qdr, qddr = SX.sym("qdr", n), SX.sym("qddr", n)
+    gdir = SX.sym("gdir", mech.dim)
+    parts = regressor_parts(mech, L0, g, gdir, qdr, qddr, param_names)
+    Y = ca.horzcat(*parts.columns)
+    fns = {
+        "Y": ca.Function(
+            f"{name}_Y", [mech.q, mech.qd, qdr, qddr, gdir], [Y], ["q", "qd", "qdr", "qddr", "gdir"], ["Y"]
+        ),
+        "pi": ca.Function(f"{name}_pi", [mech.p], [ca.vertcat(*parts.pi)], ["p"], ["pi"]),
+    }
+    return fns, parts.names
+
+
+def for_model(
+    mech: Mechanics, params_cls: type[ModelParams], n: int, name: str
+) -> tuple[dict[str, ca.Function], list[str]]:
+    """:func:`build` for a model whose parameter class has fields ``L0`` and ``g``."""
+    P = views(params_cls, mech.p, n)
+    names = [
+        f"{f.name}[{i + 1}]" if s.stop - s.start > 1 or f.per != "scalar" else f.name
+        for f, s in params_cls.layout(n)
+        for i in range(s.stop - s.start)
+    ]
+    return build(mech, P["L0"], P["g"], names, name)
