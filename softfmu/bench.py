@@ -28,36 +28,12 @@ def _median_us(fn: Callable[[], object], number: int, repeat: int) -> float:
     return statistics.median(times) * 1e6
 
 
-def bench_robot3d(n: int, backend: str, repeat: int) -> dict[str, float]:
-    params = Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))
-    robot = SoftRobot3D(params, backend=backend)  # type: ignore[arg-type]
-    rng = np.random.default_rng(0)
-    x = np.r_[rng.uniform(-0.3, 0.3, 3 * n), rng.uniform(-0.5, 0.5, 3 * n)]
-    u = np.zeros(robot.nu_total)
-    dyn = robot.kernels["dyn"].clone()
-    for buf, v in zip(dyn.inputs, (x, u, robot.p), strict=True):
-        buf[:] = v
-    fast = backend == "c"
-    f_us = _median_us(dyn.eval, 2000 if fast else 50, repeat)
-    integ = robot.integrator()
-    integ.advance(x, u, 1e-3)  # settle the substep size
-    state = {"x": x}
-
-    def one_step() -> None:
-        state["x"] = integ.advance(state["x"], u, 1e-3)
-
-    integ.stats.accepted = integ.stats.rejected = 0
-    number = 500 if fast else 10
-    step_us = _median_us(one_step, number, repeat)
-    substeps = (integ.stats.accepted + integ.stats.rejected) / (number * repeat)
-    return {"f_us": f_us, "step_us": step_us, "substeps": substeps}
-
-
 def bench_model(model: Model, x: np.ndarray, repeat: int) -> dict[str, float]:
     """µs per ``dyn`` evaluation and per 1 ms :meth:`Integrator.advance` (zero inputs), with
-    the substeps per interval, as :func:`bench_robot3d`: one interval from x first (it
-    resolves the initial layer of the stiff modes, a one-off cost reported as ``first_us``),
-    then the intervals that follow."""
+    the substeps per interval.  One interval from x first (it resolves the initial layer of
+    the stiff modes, a one-off cost reported as ``first_us``); then the interval that follows
+    it, x1 → x2, timed repeatedly (restarting from x1 keeps long benchmarks inside the model's
+    domain; the substep size carries over as in a run)."""
     u = np.zeros(model.nu_total)
     dyn = model.kernels["dyn"].clone()
     for buf, v in zip(dyn.inputs, (x, u, model.p), strict=True):
@@ -66,17 +42,26 @@ def bench_model(model: Model, x: np.ndarray, repeat: int) -> dict[str, float]:
     f_us = _median_us(dyn.eval, 2000 if fast else 50, repeat)
     integ = model.integrator()
     t0 = time.perf_counter()
-    state = {"x": integ.advance(x, u, 1e-3)}
+    x1 = integ.advance(x, u, 1e-3)
     first_us = (time.perf_counter() - t0) * 1e6
+    integ.advance(x1, u, 1e-3)
 
     def one_step() -> None:
-        state["x"] = integ.advance(state["x"], u, 1e-3)
+        integ.advance(x1, u, 1e-3)
 
     integ.stats.accepted = integ.stats.rejected = 0
     number = 500 if fast else 10
     step_us = _median_us(one_step, number, repeat)
     substeps = (integ.stats.accepted + integ.stats.rejected) / (number * repeat)
     return {"f_us": f_us, "step_us": step_us, "substeps": substeps, "first_us": first_us}
+
+
+def bench_robot3d(n: int, backend: str, repeat: int) -> dict[str, float]:
+    """Scenario-3 segment values with the slender-rod inertia, hanging, from a bent, moving state."""
+    params = Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))
+    robot = SoftRobot3D(params, backend=backend)  # type: ignore[arg-type]
+    rng = np.random.default_rng(0)
+    return bench_model(robot, np.r_[rng.uniform(-0.3, 0.3, 3 * n), rng.uniform(-0.5, 0.5, 3 * n)], repeat)
 
 
 def bench_planar(n: int, backend: str, repeat: int) -> dict[str, float]:
@@ -98,6 +83,13 @@ def bench_pendulum(kind: str, backend: str, repeat: int) -> dict[str, float]:
     return bench_model(model, x, repeat)
 
 
+def _header() -> None:
+    print(
+        f"{'model':>16} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}"
+        f" {'µs first step':>14}"
+    )
+
+
 def _row(label: str, backend: str, r: dict[str, float]) -> None:
     print(
         f"{label:>16} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}"
@@ -108,10 +100,7 @@ def _row(label: str, backend: str, r: dict[str, float]) -> None:
 
 def main_planar_pendulum(args: argparse.Namespace) -> None:
     print("planar PCC (scenario 1), soft pendulum (scenario 2, k = 4), medians over", args.repeat, "blocks")
-    print(
-        f"{'model':>16} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}"
-        f" {'µs first step':>14}"
-    )
+    _header()
     for n in args.segments:
         for backend in ("c", "casadi"):
             _row(f"planar n={n}", backend, bench_planar(n, backend, args.repeat))
@@ -122,13 +111,9 @@ def main_planar_pendulum(args: argparse.Namespace) -> None:
 
 def main(args: argparse.Namespace) -> int:
     print("3D PCC robot (inertia = m L0²/12, hanging), medians over", args.repeat, "blocks")
-    print(f"{'n':>3} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}")
+    _header()
     for n in args.segments:
         for backend in ("c", "casadi"):
-            r = bench_robot3d(n, backend, args.repeat)
-            print(
-                f"{n:>3} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}",
-                flush=True,
-            )
+            _row(f"robot3d n={n}", backend, bench_robot3d(n, backend, args.repeat))
     main_planar_pendulum(args)
     return 0
