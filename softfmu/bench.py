@@ -64,23 +64,32 @@ def bench_robot3d(n: int, backend: str, repeat: int) -> dict[str, float]:
     return bench_model(robot, np.r_[rng.uniform(-0.3, 0.3, 3 * n), rng.uniform(-0.5, 0.5, 3 * n)], repeat)
 
 
+def _past_initial_layer(model: Model, q0: np.ndarray, t: float = 0.05) -> np.ndarray:
+    """The state reached t [s] after release at rest from q0 (zero inputs): moving, and past the
+    initial layer of the stiff modes that a state chosen at random sits in (the planar chain
+    and the affine pendulum have modes of 1e5 s⁻¹ and 4e2 s⁻¹ that any velocity excites)."""
+    tr = model.simulate(q0, np.zeros_like(q0), t, t)
+    return np.r_[tr.q[-1], tr.qd[-1]]
+
+
 def bench_planar(n: int, backend: str, repeat: int) -> dict[str, float]:
     """Scenario-1 values (m = 10 g, L = 0.1 m, k = 1, β = 0.1, hanging, point masses), from a
-    bent, moving state."""
+    bent, moving state (50 ms after release from a random bend of up to 1 rad)."""
     model = PlanarPCC(PlanarParams.uniform(n), backend=backend)  # type: ignore[arg-type]
     rng = np.random.default_rng(0)
-    return bench_model(model, np.r_[rng.uniform(-1.0, 1.0, n), rng.uniform(-1.0, 1.0, n)], repeat)
+    return bench_model(model, _past_initial_layer(model, rng.uniform(-1.0, 1.0, n)), repeat)
 
 
 def bench_pendulum(kind: str, backend: str, repeat: int) -> dict[str, float]:
-    """Scenario-2 values (k = 4), from the paper's initial error (π/4, −π/4) (or π/4), at rest."""
+    """Scenario-2 values (k = 4), 50 ms after release from the paper's initial error
+    (π/4, −π/4) (PCC: π/4)."""
     if kind == "pendulum_affine":
         model: Model = AffinePendulum(AffinePendulumParams.uniform(k=4.0), backend=backend)  # type: ignore[arg-type]
-        x = np.array([np.pi / 4, -np.pi / 4, 0.0, 0.0])
+        q0 = np.array([np.pi / 4, -np.pi / 4])
     else:
         model = PCCPendulum(PendulumParams.uniform(k=4.0), backend=backend)  # type: ignore[arg-type]
-        x = np.array([np.pi / 4, 0.0])
-    return bench_model(model, x, repeat)
+        q0 = np.array([np.pi / 4])
+    return bench_model(model, _past_initial_layer(model, q0), repeat)
 
 
 def _header() -> None:
