@@ -17,7 +17,11 @@ def _demo(args: argparse.Namespace) -> int:
     from .plotting import plot_shapes_3d, plot_trajectories
 
     n = args.segments
-    params = Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))
+    # scenario-3 segments (m = 1 kg, L0 = 1 m, k = 1, β = 0.1) with the rod inertia; the axial
+    # stiffness is raised to 100 N/m so that gravity does not stretch the robot by tens of metres
+    params = Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81)).replace(
+        k=np.tile([1.0, 1.0, 100.0], n)
+    )
     robot = SoftRobot3D(params)
     q0 = np.tile([0.4, -0.3, 0.0], n)
     print(f"simulating the {n}-segment 3D robot, hanging, released from a bent state for {args.t_end} s ...")
@@ -36,7 +40,8 @@ def _demo(args: argparse.Namespace) -> int:
         [robot.backbone(res.q[i]) for i in idx],
         [res.t[i] for i in idx],
         out / "robot3d_shapes.png",
-        title="backbone shapes",
+        title="backbone shapes (gravity along +z, drawn downwards)",
+        gravity_down_z=True,
     )
     st = res.stats
     print(

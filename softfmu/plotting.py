@@ -31,8 +31,15 @@ def plot_trajectories(
     return path
 
 
-def plot_shapes_3d(shapes: Sequence[np.ndarray], times: Sequence[float], path: Path, title: str = "") -> Path:
-    """Backbone curves ((k, 3) arrays) at several instants, coloured by time."""
+def plot_shapes_3d(
+    shapes: Sequence[np.ndarray],
+    times: Sequence[float],
+    path: Path,
+    title: str = "",
+    gravity_down_z: bool = False,
+) -> Path:
+    """Backbone curves ((k, 3) arrays) at several instants, coloured by time.
+    ``gravity_down_z`` draws the base-frame +z axis pointing down (a hanging robot)."""
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
     cmap = plt.get_cmap("viridis")
@@ -52,6 +59,8 @@ def plot_shapes_3d(shapes: Sequence[np.ndarray], times: Sequence[float], path: P
     ax.set_xlim(mid[0] - span, mid[0] + span)
     ax.set_ylim(mid[1] - span, mid[1] + span)
     ax.set_zlim(mid[2] - span, mid[2] + span)
+    if gravity_down_z:
+        ax.invert_zaxis()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
