@@ -27,7 +27,7 @@ def config(
     n: int, rng: np.random.Generator, delta: float | None = None, max_delta: float = 1.2
 ) -> np.ndarray:
     """q (3n,) with every segment's bending Δ = delta (random in (0.05, max_delta) if None),
-    random bending directions and elongations δL in ±0.15 L0-ish."""
+    random bending directions and elongations δL uniform in ±0.15 m."""
     mag = rng.uniform(0.05, max_delta, n) if delta is None else np.full(n, delta)
     a = rng.uniform(0, 2 * np.pi, n)
     q = np.zeros(3 * n)
@@ -187,7 +187,7 @@ def test_rigid_chain_equals_euler_lagrange() -> None:
             [xi, xid, g],
             [
                 ch.inertia_matrix(xi),
-                ch.velocity_term(xi, xid, g),
+                ch.velocity_term(xi, xid),
                 ch.gravity_vector(xi, g),
                 el.B,
                 el.Cqd,
@@ -212,9 +212,9 @@ def test_J_m_grows_like_2_over_delta_while_B_stays_bounded(n: int) -> None:
     r = robot(n, "casadi", random_params(n, rng))
     q0 = config(n, rng, 0.0)
     B0 = r.B(q0)
-    direction = q0.copy()
+    direction = np.zeros(3 * n)
     a = rng.uniform(0, 2 * np.pi, n)
-    direction[0::3], direction[1::3], direction[2::3] = np.cos(a), np.sin(a), 0.0
+    direction[0::3], direction[1::3] = np.cos(a), np.sin(a)
     for delta in [1e-2, 1e-4, 1e-6, 1e-8]:
         q = q0 + delta * direction
         J_m, _ = paper(r, "paper_J_m", q, np.zeros(3 * n))

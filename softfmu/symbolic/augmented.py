@@ -25,7 +25,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ..params import Robot3DParams
-from .params import symbols, views
+from .params import symbols
 from .rigid import Chain, Joint, Link
 from .smooth import sinc_w, u_w
 
@@ -86,7 +86,7 @@ def paper_functions(n: int, name: str) -> dict[str, ca.Function]:
       RNE τ_ξ = ID(ξ, ξ̇, ξ̈, g) (10n,), CRBA B_ξ (10n×10n), G_ξ (10n,), C_ξ(ξ, ξ̇) ξ̇ (10n,)
     """
     N = JOINTS_PER_SEGMENT * n
-    p, P = symbols(Robot3DParams, n)
+    p, P = symbols(Robot3DParams, n)  # P: views of p per field (params.views)
     rob = chain(P["m"], P["inertia"], n)
 
     xi, xid, xidd = SX.sym("xi", N), SX.sym("xid", N), SX.sym("xidd", N)
@@ -98,15 +98,14 @@ def paper_functions(n: int, name: str) -> dict[str, ca.Function]:
             rob.inverse_dynamics(xi, xid, xidd, g),
             rob.inertia_matrix(xi),
             rob.gravity_vector(xi, g),
-            rob.velocity_term(xi, xid, g),
+            rob.velocity_term(xi, xid),
         ],
         ["xi", "xid", "xidd", "p"],
         ["tau", "B_xi", "G_xi", "Cxi_xid"],
     )
 
     q, qd = SX.sym("q", 3 * n), SX.sym("qd", 3 * n)
-    L0 = views(Robot3DParams, p, n)["L0"]
-    xi_q = xi_map(q, L0, n)
+    xi_q = xi_map(q, P["L0"], n)
     J_m = ca.jacobian(xi_q, q)
     xid_q = J_m @ qd
     Jd_m_qd = ca.jtimes(xid_q, q, qd)  # J̇_m q̇, the second time derivative of m at q̈ = 0

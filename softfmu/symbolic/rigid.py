@@ -180,13 +180,12 @@ class Chain:
         zero = SX.zeros(self.n)
         return self.inverse_dynamics(xi, zero, zero, gravity)
 
-    def velocity_term(self, xi: SX, xid: SX, gravity: SX) -> SX:
-        """C_ξ(ξ, ξ̇) ξ̇ = ID(ξ, ξ̇, 0, g) − G_ξ(ξ) (N,).
+    def velocity_term(self, xi: SX, xid: SX) -> SX:
+        """C_ξ(ξ, ξ̇) ξ̇ = ID(ξ, ξ̇, 0, g) − G_ξ(ξ) (N,), for any gravity g.
 
-        Evaluated as ID(ξ, ξ̇, 0, 0), which is the same because ID is affine in (ξ̈, g) at fixed
-        (ξ, ξ̇); this avoids the cancellation of the gravity part (the tests check the identity).
+        Evaluated as ID(ξ, ξ̇, 0, 0): the same, because ID is affine in (ξ̈, g) at fixed (ξ, ξ̇),
+        without the cancellation of the gravity part (the tests check the identity).
         """
-        del gravity  # documented argument: the result does not depend on it
         return self.inverse_dynamics(xi, xid, SX.zeros(self.n), SX.zeros(3))
 
     # -- composite rigid body algorithm ----------------------------------------------------
