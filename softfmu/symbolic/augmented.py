@@ -5,9 +5,9 @@ and eqs. (4)–(6):  ξ = m(q),  ξ̇ = J_m q̇,  ξ̈ = J̇_m q̇ + J_m q̈  an
 
 This is a cross-check of the production model (:mod:`.robot3d`), not a replacement: J_m is
 unbounded at the straight configuration (‖J_m‖₂ = 2/Δ_i for small Δ_i, through the four
-φ joints; the hypothesis ‖J_m‖ < 1 of the paper's Prop. 1 fails), so the terms lose accuracy
-like ε/Δ² near Δ = 0 and are undefined (NaN) at Δ = 0, while the pose, B and the production
-formulas stay smooth there.
+φ joints; the hypothesis ‖J_m‖ < 1 of the paper's Prop. 1 fails).  Measured: B and G stay at
+rounding level down to Δ = 1e-9, C q̇ loses accuracy like 1e-15/Δ (relative), and all three are
+undefined (NaN) at Δ = 0, while the pose and the production formulas are smooth there.
 
 Map of one segment (table of model.md §2, written in convention C+; the project's C− is fed as
 (−Δx, −Δy)), with x = Δ/2, S = sinc x, u = (sinc x − cos x)/x²:
