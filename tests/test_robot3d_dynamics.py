@@ -173,3 +173,14 @@ def test_params_roundtrip_and_frozen() -> None:
         p.m[0] = 2.0  # read-only array
     with pytest.raises(AttributeError):
         p.m = [1.0] * 3  # type: ignore[misc]
+
+
+def test_library_before_meta_does_not_deadlock(tmp_path: object) -> None:
+    """Compiling a function of a fresh kernel set first builds its metadata (same lock)."""
+    from pathlib import Path
+
+    from softfmu.runtime.cache import KernelSet
+
+    ks = KernelSet("robot3d", 1, "c", root=Path(str(tmp_path)))
+    so = ks.library("energy")
+    assert so.exists() and (ks.dir / "meta.json").exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -43,8 +44,12 @@ def cache_root() -> Path:
     return Path(os.environ.get("SOFTFMU_CACHE", Path.home() / ".cache" / "softfmu"))
 
 
+@functools.cache
 def source_hash() -> str:
-    """Hash of everything that defines the kernels: sources, CasADi version, flags."""
+    """Hash of everything that defines the kernels: sources, CasADi version, flags.
+
+    Computed once per process, so a process always files its kernels under the hash of the
+    sources it loaded, even if they are edited while it runs."""
     h = hashlib.sha256()
     for rel in _SOURCES:
         path = _PKG / rel
@@ -161,6 +166,7 @@ class KernelSet:
         """Path of the compiled function, building it if needed."""
         so = self.dir / f"{key}.so"
         if not so.exists():
+            self.meta  # noqa: B018 - load (or build) first: building takes the same lock
             with _locked(self.dir):
                 if not so.exists():
                     self._compile(key, so)
