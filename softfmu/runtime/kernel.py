@@ -63,7 +63,11 @@ class Function:
     outputs: list[np.ndarray]
 
     def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
-        raise NotImplementedError
+        """Copy the inputs in, evaluate, return copies of the outputs."""
+        for buf, a in zip(self.inputs, self._check(args), strict=True):
+            buf[:] = a
+        self.eval()
+        return tuple(_as_out(b, s) for b, s in zip(self.outputs, self.sig.out_shapes, strict=True))
 
     def eval(self) -> None:
         """Evaluate in place: read ``self.inputs``, write ``self.outputs`` (the fast path)."""
@@ -125,12 +129,6 @@ class CFunction(Function):
         if self._fn(*self._args) != 0:
             raise ArithmeticError(f"{self.sig.name} failed")
 
-    def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
-        for buf, a in zip(self.inputs, self._check(args), strict=True):
-            buf[:] = a
-        self.eval()
-        return tuple(_as_out(b, s) for b, s in zip(self.outputs, self.sig.out_shapes, strict=True))
-
 
 class CasadiFunction(Function):
     """The same function evaluated by CasADi's virtual machine (no compiler needed)."""
@@ -150,9 +148,3 @@ class CasadiFunction(Function):
         res = self._fn.call([b for b in self.inputs])
         for buf, r, shape in zip(self.outputs, res, self.sig.out_shapes, strict=True):
             buf[:] = np.asarray(r, dtype=float).reshape(shape).T.reshape(-1)
-
-    def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
-        for buf, a in zip(self.inputs, self._check(args), strict=True):
-            buf[:] = a
-        self.eval()
-        return tuple(_as_out(b, s) for b, s in zip(self.outputs, self.sig.out_shapes, strict=True))
