@@ -45,6 +45,8 @@ class Model:
     KIND: ClassVar[str]
     Params: ClassVar[type[ModelParams]]
     DIM: ClassVar[int]  # dimension of the workspace (3 or 2)
+    #: regressors offered: "auto" (built from the model) and possibly published ones
+    REGRESSOR_VARIANTS: ClassVar[tuple[str, ...]] = ("auto",)
 
     def __init__(self, params: ModelParams, backend: Backend = "auto") -> None:
         if not isinstance(params, self.Params):
@@ -146,21 +148,39 @@ class Model:
         norm = float(np.linalg.norm(g))
         return g / norm if norm > 0 else np.zeros_like(g)
 
+    def _regressor_suffix(self, variant: str) -> str:
+        if variant not in self.REGRESSOR_VARIANTS:
+            raise ParameterError(
+                f"{type(self).__name__} has no regressor variant {variant!r}; "
+                f"it has {self.REGRESSOR_VARIANTS}"
+            )
+        return "" if variant == "auto" else f"_{variant}"
+
     @property
     def regressor_columns(self) -> list[str]:
         """The parameter product each column of Y multiplies, e.g. ``m[2]*L0[1]*L0[2]``."""
-        return list(self.kernels.info["regressor_columns"])
+        return self.regressor_names()
 
-    def regressor(self, q: Any, qd: Any, qdr: Any, qddr: Any) -> np.ndarray:
-        """Y(q, q̇, q̇_r, q̈_r) (nq × n_π) with Y π = B q̈_r + C q̇_r + G + K q + D q̇_r."""
+    def regressor_names(self, variant: str = "auto") -> list[str]:
+        """:attr:`regressor_columns` of one of :attr:`REGRESSOR_VARIANTS`."""
+        return list(self.kernels.info["regressor_columns" + self._regressor_suffix(variant)])
+
+    def regressor(self, q: Any, qd: Any, qdr: Any, qddr: Any, variant: str = "auto") -> np.ndarray:
+        """Y(q, q̇, q̇_r, q̈_r) (nq × n_π) with Y π = B q̈_r + C q̇_r + G + K q + D q̇_r.
+
+        ``variant="auto"``: built from the model (exact); other variants (see
+        :attr:`REGRESSOR_VARIANTS`) are published regressors that need not satisfy it.
+        """
+        key = "Y" + self._regressor_suffix(variant)
         n = self.nq
         args = (self._vec(v, n, name) for v, name in ((q, "q"), (qd, "qd"), (qdr, "qdr"), (qddr, "qddr")))
-        return self.kernels["Y"](*args, self.gravity_direction)[0]
+        return self.kernels[key](*args, self.gravity_direction)[0].reshape(n, -1)
 
-    def pi(self, params: ModelParams | None = None) -> np.ndarray:
+    def pi(self, params: ModelParams | None = None, variant: str = "auto") -> np.ndarray:
         """π(p): the parameter products of :attr:`regressor_columns` (own parameters by default)."""
+        key = "pi" + self._regressor_suffix(variant)
         p = self.p if params is None else params.vector()
-        return self.kernels["pi"](p)[0]
+        return self.kernels[key](p)[0]
 
     # -- integration -------------------------------------------------------------------
     def integrator(self, settings: IntegratorSettings | None = None) -> Integrator:
@@ -197,3 +217,29 @@ class Model:
         if not np.all(np.isfinite(x)):
             bad = int(np.flatnonzero(~np.isfinite(x))[0])
             raise StateError(f"state entry {bad + 1} is not finite ({x[bad]})")
+
+
+def regressor_rank(
+    model: Model,
+    n_samples: int = 40,
+    seed: int = 0,
+    columns: list[int] | None = None,
+    variant: str = "auto",
+    rtol: float = 1e-10,
+) -> int:
+    """Numerical rank of Y stacked over ``n_samples`` random (q, q̇, q̇_r, q̈_r) ~ N(0, 1).
+
+    Singular values above rtol·σ_max count; ``columns`` restricts Y to those columns (e.g.
+    the point-mass ones).  Y does not depend on the parameters, only on the gravity direction.
+    """
+    rng = np.random.default_rng(seed)
+    n = model.nq
+    rows = []
+    for _ in range(n_samples):
+        q, qd, qdr, qddr = rng.normal(size=(4, n))
+        rows.append(model.regressor(q, qd, qdr, qddr, variant=variant))
+    Ys = np.vstack(rows)
+    if columns is not None:
+        Ys = Ys[:, columns]
+    sv = np.linalg.svd(Ys, compute_uv=False)
+    return int(np.sum(sv > rtol * sv[0])) if sv.size and sv[0] > 0 else 0

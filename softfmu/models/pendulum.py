@@ -11,6 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..params import AffinePendulumParams, PendulumParams
 from .base import Model
 
@@ -41,8 +42,21 @@ class AffinePendulum(_SoftPendulum):
 
 
 class PCCPendulum(_SoftPendulum):
-    """Constant curvature (θ1 ≡ 0); q = θ0 [rad]; input matrix 1."""
+    """Constant curvature (θ1 ≡ 0); q = θ0 [rad]; input matrix 1.
+
+    The controller model of scenario 2.  Regressors: ``"auto"`` (exact, columns m L0², m |g| L0,
+    m D², k, β) and ``"text"``, the paper's printed (y1, y2, θ0, θ̇_{0,r}) with π = (m L0², m |g| L0,
+    k, β), which is not exact (model.md §5; :func:`softfmu.symbolic.pendulum.text_regressor`).
+    """
 
     KIND: ClassVar[str] = "pendulum_pcc"
     Params = PendulumParams
+    REGRESSOR_VARIANTS: ClassVar[tuple[str, ...]] = ("auto", "text")
     params: PendulumParams
+
+    def regressor(self, q: Any, qd: Any, qdr: Any, qddr: Any, variant: str = "auto") -> np.ndarray:
+        if variant == "text" and np.abs(self.gravity_direction - (0.0, -1.0)).max() > 1e-12:
+            raise ParameterError(
+                f"the text's regressor assumes gravity along (0, -1), got g = {tuple(self.params.g)}"
+            )
+        return super().regressor(q, qd, qdr, qddr, variant)

@@ -13,6 +13,10 @@ matrix is H (1, 0)ᵀ = (1, ½)ᵀ (one torque τ [N·m]); an external force act
 
 Constant curvature (θ1 ≡ 0, q = θ0): closed form p(1) = L S(x) (−sin x, cos x), x = θ0/2,
 S = sinc; tip angle θ0; K = k, D = β, input 1.
+
+:func:`text_regressor` is the paper's printed 1-DoF regressor of this pendulum, verbatim
+(model.md §5 explains why it is inconsistent with any mass model); the consistent one is the
+automatic regressor (:mod:`.regressor`).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import numpy as np
 from ..params import AffinePendulumParams, ModelParams, PendulumParams
 from . import smooth
 from .lagrangian import Body, Mechanics, PointMass
-from .params import symbols
+from .params import symbols, views
 
 SX = ca.SX
 
@@ -123,3 +127,52 @@ def kinematic_functions(mech: Mechanics, kin: PendulumKinematics, name: str) -> 
     fk = ca.Function(f"{name}_fk", [q, p], [kin.tip, kin.tip_angle], ["q", "p"], ["tip", "tip_angle"])
     backbone = ca.Function(f"{name}_backbone", [q, p], [kin.backbone], ["q", "p"], ["points"])
     return {"fk": fk, "backbone": backbone}
+
+
+#: the column products of :func:`text_regressor`, named as the automatic regressor names them
+TEXT_REGRESSOR_COLUMNS = ["m[1]*L0[1]*L0[1]", "m[1]*|g|*L0[1]", "k[1]", "beta[1]"]
+
+
+def text_regressor(mech: Mechanics, name: str) -> tuple[dict[str, ca.Function], list[str]]:
+    """The paper's regressor of the constant-curvature pendulum, as printed (scenario 2).
+
+    With x = θ0/2, S = sinc, S′ = dS/dx, S″ = d²S/dx² (all at x), the text gives
+    Y(θ0, θ̇0, θ̇_{0,r}, θ̈_{0,r}) = (y1, y2, θ0, θ̇_{0,r}) and π = (mL², mgL, k, β)ᵀ with
+
+        y1 = θ̈_{0,r}/16 · (S′² + 4 S² + 16) + θ̇_{0,r} θ̇0/16 · S′ (S″ + 2 S)
+        y2 = −¼ (2 S cos x + S′ sin x)
+
+    (S′(θ0/2) read as the derivative of sinc at θ0/2.  The OCR'd text has one unmatched closing
+    parenthesis at the end of y1; an opening one anywhere that changes the grouping would
+    multiply the velocity term by θ̈_{0,r}, which is not a force, so it is dropped.)
+    It is *not* the regressor of this model:
+    y2(0) = −½ (the upright state would not be an equilibrium), y1's inertia at θ0 = 0 is
+    5/4 mL² (a tip mass gives 1/4) and its velocity term is not ½ dB/dθ0 θ̇0 θ̇_{0,r}
+    (model.md §5).  The consistent one, b = (S′² + S²)/4, y1 = b θ̈_r + ½ b′ θ̇ θ̇_r,
+    y2 = ½ (S′ cos x − S sin x), is the automatic regressor's (plus the tip body's m D² column).
+
+    ``Y_text(q, qd, qdr, qddr, gdir)`` (gdir accepted for the common signature, unused: the
+    text's y2 assumes gravity (0, −g)); ``pi_text(p)`` = (m L0², m |g| L0, k, β).
+    """
+    q, qd, p = mech.q, mech.qd, mech.p
+    qdr, qddr = SX.sym("qdr", 1), SX.sym("qddr", 1)
+    gdir = SX.sym("gdir", 2)
+    xs = SX.sym("x")
+    S = smooth.sinc_w(xs**2)
+    S1 = ca.gradient(S, xs)
+    S2 = ca.gradient(S1, xs)
+    x = q[0] / 2
+    S, S1, S2 = (ca.substitute(e, xs, x) for e in (S, S1, S2))
+    y1 = qddr[0] / 16 * (S1**2 + 4 * S**2 + 16) + qdr[0] * qd[0] / 16 * S1 * (S2 + 2 * S)
+    y2 = -0.25 * (2 * S * ca.cos(x) + S1 * ca.sin(x))
+    Y = ca.horzcat(y1, y2, q[0], qdr[0])
+    P = views(PendulumParams, p, 1)
+    m, L, g = P["m"], P["L0"], ca.norm_2(P["g"])
+    pi = ca.vertcat(m * L**2, m * g * L, P["k"], P["beta"])
+    fns = {
+        "Y_text": ca.Function(
+            f"{name}_Y_text", [q, qd, qdr, qddr, gdir], [Y], ["q", "qd", "qdr", "qddr", "gdir"], ["Y"]
+        ),
+        "pi_text": ca.Function(f"{name}_pi_text", [p], [pi], ["p"], ["pi"]),
+    }
+    return fns, list(TEXT_REGRESSOR_COLUMNS)

@@ -29,26 +29,38 @@ def _robot3d(n: int) -> Built:
 BUILDERS: dict[str, Builder] = {"robot3d": _robot3d}
 
 
-def _planar(n: int) -> dict[str, ca.Function]:
-    from . import kernels, planar
+def _planar(n: int) -> Built:
+    from ..params import PlanarParams
+    from . import kernels, planar, regressor
 
     mech, kin = planar.mechanics(n)
     fns = kernels.build(mech, f"planar_n{n}")
     fns.update(planar.kinematic_functions(mech, kin, n, f"planar_n{n}"))
     fns.update(planar.chain_functions(mech, n, f"planar_n{n}"))
-    return fns
+    reg, columns = regressor.for_model(mech, PlanarParams, n, f"planar_n{n}")
+    fns.update(reg)
+    return fns, {"regressor_columns": columns}
 
 
 def _pendulum(kind: str) -> Builder:
-    def build_pendulum(n: int) -> dict[str, ca.Function]:
-        from . import kernels, pendulum
+    def build_pendulum(n: int) -> Built:
+        from ..params import AffinePendulumParams, PendulumParams
+        from . import kernels, pendulum, regressor
 
         if n != 1:
             raise ValueError(f"{kind} has one segment, got n={n}")
-        mech, kin = pendulum.affine_mechanics() if kind == "pendulum_affine" else pendulum.pcc_mechanics()
+        affine = kind == "pendulum_affine"
+        mech, kin = pendulum.affine_mechanics() if affine else pendulum.pcc_mechanics()
         fns = kernels.build(mech, kind)
         fns.update(pendulum.kinematic_functions(mech, kin, kind))
-        return fns
+        reg, columns = regressor.for_model(mech, AffinePendulumParams if affine else PendulumParams, 1, kind)
+        fns.update(reg)
+        info: dict[str, Any] = {"regressor_columns": columns}
+        if not affine:  # the controller model of scenario 2: also the paper's printed regressor
+            text, text_columns = pendulum.text_regressor(mech, kind)
+            fns.update(text)
+            info["regressor_columns_text"] = text_columns
+        return fns, info
 
     return build_pendulum
 

@@ -5,7 +5,13 @@ and damping per coordinate), the dynamics are linear in parameter *products*:
 
 * each mass position is affine in the rest lengths, p_i = Σ_j L0_j a_ij(q) + c_i(q), so the
   kinetic energy is a sum of m_i L0_j L0_k, m_i L0_j and m_i times quadratic forms ½ q̇ᵀ M q̇;
-* a body's rotational inertia I_i gives ½ ω_iᵀ S ω_i (S its constant shape, e.g. diag(1, 1, 0));
+* a body's rotational inertia I_i = c · Π_k p_k^e_k · S gives the column c · (½ ω_iᵀ S ω_i) for
+  the product Π_k p_k^e_k (S its constant shape, e.g. diag(1, 1, 0); c a number).  Usually the
+  product is one parameter ("inertia[3]"); the soft pendulum's tip body m D²/12 is the product
+  m·D·D with c = 1/12 (named ``m[1]*D[1]*D[1]``, D the thickness): D only ever enters as m D²,
+  so m D² — not D — is what a linear parameterization can identify.  The exponents and c are
+  found numerically and checked (:func:`_monomial`); an inertia that is no such product gets
+  one column for the whole expression (named ``I_body<k>``);
 * the potential is a sum of m_i |g| L0_j and m_i |g| times −ĝᵀ a_ij, −ĝᵀ c_i (ĝ = g/|g| known);
 * K q and D q̇_r are linear in the stiffness and damping entries.
 
@@ -142,16 +148,17 @@ def regressor_parts(
         I, R = body.inertia, body.orientation
         scale = I[0, 0] if I.shape[0] > 1 else I
         shape = _constant_shape(I, scale, p)
-        label = pname(scale) if _index_of(scale, p) is not None else f"I_body{b + 1}"
+        mono = _monomial(scale, p, param_names)
+        coef, prod, label = mono if mono is not None else (1.0, scale, f"I_body{b + 1}")
         if R.shape == (3, 3):
             if np.abs(shape - np.diag([1.0, 1.0, 0.0])).max() == 0:
                 # ½ I (ω_x² + ω_y²) = ½ I |ż|² with z the body's third axis: a vector term
-                add(vecs.column(*[vecs.index(R[:, 2])] * 2), scale, label)
+                add(coef * vecs.column(*[vecs.index(R[:, 2])] * 2), prod, label)
             else:
                 Jw = body.J if body.J is not None else body_angular_jacobian(R, q)
-                add(_kinetic_column(Jw.T @ SX(ca.DM(shape)) @ Jw, q, qd, qdr, qddr), scale, label)
+                add(coef * _kinetic_column(Jw.T @ SX(ca.DM(shape)) @ Jw, q, qd, qdr, qddr), prod, label)
         else:  # planar: ½ I φ̇², φ the body angle
-            add(float(shape[0, 0]) * vecs.column(*[vecs.index(R)] * 2), scale, label)
+            add(coef * float(shape[0, 0]) * vecs.column(*[vecs.index(R)] * 2), prod, label)
 
     for mat, vec, label in ((mech.K, q, "K"), (mech.D, qdr, "D")):
         lin = ca.jacobian(mat @ vec, p)
@@ -169,6 +176,39 @@ def _kinetic_column(M: SX, q: SX, qd: SX, qdr: SX, qddr: SX) -> SX:
     return M @ qddr + 0.5 * (
         ca.jtimes(M @ qdr, q, qd) + ca.jtimes(M @ qd, q, qdr) - ca.gradient(ca.dot(qd, M @ qdr), q)
     )
+
+
+def _monomial(expr: SX, p: SX, names: list[str]) -> tuple[float, SX, str] | None:
+    """(c, Π p_k^e_k, name) with expr(p) = c · Π_k p_k^e_k (e_k non-negative integers), or None.
+
+    The exponents are the logarithmic derivatives e_k = p_k ∂expr/∂p_k / expr, required to be
+    the same integers at several random p; c is then checked constant too.  The name repeats a
+    factor e_k times, as the mass columns do (``m[1]*D[1]*D[1]``).
+    """
+    if expr.is_zero() or not ca.depends_on(expr, p):
+        return None
+    grad = ca.Function("dlog", [p], [expr, ca.gradient(expr, p)])
+    rng = np.random.default_rng(1)
+    exps: list[np.ndarray] = []
+    for _ in range(3):
+        x = rng.uniform(0.5, 2.0, p.numel())
+        val, dval = (np.array(v, dtype=float).ravel() for v in grad(x))
+        if val[0] == 0:
+            return None
+        exps.append(x * dval / val[0])
+    e = np.rint(exps[0])
+    if np.any(e < 0) or any(np.abs(ek - e).max() > 1e-9 for ek in exps):
+        return None
+    prod = SX(1)
+    factors: list[str] = []
+    for k in np.flatnonzero(e):
+        prod = prod * p[int(k)] ** int(e[k]) if e[k] > 1 else prod * p[int(k)]
+        factors += [names[int(k)]] * int(e[k])
+    ratio = ca.Function("c", [p], [expr / prod])
+    cs = [float(ratio(rng.uniform(0.5, 2.0, p.numel()))) for _ in range(3)]
+    if any(abs(ci - cs[0]) > 1e-12 * abs(cs[0]) for ci in cs):
+        return None
+    return cs[0], prod, "*".join(factors)
 
 
 def _constant_shape(I: SX, scale: SX, p: SX) -> np.ndarray:
