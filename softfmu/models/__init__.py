@@ -5,4 +5,9 @@ from .pendulum import AffinePendulum, PCCPendulum
 from .planar import PlanarPCC
 from .robot3d import SoftRobot3D
 
-__all__ = ["Model", "SoftRobot3D", "PlanarPCC", "AffinePendulum", "PCCPendulum"]
+#: kernel-registry kind → model class (the names scenario files and FMUs use)
+MODELS: dict[str, type[Model]] = {
+    cls.KIND: cls for cls in (SoftRobot3D, PlanarPCC, AffinePendulum, PCCPendulum)
+}
+
+__all__ = ["Model", "MODELS", "SoftRobot3D", "PlanarPCC", "AffinePendulum", "PCCPendulum"]

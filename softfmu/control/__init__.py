@@ -1,0 +1,16 @@
+"""Controllers (Slotine–Li adaptive, fixed-gain baselines) and reference trajectories."""
+
+from .baselines import LQR, ComputedTorque, PDPlus
+from .reference import Reference, ReferenceChannel
+from .slotine_li import Controller, ControllerOutput, SlotineLi
+
+__all__ = [
+    "Controller",
+    "ControllerOutput",
+    "SlotineLi",
+    "PDPlus",
+    "ComputedTorque",
+    "LQR",
+    "Reference",
+    "ReferenceChannel",
+]

@@ -1,0 +1,46 @@
+"""Solving A(q) τ = v for τ, defined also where A(q) is singular.
+
+A(q) of the 3D robot loses rank where det A_i = sinc² Δ_i = 0 (a segment bent by Δ_i → π),
+and it is badly conditioned on the way there.  The controller uses a
+damped inverse (Nakamura's singularity-robust inverse) that equals A⁻¹ exactly while the
+smallest singular value s_min ≥ ε and blends in damping below it:
+
+    τ = V diag(s / (s² + μ²)) Uᵀ v,   μ² = μ_max² (1 − (s_min/ε)²) for s_min < ε, else 0,
+
+so τ is continuous in q, finite at the singularity (the singular direction gets no effort)
+and bounded by |v| / (2 μ_max) near it.  ``singular`` reports that the damping was active.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+
+
+class ActuationInverse:
+    """eps : the singular-value threshold below which damping starts (A's scale is 1)
+    mu_max : the damping at s_min = 0
+    """
+
+    def __init__(self, eps: float = 1e-2, mu_max: float = 1e-2) -> None:
+        if not (np.isfinite(eps) and eps > 0):
+            raise ParameterError(f"actuation inverse: eps must be > 0, got {eps!r}")
+        if not (np.isfinite(mu_max) and mu_max > 0):
+            raise ParameterError(f"actuation inverse: mu_max must be > 0, got {mu_max!r}")
+        self.eps, self.mu_max = float(eps), float(mu_max)
+
+    def solve(self, A: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(τ, singular) with A τ = v where A is well conditioned."""
+        if A.shape[0] == 1:
+            a = float(A[0, 0])
+            if abs(a) >= self.eps:
+                return v / a, False
+            mu2 = self.mu_max**2 * (1 - (a / self.eps) ** 2)
+            return v * a / (a * a + mu2), True
+        U, s, Vt = np.linalg.svd(A)
+        s_min = float(s[-1])
+        if s_min >= self.eps:
+            return Vt.T @ ((U.T @ v) / s), False
+        mu2 = self.mu_max**2 * (1 - (s_min / self.eps) ** 2)
+        return Vt.T @ ((U.T @ v) * s / (s * s + mu2)), True

@@ -1,0 +1,77 @@
+"""Reference trajectories q_d(t), q̇_d(t), q̈_d(t), one channel per controlled coordinate.
+
+Kinds: ``constant`` (offset), ``sine`` (offset + amplitude·sin(omega·t + phase)) and
+``smooth_step`` (offset + amplitude·s((t − start)/duration), s the quintic 10τ³ − 15τ⁴ + 6τ⁵,
+so q̇_d and q̈_d are continuous).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+
+KINDS = ("constant", "sine", "smooth_step")
+
+
+@dataclass(frozen=True)
+class ReferenceChannel:
+    """kind; amplitude, offset [rad or m]; omega [rad/s]; phase [rad]; start, duration [s]."""
+
+    kind: str = "constant"
+    amplitude: float = 0.0
+    omega: float = 1.0
+    phase: float = 0.0
+    offset: float = 0.0
+    start: float = 0.0
+    duration: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ParameterError(f"reference: kind must be one of {KINDS}, got {self.kind!r}")
+        for name in ("amplitude", "omega", "phase", "offset", "start", "duration"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ParameterError(f"reference: {name} must be finite, got {v!r}")
+        if self.kind == "smooth_step" and not self.duration > 0:
+            raise ParameterError(f"reference: duration must be > 0 s, got {self.duration!r}")
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        a, c = self.amplitude, self.offset
+        if self.kind == "constant":
+            return c, 0.0, 0.0
+        if self.kind == "sine":
+            w, arg = self.omega, self.omega * t + self.phase
+            return c + a * math.sin(arg), a * w * math.cos(arg), -a * w * w * math.sin(arg)
+        T = self.duration
+        s = min(max((t - self.start) / T, 0.0), 1.0)
+        return (
+            c + a * s**3 * (10 - 15 * s + 6 * s * s),
+            a * 30 * s * s * (1 - s) ** 2 / T,
+            a * 60 * s * (1 - s) * (1 - 2 * s) / T**2,
+        )
+
+
+class Reference:
+    """Independent channels; ``sample(t)`` → (q_d, q̇_d, q̈_d), each (n,)."""
+
+    def __init__(self, channels: Sequence[ReferenceChannel]) -> None:
+        if not channels:
+            raise ParameterError("reference: needs at least one channel")
+        self.channels = tuple(channels)
+
+    @property
+    def n(self) -> int:
+        return len(self.channels)
+
+    @classmethod
+    def constant(cls, values: Sequence[float]) -> Reference:
+        return cls([ReferenceChannel("constant", offset=float(v)) for v in values])
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = np.array([ch(t) for ch in self.channels])
+        return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy()

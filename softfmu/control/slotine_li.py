@@ -1,0 +1,189 @@
+"""The Slotine–Li adaptive controller of Theorem 1 (model.md §5), sampled.
+
+    e = q_d − q,  q̇_r = q̇_d + Λ e,  q̈_r = q̈_d + Λ (q̇_d − q̇),  σ = q̇_r − q̇
+    τ = A(q)⁻¹ (Y(q, q̇, q̇_r, q̈_r) π̂ + K_d σ),   dπ̂/dt = K_π Yᵀ σ,   π̂(0) = 0
+
+Sampled at t_k = k h (as in co-simulation): τ_k uses π̂_k and is held over [t_k, t_k + h];
+the adaptation law is integrated over the same interval with the inputs held,
+π̂_{k+1} = π̂_k + h K_π Yᵀ_k σ_k (exact for the held right-hand side).  Λ, K_d, K_π are
+diagonal (given as vectors or scalars).  The controller knows only what the paper grants:
+the structure of the model (its regressor), the rest lengths in A(q) and the direction of
+gravity; every other physical parameter is learnt in π̂.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError, StateError
+from ..models.base import Model
+from .actuation import ActuationInverse
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """What one sampling instant produces: τ (nu,), e = q_d − q, σ, and whether A(q) was
+    treated as singular (damped inverse active)."""
+
+    tau: np.ndarray
+    e: np.ndarray
+    sigma: np.ndarray
+    singular: bool = False
+
+
+def _diag(value: Any, size: int, name: str, allow_zero: bool = False) -> np.ndarray:
+    v = np.asarray(value, dtype=float).reshape(-1)
+    if v.size == 1:
+        v = np.full(size, float(v[0]))
+    if v.size != size:
+        raise ParameterError(f"{name} must have 1 or {size} entries, got {v.size}")
+    bad = ~np.isfinite(v) | ((v < 0) if allow_zero else (v <= 0))
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        rule = ">= 0" if allow_zero else "> 0"
+        raise ParameterError(f"{name}[{i + 1}] must be {rule}, got {v[i]!r}")
+    return v
+
+
+class Controller:
+    """A sampled controller of the model's nq coordinates and nu inputs.
+
+    ``step(q, qd, q_d, qd_d, qdd_d, h)`` returns the output held over the next h and advances
+    the internal state; ``output(...)`` only evaluates.  ``state`` is a flat array that
+    ``set_state`` restores (getFMUstate).
+    """
+
+    model: Model
+    nq: int
+    nu: int
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.nq, self.nu = model.nq, model.nu
+
+    @property
+    def n_pi(self) -> int:
+        return 0
+
+    @property
+    def pi_hat(self) -> np.ndarray:
+        return np.zeros(0)
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def set_state(self, state: np.ndarray) -> None:
+        if np.asarray(state).size != self.state.size:
+            raise StateError(
+                f"controller state has {np.asarray(state).size} entries, expected {self.state.size}"
+            )
+
+    def reset(self) -> None:
+        """Back to the initial internal state."""
+
+    def _inputs(self, *vectors: Any) -> list[np.ndarray]:
+        names = ("q", "qd", "q_d", "qd_d", "qdd_d")
+        out = []
+        for name, v in zip(names, vectors, strict=True):
+            a = np.asarray(v, dtype=float).reshape(-1)
+            if a.size != self.nq:
+                raise ParameterError(f"controller input {name} must have {self.nq} entries, got {a.size}")
+            if not np.all(np.isfinite(a)):
+                i = int(np.flatnonzero(~np.isfinite(a))[0])
+                raise StateError(f"controller input {name}[{i + 1}] is not finite ({a[i]})")
+            out.append(a)
+        return out
+
+    def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
+        raise NotImplementedError
+
+    def advance(self, h: float) -> None:
+        """Integrate the internal state over h with the last output's signals held."""
+
+    def step(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, h: float) -> ControllerOutput:
+        if not (np.isfinite(h) and h > 0):
+            raise ParameterError(f"controller step h must be > 0 s, got {h!r}")
+        out = self.output(q, qd, q_d, qd_d, qdd_d)
+        self.advance(h)
+        return out
+
+
+class SlotineLi(Controller):
+    """Theorem 1.  model: the controller's model (its kernels give Y and A; of its parameters
+    only the rest lengths, in A(q), and the gravity direction, in Y, are used).
+
+    Lambda (nq,), Kd (nq,) > 0; K_pi (n_π,) ≥ 0; pi_hat0 (n_π,) (default 0);
+    actuation : how A(q)⁻¹ is applied (damped near singular A).
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        Lambda: Any,
+        Kd: Any,
+        K_pi: Any,
+        pi_hat0: Any = None,
+        actuation: ActuationInverse | None = None,
+    ) -> None:
+        super().__init__(model)
+        n = self.nq
+        self.Lambda = _diag(Lambda, n, "Lambda")
+        self.Kd = _diag(Kd, n, "Kd")
+        self.columns = self._columns()
+        p = len(self.columns)
+        self.K_pi = _diag(K_pi, p, "K_pi", allow_zero=True)
+        self.pi_hat0 = np.zeros(p) if pi_hat0 is None else np.asarray(pi_hat0, dtype=float).reshape(-1)
+        if self.pi_hat0.size != p or not np.all(np.isfinite(self.pi_hat0)):
+            raise ParameterError(f"pi_hat0 must have {p} finite entries, got {self.pi_hat0.size}")
+        self.actuation = actuation or ActuationInverse()
+        self._pi_hat = self.pi_hat0.copy()
+        self._Y_sigma = np.zeros(p)
+        self._g_dir = model.gravity_direction
+        self._zero = np.zeros(n)
+
+    # the regressor this controller uses (a subclass may choose another variant)
+    def _columns(self) -> list[str]:
+        return self.model.regressor_columns
+
+    def _Y(self, q: np.ndarray, qd: np.ndarray, qdr: np.ndarray, qddr: np.ndarray) -> np.ndarray:
+        return self.model.kernels["Y"](q, qd, qdr, qddr, self._g_dir)[0]
+
+    @property
+    def n_pi(self) -> int:
+        return len(self.columns)
+
+    @property
+    def pi_hat(self) -> np.ndarray:
+        return self._pi_hat.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._pi_hat.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        super().set_state(state)
+        self._pi_hat = np.asarray(state, dtype=float).reshape(-1).copy()
+
+    def reset(self) -> None:
+        self._pi_hat = self.pi_hat0.copy()
+
+    def _A(self, q: np.ndarray) -> np.ndarray:
+        return self.model.terms(q, self._zero)["A"]
+
+    def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
+        q, qd, q_d, qd_d, qdd_d = self._inputs(q, qd, q_d, qd_d, qdd_d)
+        e = q_d - q
+        qdr = qd_d + self.Lambda * e
+        qddr = qdd_d + self.Lambda * (qd_d - qd)
+        sigma = qdr - qd
+        Y = self._Y(q, qd, qdr, qddr)
+        self._Y_sigma = Y.T @ sigma
+        tau, singular = self.actuation.solve(self._A(q), Y @ self._pi_hat + self.Kd * sigma)
+        return ControllerOutput(tau, e, sigma, singular)
+
+    def advance(self, h: float) -> None:
+        self._pi_hat = self._pi_hat + h * self.K_pi * self._Y_sigma

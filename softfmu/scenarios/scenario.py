@@ -1,0 +1,255 @@
+"""Loading, building and running a scenario (see the package docstring for the format)."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
+from ..control.slotine_li import Controller
+from ..errors import ParameterError
+from ..models import MODELS, Model
+from ..params import ModelParams
+from ..runtime.integrator import IntegratorSettings
+from ..sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
+from ..sim.plant import Disturbance, Noise, Plant
+
+DATA = Path(__file__).with_name("data")
+CONTROLLERS = ("slotine_li", "pd_plus", "computed_torque", "lqr")
+
+
+def available() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.stem for p in DATA.glob("*.toml"))
+
+
+def _set_dotted(d: dict[str, Any], key: str, value: Any, where: str) -> None:
+    parts = key.split(".")
+    node = d
+    for p in parts[:-1]:
+        if not isinstance(node.get(p), dict):
+            raise ParameterError(f"{where}: override {key!r}: {p!r} is not a table of the scenario")
+        node = node[p]
+    node[parts[-1]] = value
+
+
+def load(
+    name: str | Path,
+    variants: Sequence[str] = (),
+    overrides: dict[str, Any] | None = None,
+) -> Scenario:
+    """A shipped scenario by name (see :func:`available`) or a TOML file, with variants applied
+    in order, then explicit dotted overrides."""
+    path = Path(name)
+    if not path.suffix:
+        path = DATA / f"{name}.toml"
+        if not path.exists():
+            raise ParameterError(f"unknown scenario {str(name)!r}; available: {available()}")
+    if not path.exists():
+        raise ParameterError(f"scenario file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from exc
+    known = data.get("variants", {})
+    for v in variants:
+        if v not in known:
+            raise ParameterError(f"scenario {path.stem!r} has no variant {v!r}; variants: {sorted(known)}")
+        for key, value in known[v].items():
+            _set_dotted(data, key, value, f"variant {v!r}")
+    for key, value in (overrides or {}).items():
+        _set_dotted(data, key, value, "overrides")
+    return Scenario(path.stem, data, tuple(variants))
+
+
+def _params(cls: type[ModelParams], n: int, values: dict[str, Any], where: str) -> ModelParams:
+    names = {f.name for f in cls.FIELDS}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ParameterError(f"{where}: unknown parameter(s) {unknown}; known: {sorted(names)}")
+    missing = sorted(names - set(values))
+    if missing:
+        raise ParameterError(f"{where}: missing parameter(s) {missing}")
+    return cls(
+        **{
+            k: np.broadcast_to(np.asarray(v, float), (cls.field_size(f, n),)).copy()
+            for f in cls.FIELDS
+            for k, v in [(f.name, values[f.name])]
+        }
+    )
+
+
+def _vector(value: Any, size: int, where: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.size == 1:
+        a = np.full(size, a[0])
+    if a.size != size:
+        raise ParameterError(f"{where} must have 1 or {size} entries, got {a.size}")
+    return a
+
+
+@dataclass
+class Scenario:
+    name: str
+    data: dict[str, Any]
+    variants: tuple[str, ...] = ()
+
+    # -- sections ------------------------------------------------------------------------
+    def _section(self, key: str) -> dict[str, Any]:
+        sec = self.data.get(key)
+        if not isinstance(sec, dict):
+            raise ParameterError(f"scenario {self.name!r}: missing table [{key}]")
+        return sec
+
+    @property
+    def title(self) -> str:
+        return str(self.data.get("title", self.name))
+
+    @property
+    def experiment(self) -> dict[str, Any]:
+        exp = dict(self._section("experiment"))
+        for key in ("step", "stop"):
+            v = exp.get(key)
+            if not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}")
+        return exp
+
+    @property
+    def h(self) -> float:
+        return float(self.experiment["step"])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.experiment["stop"])
+
+    # -- plant ---------------------------------------------------------------------------
+    def model_class(self, section: str) -> type[Model]:
+        kind = self._section(section).get("model")
+        if kind not in MODELS:
+            raise ParameterError(
+                f"scenario {self.name!r}: {section}.model must be one of {sorted(MODELS)}, got {kind!r}"
+            )
+        return MODELS[kind]
+
+    def plant_params(self) -> ModelParams:
+        sec = self._section("plant")
+        cls = self.model_class("plant")
+        return _params(
+            cls.Params, int(sec.get("n", 1)), sec.get("params", {}), f"scenario {self.name!r}: plant.params"
+        )
+
+    def plant_model(self) -> Model:
+        return self.model_class("plant")(self.plant_params())
+
+    def reference(self) -> Reference:
+        sec = self._section("reference")
+        chans = sec.get("channels")
+        if not isinstance(chans, list) or not chans:
+            raise ParameterError(f"scenario {self.name!r}: reference.channels must be a non-empty list")
+        return Reference([ReferenceChannel(**ch) for ch in chans])
+
+    def initial_state(self, model: Model) -> tuple[np.ndarray, np.ndarray]:
+        """q(0) = q_d(0) − e0 on the controlled coordinates (the paper states initial
+        errors), plus q0 on all coordinates; q̇(0) = qd0."""
+        init = self._section("plant").get("initial", {})
+        q0 = _vector(init.get("q0", 0.0), model.nq, "plant.initial.q0")
+        ref = self.reference()
+        e0 = _vector(init.get("e0", 0.0), ref.n, "plant.initial.e0")
+        q0[: ref.n] += ref.sample(0.0)[0] - e0
+        return q0, _vector(init.get("qd0", 0.0), model.nq, "plant.initial.qd0")
+
+    def plant(self, model: Model | None = None) -> Plant:
+        sec = self._section("plant")
+        model = model or self.plant_model()
+        q0, qd0 = self.initial_state(model)
+        dist = dict(sec.get("disturbance", {}))
+        if "direction" in dist:
+            dist["direction"] = tuple(dist["direction"])
+        return Plant(
+            model,
+            q0,
+            qd0,
+            Noise(**sec.get("noise", {})),
+            Disturbance(**dist),
+            IntegratorSettings(**sec.get("integrator", {})),
+        )
+
+    # -- controller ----------------------------------------------------------------------
+    def controller_params(self) -> ModelParams:
+        """What the controller believes: the plant's parameters (converted to the controller
+        model's class), with the ``nominal`` table's values and the ``nominal_error`` factor
+        applied to every physical parameter (gravity excluded)."""
+        sec = self._section("controller")
+        cls = self.model_class("controller").Params
+        plant = self._section("plant").get("params", {})
+        values = {f.name: plant[f.name] for f in cls.FIELDS if f.name in plant}
+        values.update(sec.get("nominal", {}))
+        factor = float(sec.get("nominal_error", 1.0))
+        if not (math.isfinite(factor) and factor > 0):
+            raise ParameterError(f"controller.nominal_error must be > 0, got {factor!r}")
+        for f in cls.FIELDS:
+            if f.name != "g" and f.name in values:
+                values[f.name] = np.asarray(values[f.name], float) * factor
+        n = int(sec.get("n", self._section("plant").get("n", 1)))
+        return _params(cls, n, values, f"scenario {self.name!r}: controller model parameters")
+
+    def controller(self, model: Model | None = None) -> Controller:
+        sec = self._section("controller")
+        kind = sec.get("kind", "slotine_li")
+        model = model or self.model_class("controller")(self.controller_params())
+        g = {k: v for k, v in sec.items() if k not in ("kind", "model", "n", "nominal", "nominal_error")}
+        try:
+            if kind == "slotine_li":
+                return SlotineLi(model, **g)
+            if kind == "pd_plus":
+                return PDPlus(model, **{k: g[k] for k in ("Lambda", "Kd")})
+            if kind == "computed_torque":
+                return ComputedTorque(model, g["Kp"], g["Kv"])
+            if kind == "lqr":
+                return LQR(model, self.h, **{k: g[k] for k in ("Q_q", "Q_qd", "R") if k in g})
+        except (TypeError, KeyError) as exc:
+            raise ParameterError(
+                f"scenario {self.name!r}: controller {kind!r}: bad or missing gain ({exc})"
+            ) from exc
+        raise ParameterError(
+            f"scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}"
+        )
+
+    def with_controller(self, kind: str, **gains: Any) -> Scenario:
+        """The same scenario with another controller section (kind, gains)."""
+        data = copy.deepcopy(self.data)
+        keep = {
+            k: v for k, v in data["controller"].items() if k in ("model", "n", "nominal", "nominal_error")
+        }
+        data["controller"] = {**keep, "kind": kind, **gains}
+        return Scenario(self.name, data, self.variants)
+
+    # -- running -------------------------------------------------------------------------
+    def run(
+        self, scheme: str | None = None, progress: Callable[[float], None] | None = None
+    ) -> ClosedLoopResult:
+        exp = self.experiment
+        res = simulate(
+            self.plant(),
+            self.controller(),
+            self.reference(),
+            self.h,
+            self.t_end,
+            scheme or exp.get("scheme", "jacobi"),
+            progress,
+        )
+        res.info.update(scenario=self.name, variants=list(self.variants))
+        return res
+
+    def metrics(self, res: ClosedLoopResult) -> Metrics:
+        exp = self.experiment
+        dist = self._section("plant").get("disturbance", {})
+        t_dist = float(dist.get("start", math.inf)) if dist.get("magnitude", 0.0) else math.inf
+        return metrics(res, float(exp.get("t_transient", 0.0)), t_dist, float(exp.get("t_recover", 0.0)))

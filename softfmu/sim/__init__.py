@@ -1,0 +1,1 @@
+"""Simulation building blocks shared by the library's closed loop and the FMUs."""
