@@ -5,10 +5,13 @@ and it is badly conditioned on the way there.  The controller uses a
 damped inverse (Nakamura's singularity-robust inverse) that equals A⁻¹ exactly while the
 smallest singular value s_min ≥ ε and blends in damping below it:
 
-    τ = V diag(s / (s² + μ²)) Uᵀ v,   μ² = μ_max² (1 − (s_min/ε)²) for s_min < ε, else 0,
+    τ = V diag(s_i / (s_i² + μ_i²)) Uᵀ v,   μ_i² = μ_max² (1 − (s_i/ε)²) for s_i < ε, else 0,
 
-so τ is continuous in q, finite at the singularity (the singular direction gets no effort)
-and bounded by |v| / (2 μ_max) near it.  ``singular`` reports that the damping was active.
+applied only to the singular values below ε (the well-conditioned directions keep the exact
+inverse), so τ is continuous in q, finite at the singularity (the singular direction gets no
+effort) and bounded near it: with the default μ_max = ε a direction's gain is s_i/ε², rising
+linearly from 0 at the singularity to the exact 1/s_i at s_i = ε.  ``singular`` reports
+that the damping was active.
 """
 
 from __future__ import annotations
@@ -39,8 +42,7 @@ class ActuationInverse:
             mu2 = self.mu_max**2 * (1 - (a / self.eps) ** 2)
             return v * a / (a * a + mu2), True
         U, s, Vt = np.linalg.svd(A)
-        s_min = float(s[-1])
-        if s_min >= self.eps:
+        if s[-1] >= self.eps:
             return Vt.T @ ((U.T @ v) / s), False
-        mu2 = self.mu_max**2 * (1 - (s_min / self.eps) ** 2)
+        mu2 = self.mu_max**2 * np.clip(1 - (s / self.eps) ** 2, 0.0, None)
         return Vt.T @ ((U.T @ v) * s / (s * s + mu2)), True

@@ -44,7 +44,7 @@ def _diag(value: Any, size: int, name: str, allow_zero: bool = False) -> np.ndar
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         rule = ">= 0" if allow_zero else "> 0"
-        raise ParameterError(f"{name}[{i + 1}] must be {rule}, got {v[i]!r}")
+        raise ParameterError(f"{name}[{i + 1}] must be {rule}, got {float(v[i]):g}")
     return v
 
 
@@ -117,7 +117,9 @@ class SlotineLi(Controller):
     only the rest lengths, in A(q), and the gravity direction, in Y, are used).
 
     Lambda (nq,), Kd (nq,) > 0; K_pi (n_π,) ≥ 0; pi_hat0 (n_π,) (default 0);
-    actuation : how A(q)⁻¹ is applied (damped near singular A).
+    actuation : how A(q)⁻¹ is applied (damped near singular A);
+    variant : the regressor (``"auto"``, built from the model; the PCC pendulum also has the
+    paper's printed ``"text"`` one, see :attr:`Model.REGRESSOR_VARIANTS`).
     """
 
     def __init__(
@@ -128,9 +130,12 @@ class SlotineLi(Controller):
         K_pi: Any,
         pi_hat0: Any = None,
         actuation: ActuationInverse | None = None,
+        variant: str = "auto",
     ) -> None:
         super().__init__(model)
         n = self.nq
+        self.variant = variant
+        self._Y_kernel = model.kernels["Y" + model._regressor_suffix(variant)]
         self.Lambda = _diag(Lambda, n, "Lambda")
         self.Kd = _diag(Kd, n, "Kd")
         self.columns = self._columns()
@@ -145,12 +150,11 @@ class SlotineLi(Controller):
         self._g_dir = model.gravity_direction
         self._zero = np.zeros(n)
 
-    # the regressor this controller uses (a subclass may choose another variant)
     def _columns(self) -> list[str]:
-        return self.model.regressor_columns
+        return self.model.regressor_names(self.variant)
 
     def _Y(self, q: np.ndarray, qd: np.ndarray, qdr: np.ndarray, qddr: np.ndarray) -> np.ndarray:
-        return self.model.kernels["Y"](q, qd, qdr, qddr, self._g_dir)[0]
+        return self._Y_kernel(q, qd, qdr, qddr, self._g_dir)[0].reshape(self.nq, -1)
 
     @property
     def n_pi(self) -> int:
