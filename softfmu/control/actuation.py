@@ -44,5 +44,5 @@ class ActuationInverse:
         U, s, Vt = np.linalg.svd(A)
         if s[-1] >= self.eps:
             return Vt.T @ ((U.T @ v) / s), False
-        mu2 = self.mu_max**2 * np.clip(1 - (s / self.eps) ** 2, 0.0, None)
-        return Vt.T @ ((U.T @ v) * s / (s * s + mu2)), True
+        damping = self.mu_max**2 * np.clip(1 - (s / self.eps) ** 2, 0.0, None)
+        return Vt.T @ ((U.T @ v) * s / (s * s + damping)), True
