@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import control
 import numpy as np
 
 from ..errors import ParameterError
@@ -92,6 +91,8 @@ class LQR(Controller):
         R: Any = 1.0,
         q_star: Any = None,
     ) -> None:
+        import control  # here, not at the top: PD+ and computed torque run without python-control (FMUs)
+
         super().__init__(model)
         if not (np.isfinite(h) and h > 0):
             raise ParameterError(f"LQR: h must be > 0 s, got {h!r}")

@@ -1,0 +1,469 @@
+"""The FMU side: pythonfmu slaves that are thin wrappers over the library's objects.
+
+Each FMU bundles a private copy of the softfmu runtime under a package name of its own, with
+``fmu.json`` (its :class:`~softfmu.fmu.spec.FmuSpec`) and ``kernels/`` (compiled model
+functions) at the package's top.  A slave registers its variables from ``fmu.json``, keeps
+every value in one list indexed by value reference, and wraps
+
+* plants: :class:`softfmu.sim.plant.Plant` (``step(h, tau, f_ext)``, one noise sample per
+  communication point);
+* controllers: a :class:`softfmu.control.Controller` (``step`` at each doStep: τ from the inputs
+  at t, π̂ advanced by h);
+* references: :class:`softfmu.control.Reference` (outputs at t + h after doStep(t, h)).
+
+No exception leaves a callback (pythonfmu turns one into fmi2Fatal and a broken process):
+errors are logged with status error and the next doStep returns False (fmi2Discard).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+from ..control.actuation import ActuationInverse
+from ..control.baselines import ComputedTorque, PDPlus
+from ..control.reference import Reference, ReferenceChannel
+from ..control.slotine_li import Controller, SlotineLi
+from ..models import MODELS
+from ..models import base as _models_base
+from ..models.base import Model
+from ..runtime.bundle import BundledKernelSet
+from ..runtime.integrator import IntegratorSettings
+from ..sim.plant import Disturbance, Noise, Plant, PlantState
+from .controllers import ScipyLQR
+
+_PKG = Path(__file__).resolve().parents[1]
+_SPEC_FILE = _PKG / "fmu.json"
+_SPEC: dict[str, Any] | None = None
+REFERENCE_KINDS = ("constant", "sine", "smooth_step")
+
+
+class Values(Protocol):
+    """Parameter values by name (the slave, or the spec's defaults at build time)."""
+
+    def vec(self, name: str) -> np.ndarray: ...
+
+    def scalar(self, name: str) -> float: ...
+
+    def integer(self, name: str) -> int: ...
+
+
+def spec() -> dict[str, Any]:
+    """This FMU's specification (fmu.json beside the bundled package's modules)."""
+    global _SPEC
+    if _SPEC is None:
+        _SPEC = json.loads(_SPEC_FILE.read_text())
+    return _SPEC
+
+
+def bundled_model(kind: str, n: int, params: Any) -> Model:
+    """The model ``kind`` with its kernels from this FMU's bundle (a kernel set of its own per
+    instance: no buffers shared between instances)."""
+    ks = BundledKernelSet(_PKG / "kernels" / f"{kind}-n{n}")
+    # Model.__init__ takes its kernels from the models' registry: this package's registry is
+    # private to this FMU (the package name is unique), so the bundle is registered there
+    _models_base._KERNEL_SETS[(kind, n, "auto")] = ks
+    model = MODELS[kind](params)
+    assert model.kernels is ks
+    return model
+
+
+class SoftSlave(Fmi2Slave):
+    """Variables from the spec; values in ``self._v`` (index = value reference)."""
+
+    author = "softfmu"
+    version = "0.1.0"
+    license = "MIT"
+
+    _role: ClassVar[str] = ""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        sp = spec()
+        self.modelName = sp["identifier"]
+        self.description = sp["description"]
+        self.default_experiment = DefaultExperiment(start_time=0.0, step_size=sp["step_size"])
+        self._v: list[Any] = []
+        self._slot: dict[str, slice] = {}
+        self._is_real: list[bool] = []
+        self._is_param: list[bool] = []
+        for g in sp["groups"]:
+            first = len(self._v)
+            real = g["type"] == "Real"
+            caus = getattr(Fmi2Causality, g["causality"])
+            for name, start, desc in zip(g["names"], g["start"], g["description"], strict=True):
+                vr = len(self._v)
+                self._v.append(float(start) if real else int(start))
+                self._is_real.append(real)
+                self._is_param.append(g["causality"] == "parameter")
+                kw: dict[str, Any] = {"causality": caus, "description": desc, "getter": self._getter(vr)}
+                if g["causality"] == "parameter":
+                    kw["variability"] = Fmi2Variability.fixed
+                elif real:
+                    kw["variability"] = Fmi2Variability.continuous
+                else:
+                    kw["variability"] = Fmi2Variability.discrete
+                if g["causality"] != "output":
+                    kw["setter"] = self._setter(vr)
+                self.register_variable((Real if real else Integer)(name, **kw))
+            self._slot[g["name"]] = slice(first, len(self._v))
+        self._t0 = 0.0
+        self._t = 0.0
+        self._error = ""  # set when initialization failed: every step refuses with it
+        self._initialized = False
+
+    # -- values --------------------------------------------------------------------------
+    def _getter(self, vr: int) -> Any:
+        return lambda: self._v[vr]
+
+    def _setter(self, vr: int) -> Any:
+        def set_value(value: Any) -> None:
+            self._v[vr] = value
+
+        return set_value
+
+    def vec(self, name: str) -> np.ndarray:
+        return np.array(self._v[self._slot[name]], dtype=float)
+
+    def scalar(self, name: str) -> float:
+        return float(self._v[self._slot[name].start])
+
+    def integer(self, name: str) -> int:
+        return int(self._v[self._slot[name].start])
+
+    def has(self, name: str) -> bool:
+        return name in self._slot
+
+    def publish(self, name: str, values: Any) -> None:
+        self._v[self._slot[name]] = [float(x) for x in values]
+
+    def _bad_vr(self, vrs: Any, real: bool) -> str:
+        for vr in vrs:
+            if not (0 <= vr < len(self._v)) or self._is_real[vr] != real:
+                return f"value reference {vr} is not a{' Real' if real else 'n Integer'} variable"
+        return ""
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        try:
+            v = self._v
+            return [float(v[vr]) for vr in vrs]
+        except Exception:
+            return self._refuse_get(vrs, True)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        try:
+            v = self._v
+            return [int(v[vr]) for vr in vrs]
+        except Exception:
+            return self._refuse_get(vrs, False)  # type: ignore[return-value]
+
+    def _refuse_get(self, vrs: list[int], real: bool) -> list[Any]:
+        self.log(f"get: {self._bad_vr(vrs, real) or traceback.format_exc()}", Fmi2Status.error)
+        return [math.nan if real else 0 for _ in vrs]
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._set(vrs, values, True)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set(vrs, values, False)
+
+    def _set(self, vrs: list[int], values: list[Any], real: bool) -> None:
+        try:
+            bad = self._bad_vr(vrs, real)
+            if bad:
+                self.log(f"set: {bad}; ignored", Fmi2Status.error)
+                return
+            v, is_param = self._v, self._is_param
+            for vr, x in zip(vrs, values, strict=True):
+                if self._initialized and is_param[vr] and v[vr] != x:
+                    self.log(
+                        f"parameter {self.vars[vr].name} cannot change after initialization; ignored",
+                        Fmi2Status.warning,
+                    )
+                    continue
+                v[vr] = float(x) if real else int(x)
+        except Exception:
+            self.log(f"set: {traceback.format_exc()}", Fmi2Status.error)
+
+    # -- life cycle ----------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:
+        self._t0 = self._t = float(start_time)
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self._initialize()
+            self._initialized = True
+        except Exception as exc:
+            self._initialized = True
+            self._error = f"{self.modelName}: initialization failed: {exc}"
+            if not isinstance(exc, ValueError | ArithmeticError | RuntimeError):
+                self._error += "\n" + traceback.format_exc()
+            for g in spec()["groups"]:
+                if g["causality"] == "output" and g["type"] == "Real":
+                    self.publish(g["name"], [math.nan] * len(g["names"]))
+            self.log(self._error, Fmi2Status.error)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if self._error:
+                self.log(self._error, Fmi2Status.error)
+                return False
+            if not self._initialized:
+                self.log("doStep before exitInitializationMode", Fmi2Status.error)
+                return False
+            if not (math.isfinite(step_size) and step_size > 0):
+                self.log(f"communication step must be > 0 s, got {step_size!r}", Fmi2Status.error)
+                return False
+            self._step(float(current_time), float(step_size))
+            self._t = current_time + step_size
+            return True
+        except Exception as exc:
+            detail = "" if isinstance(exc, ValueError | ArithmeticError) else "\n" + traceback.format_exc()
+            self.log(
+                f"{self.modelName}: step at t = {current_time:.9g} s failed: {exc}{detail}", Fmi2Status.error
+            )
+            return False
+
+    def _initialize(self) -> None:
+        raise NotImplementedError
+
+    def _step(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+    # -- FMU state (getFMUstate / setFMUstate / serialization) --------------------------
+    def _core_state(self) -> dict[str, Any]:
+        return {}
+
+    def _set_core_state(self, s: dict[str, Any]) -> None:
+        pass
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        try:
+            return {
+                "identifier": self.modelName,
+                "v": list(self._v),
+                "t": self._t,
+                "t0": self._t0,
+                "error": self._error,
+                "initialized": self._initialized,
+                "core": self._core_state() if self._initialized and not self._error else {},
+            }
+        except Exception:
+            self.log(f"getFMUstate: {traceback.format_exc()}", Fmi2Status.error)
+            return {"invalid": "getFMUstate failed"}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        try:
+            if state.get("identifier") != self.modelName:
+                self.log(
+                    f"setFMUstate: not a state of {self.modelName} ({state.get('invalid', '')})",
+                    Fmi2Status.error,
+                )
+                return
+            self._v = list(state["v"])
+            self._t, self._t0 = state["t"], state["t0"]
+            if state["core"] and not (self._initialized and not self._error):
+                self._initialize()  # a state saved after initialization, restored before it
+                self._v = list(state["v"])
+            self._error, self._initialized = state["error"], state["initialized"]
+            if state["core"]:
+                self._set_core_state(state["core"])
+        except Exception:
+            self.log(f"setFMUstate: {traceback.format_exc()}", Fmi2Status.error)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        try:
+            return json.dumps(state).encode()
+        except Exception:
+            return b"{}"
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        try:
+            out = json.loads(bytes(data).decode())
+            return out if isinstance(out, dict) else {"invalid": "not a softfmu FMU state"}
+        except Exception as exc:
+            return {"invalid": f"not a softfmu FMU state ({exc})"}
+
+
+ModelFactory = Callable[[str, int, Any], Model]
+
+
+def _model_params(kind: str, get: Values) -> Any:
+    cls = MODELS[kind].Params
+    return cls(**{f.name: get.vec(f.name) for f in cls.FIELDS})
+
+
+def make_plant(sp: dict[str, Any], get: Values, t0: float, factory: ModelFactory = bundled_model) -> Plant:
+    """The plant an FMU of spec ``sp`` runs, from its parameter values."""
+    model = factory(sp["model"], sp["n"], _model_params(sp["model"], get))
+    settings = IntegratorSettings(
+        rtol=get.scalar("integrator_rtol"),
+        atol=get.scalar("integrator_atol"),
+        h_init=get.scalar("integrator_h_init") or None,
+        h_max=get.scalar("integrator_h_max") or None,
+        max_substeps=get.integer("integrator_max_substeps"),
+    )
+    noise = Noise(get.scalar("noise_q_std"), get.scalar("noise_qd_std"), get.integer("noise_seed"))
+    dist = Disturbance(
+        get.scalar("dist_magnitude"), tuple(get.vec("dist_direction")), get.scalar("dist_start")
+    )
+    return Plant(model, get.vec("q0"), get.vec("qd0"), noise, dist, settings, t0=t0)
+
+
+def make_controller(sp: dict[str, Any], get: Values, factory: ModelFactory = bundled_model) -> Controller:
+    """The controller an FMU of spec ``sp`` runs, from its parameter values."""
+    kind, n, which = sp["model"], sp["n"], sp["controller"]
+    model = factory(kind, n, _model_params(kind, get))
+    if which == "lqr":
+        return ScipyLQR(
+            model, get.scalar("h"), get.vec("Q_q"), get.vec("Q_qd"), get.vec("R"), get.vec("q_star")
+        )
+    act = ActuationInverse(get.scalar("actuation_eps"), get.scalar("actuation_mu_max"))
+    if which == "slotine_li":
+        return SlotineLi(
+            model,
+            get.vec("Lambda"),
+            get.vec("Kd"),
+            get.vec("K_pi"),
+            get.vec("pi_hat0"),
+            act,
+            variant=sp["variant"],
+        )
+    if which == "pd_plus":
+        return PDPlus(model, get.vec("Lambda"), get.vec("Kd"), act)
+    if which == "computed_torque":
+        return ComputedTorque(model, get.vec("Kp"), get.vec("Kv"), act)
+    raise ValueError(f"unknown controller {which!r}")
+
+
+def make_reference(get: Values) -> Reference:
+    """The reference generator from its parameter values."""
+    kinds = get.vec("kind")
+    chans = []
+    for j, k in enumerate(kinds):
+        if not (k == int(k) and 0 <= int(k) < len(REFERENCE_KINDS)):
+            raise ValueError(
+                f"kind[{j + 1}] must be one of "
+                + ", ".join(f"{i} ({name})" for i, name in enumerate(REFERENCE_KINDS))
+                + f", got {k:g}"
+            )
+        args = {
+            key: float(get.vec(key)[j])
+            for key in ("amplitude", "omega", "phase", "offset", "start", "duration")
+        }
+        try:
+            chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
+        except ValueError as exc:
+            raise ValueError(f"channel {j + 1}: {exc}") from None
+    return Reference(chans)
+
+
+class PlantSlave(SoftSlave):
+    """tau, f_ext in; q, qd (measured), q_true, qd_true out."""
+
+    plant: Plant
+
+    def _initialize(self) -> None:
+        self.plant = make_plant(spec(), self, self._t0)
+        self.plant.model.kernels.build_all()
+        self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
+        self._outputs()
+
+    def _outputs(self) -> None:
+        p = self.plant
+        self.publish("q", p.q)
+        self.publish("qd", p.qd)
+        self.publish("q_true", p.q_true)
+        self.publish("qd_true", p.qd_true)
+
+    def _step(self, t: float, h: float) -> None:
+        self.plant.t = t
+        self.plant.step(h, self.vec("tau"), self.vec("f_ext"))
+        self._outputs()
+
+    def _core_state(self) -> dict[str, Any]:
+        s = self.plant.get_state()
+        return {
+            "t": s.t,
+            "x": s.x.tolist(),
+            "h_next": s.h_next,
+            "rng": s.rng,
+            "y": s.y.tolist(),
+            "accepted": s.accepted,
+            "rejected": s.rejected,
+        }
+
+    def _set_core_state(self, s: dict[str, Any]) -> None:
+        self.plant.set_state(
+            PlantState(
+                s["t"],
+                np.array(s["x"]),
+                s["h_next"],
+                s["rng"],
+                np.array(s["y"]),
+                s["accepted"],
+                s["rejected"],
+            )
+        )
+
+
+class ControllerSlave(SoftSlave):
+    """q, qd, q_d, qd_d, qdd_d in; tau, e (and pi_hat) out."""
+
+    controller: Controller
+    _warned = False
+
+    def _initialize(self) -> None:
+        self.controller = c = make_controller(spec(), self)
+        if self.has("pi_hat"):
+            self.publish("pi_hat", c.pi_hat)
+        c.model.kernels.build_all()
+        self.log(f"{self.modelName}: kernels {getattr(c.model.kernels, 'backends', {})}")
+
+    def _step(self, t: float, h: float) -> None:
+        c = self.controller
+        design_h = getattr(c, "h", None)
+        if design_h is not None and abs(design_h - h) > 1e-9 * design_h and not self._warned:
+            self.log(f"LQR designed for h = {design_h:g} s, stepped with h = {h:g} s", Fmi2Status.warning)
+            self._warned = True
+        out = c.step(self.vec("q"), self.vec("qd"), self.vec("q_d"), self.vec("qd_d"), self.vec("qdd_d"), h)
+        self.publish("tau", out.tau)
+        self.publish("e", out.e)
+        if self.has("pi_hat"):
+            self.publish("pi_hat", c.pi_hat)
+
+    def _core_state(self) -> dict[str, Any]:
+        return {"state": self.controller.state.tolist()}
+
+    def _set_core_state(self, s: dict[str, Any]) -> None:
+        self.controller.set_state(np.array(s["state"], dtype=float))
+
+
+class ReferenceSlave(SoftSlave):
+    """q_d, qd_d, qdd_d out: the channels at the communication point."""
+
+    reference: Reference
+
+    def _initialize(self) -> None:
+        self.reference = make_reference(self)
+        self._outputs(self._t0)
+
+    def _outputs(self, t: float) -> None:
+        q_d, qd_d, qdd_d = self.reference.sample(t)
+        self.publish("q_d", q_d)
+        self.publish("qd_d", qd_d)
+        self.publish("qdd_d", qdd_d)
+
+    def _step(self, t: float, h: float) -> None:
+        self._outputs(t + h)
