@@ -241,3 +241,26 @@ def test_lqr_gain_is_python_control_dlqr_and_stabilizes() -> None:
     x[0] = d
     fwd = m.forward_dynamics(x, np.zeros(2), u_star)
     assert np.allclose(fwd / d, F[2:, 0], rtol=1e-3, atol=1e-6)
+
+
+def test_actuation_fast_path_bound_never_exceeds_the_smallest_singular_value() -> None:
+    rng = np.random.default_rng(8)
+    for n in (2, 3, 6, 12):
+        for _ in range(50):
+            A = rng.normal(size=(n, n)) * rng.uniform(0.01, 3, n)
+            s = np.linalg.svd(A, compute_uv=False)
+            bound = abs(np.linalg.det(A)) / (np.sum(A * A) / (n - 1)) ** ((n - 1) / 2)
+            assert bound <= s[-1] * (1 + 1e-12)
+
+
+def test_vectorized_reference_equals_its_channels() -> None:
+    chans = [
+        ReferenceChannel("sine", amplitude=0.7, omega=1.3, phase=0.4, offset=-0.2),
+        ReferenceChannel("smooth_step", amplitude=0.5, offset=0.1, start=0.3, duration=0.8),
+        ReferenceChannel("constant", offset=0.25),
+    ]
+    ref = Reference(chans)
+    for t in np.linspace(-1.0, 3.0, 57):
+        got = np.array(ref.sample(float(t)))
+        want = np.array([ch(float(t)) for ch in chans]).T
+        assert np.allclose(got, want, rtol=1e-14, atol=1e-15)

@@ -17,6 +17,7 @@ that the damping was active.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dgesv
 
 from ..errors import ParameterError
 
@@ -41,6 +42,14 @@ class ActuationInverse:
                 return v / a, False
             mu2 = self.mu_max**2 * (1 - (a / self.eps) ** 2)
             return v * a / (a * a + mu2), True
+        # fast path: s_min ≥ |det A| / (‖A‖_F² / (n−1))^((n−1)/2) (AM–GM on s_1 ⋯ s_{n−1});
+        # LAPACK's dgesv gives the solution and, from its LU factors, |det A| in one call
+        n = A.shape[0]
+        lu, _, x, info = dgesv(A, v)
+        if info == 0:
+            det = abs(float(np.prod(np.diagonal(lu))))
+            if det / (float(np.einsum("ij,ij", A, A)) / (n - 1)) ** ((n - 1) / 2) >= self.eps:
+                return x, False
         U, s, Vt = np.linalg.svd(A)
         if s[-1] >= self.eps:
             return Vt.T @ ((U.T @ v) / s), False

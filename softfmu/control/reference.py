@@ -57,12 +57,23 @@ class ReferenceChannel:
 
 
 class Reference:
-    """Independent channels; ``sample(t)`` → (q_d, q̇_d, q̈_d), each (n,)."""
+    """Independent channels; ``sample(t)`` → (q_d, q̇_d, q̈_d), each (n,) (vectorized over the
+    channels; equal to calling each :class:`ReferenceChannel`)."""
 
     def __init__(self, channels: Sequence[ReferenceChannel]) -> None:
         if not channels:
             raise ParameterError("reference: needs at least one channel")
         self.channels = tuple(channels)
+        col = {
+            f: np.array([getattr(c, f) for c in self.channels], dtype=float)
+            for f in ("amplitude", "omega", "phase", "offset", "start", "duration")
+        }
+        self._a, self._w, self._phi, self._c = col["amplitude"], col["omega"], col["phase"], col["offset"]
+        self._t0, self._T = col["start"], col["duration"]
+        kinds = np.array([c.kind for c in self.channels])
+        self._sine = kinds == "sine"
+        self._step = kinds == "smooth_step"
+        self._any_step = bool(self._step.any())
 
     @property
     def n(self) -> int:
@@ -73,5 +84,16 @@ class Reference:
         return cls([ReferenceChannel("constant", offset=float(v)) for v in values])
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        out = np.array([ch(t) for ch in self.channels])
-        return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy()
+        a = self._a
+        arg = self._w * t + self._phi
+        sin, cos = np.sin(arg), np.cos(arg)
+        q = np.where(self._sine, self._c + a * sin, self._c)
+        qd = np.where(self._sine, a * self._w * cos, 0.0)
+        qdd = np.where(self._sine, -a * self._w * self._w * sin, 0.0)
+        if self._any_step:
+            T = self._T
+            s = np.clip((t - self._t0) / T, 0.0, 1.0)
+            q = np.where(self._step, self._c + a * s**3 * (10 - 15 * s + 6 * s * s), q)
+            qd = np.where(self._step, a * 30 * s * s * (1 - s) ** 2 / T, qd)
+            qdd = np.where(self._step, a * 60 * s * (1 - s) * (1 - 2 * s) / T**2, qdd)
+        return q, qd, qdd

@@ -86,16 +86,15 @@ class Controller:
         """Back to the initial internal state."""
 
     def _inputs(self, *vectors: Any) -> list[np.ndarray]:
-        names = ("q", "qd", "q_d", "qd_d", "qdd_d")
-        out = []
-        for name, v in zip(names, vectors, strict=True):
-            a = np.asarray(v, dtype=float).reshape(-1)
-            if a.size != self.nq:
-                raise ParameterError(f"controller input {name} must have {self.nq} entries, got {a.size}")
-            if not np.all(np.isfinite(a)):
-                i = int(np.flatnonzero(~np.isfinite(a))[0])
-                raise StateError(f"controller input {name}[{i + 1}] is not finite ({a[i]})")
-            out.append(a)
+        out = [np.asarray(v, dtype=float).reshape(-1) for v in vectors]
+        n = self.nq
+        if any(a.size != n for a in out) or not np.isfinite(np.concatenate(out)).all():
+            for name, a in zip(("q", "qd", "q_d", "qd_d", "qdd_d"), out, strict=True):
+                if a.size != n:
+                    raise ParameterError(f"controller input {name} must have {n} entries, got {a.size}")
+                if not np.all(np.isfinite(a)):
+                    i = int(np.flatnonzero(~np.isfinite(a))[0])
+                    raise StateError(f"controller input {name}[{i + 1}] is not finite ({a[i]})")
         return out
 
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
@@ -135,7 +134,9 @@ class SlotineLi(Controller):
         super().__init__(model)
         n = self.nq
         self.variant = variant
-        self._Y_kernel = model.kernels["Y" + model._regressor_suffix(variant)]
+        suffix = model._regressor_suffix(variant)
+        self._Y_kernel = model.kernels["Y" + suffix]
+        self._law = model.kernels["law" + suffix].clone()
         self.Lambda = _diag(Lambda, n, "Lambda")
         self.Kd = _diag(Kd, n, "Kd")
         self.columns = self._columns()
@@ -148,7 +149,8 @@ class SlotineLi(Controller):
         self._pi_hat = self.pi_hat0.copy()
         self._Y_sigma = np.zeros(p)
         self._g_dir = model.gravity_direction
-        self._zero = np.zeros(n)
+        ins = self._law.inputs  # q, qd, q_d, qd_d, qdd_d, pi_hat, Lambda, Kd, gdir, p
+        ins[6][:], ins[7][:], ins[8][:], ins[9][:] = self.Lambda, self.Kd, self._g_dir, model.p
 
     def _columns(self) -> list[str]:
         return self.model.regressor_names(self.variant)
@@ -175,19 +177,18 @@ class SlotineLi(Controller):
     def reset(self) -> None:
         self._pi_hat = self.pi_hat0.copy()
 
-    def _A(self, q: np.ndarray) -> np.ndarray:
-        return self.model.terms(q, self._zero)["A"]
-
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
-        q, qd, q_d, qd_d, qdd_d = self._inputs(q, qd, q_d, qd_d, qdd_d)
-        e = q_d - q
-        qdr = qd_d + self.Lambda * e
-        qddr = qdd_d + self.Lambda * (qd_d - qd)
-        sigma = qdr - qd
-        Y = self._Y(q, qd, qdr, qddr)
-        self._Y_sigma = Y.T @ sigma
-        tau, singular = self.actuation.solve(self._A(q), Y @ self._pi_hat + self.Kd * sigma)
-        return ControllerOutput(tau, e, sigma, singular)
+        """τ from the compiled law kernel (v = Y π̂ + K_d σ, Yᵀσ, A, σ), then A τ = v."""
+        law = self._law
+        ins = law.inputs
+        for buf, a in zip(ins, self._inputs(q, qd, q_d, qd_d, qdd_d), strict=False):
+            buf[:] = a
+        ins[5][:] = self._pi_hat
+        law.eval()
+        v, Ysig, A, sigma = law.outputs
+        self._Y_sigma = Ysig.copy()
+        tau, singular = self.actuation.solve(A.reshape(self.nu, self.nq).T, v)
+        return ControllerOutput(tau, ins[2] - ins[0], sigma.copy(), singular)
 
     def advance(self, h: float) -> None:
         self._pi_hat = self._pi_hat + h * self.K_pi * self._Y_sigma

@@ -214,7 +214,7 @@ class Model:
         return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], integ.stats)
 
     def check_state(self, x: np.ndarray) -> None:
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             bad = int(np.flatnonzero(~np.isfinite(x))[0])
             raise StateError(f"state entry {bad + 1} is not finite ({x[bad]})")
 

@@ -27,8 +27,8 @@ class SoftRobot3D(Model):
     def check_state(self, x: np.ndarray) -> None:
         super().check_state(x)
         q = x[: self.nq]
-        L = q[2::3] + np.asarray(self.params.L0)
-        if np.any(L <= 0):
+        L = q[2::3] + self.params.L0
+        if L.min() <= 0:
             i = int(np.flatnonzero(L <= 0)[0])
             raise StateError(
                 f"segment {i + 1}: δL must be > −L0 = {-self.params.L0[i]:g} m "

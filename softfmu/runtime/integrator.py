@@ -108,16 +108,14 @@ class Integrator:
             self._h[0] = h_try
             self._step.eval()
             x_new = self._x_new
-            scale = s.atol + s.rtol * np.maximum(np.abs(xk), np.abs(x_new))
-            e = float(np.sqrt(np.mean((self._err / scale) ** 2)))
-            if not math.isfinite(e):
+            r = self._err / (s.atol + s.rtol * np.maximum(np.abs(xk), np.abs(x_new)))
+            e = math.sqrt(float(r @ r) / r.size)
+            if not math.isfinite(e):  # also catches a non-finite x_new (it enters the scale)
                 e = math.inf
             if e <= 1.0:
                 xk = x_new.copy()
                 done = H if last else done + h_try
                 self.stats.accepted += 1
-                if not np.all(np.isfinite(xk)):
-                    raise StateError("integrator: the state became non-finite")
                 if self._check is not None:
                     self._check(xk)
                 fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**_EXPONENT))

@@ -59,23 +59,35 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
 
 
 def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Function:
+    """The ROS34PW2 step as an MX graph over three compact SX functions — the start
+    (q̈ and the Cholesky factor of B + hγD + h²γ²K), the dynamics (called once per later stage)
+    and the stage solve (once per stage) — so the generated code holds each only once: a
+    quarter of the fully inlined code, which keeps it in the processor's caches."""
     n = mech.nq
+    p = mech.p
     h = SX.sym("h")
     hg = h * tab.GAMMA
     K, D = mech.K, mech.D
     L = chol_factor(B + hg * D + hg**2 * K)
-    # each stage's f is the same SX graph substituted at a new state; keeps the code compact
-    dyn = ca.Function("dyn", [x, u, mech.p], [qdd])
-    U: list[SX] = []
+    tril = [(i, j) for i in range(n) for j in range(i + 1)]
+    start = ca.Function(f"{name}_step_start", [x, u, p, h], [qdd, ca.vertcat(*[L[i][j] for i, j in tril]), B])
+    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd])
+    r, Lv, Bs = SX.sym("r", 2 * n), SX.sym("L", len(tril)), SX.sym("B", n, n)
+    Lm = [[SX(0)] * n for _ in range(n)]
+    for k, (i, j) in enumerate(tril):
+        Lm[i][j] = Lv[k]
+    rq, rv = r[:n], r[n:]
+    uv = chol_solve_factored(Lm, hg * (Bs @ rv - hg * (K @ rq)))
+    stage = ca.Function(f"{name}_step_stage", [r, Lv, Bs, p, h], [ca.vertcat(hg * (rq + uv), uv)])
+
+    X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
+    qdd0, Lval, Bval = start(X, Uin, P, H)
+    U: list[ca.MX] = []
     for i in range(tab.STAGES):
-        xi = x + sum((a * U[j] for j, a in enumerate(tab.A[i]) if a != 0.0), SX.zeros(2 * n))
-        f_val = ca.vertcat(xi[n:], qdd if i == 0 else dyn(xi, u, mech.p))
-        r = f_val + sum((c / h * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), SX.zeros(2 * n))
-        rq, rv = r[:n], r[n:]
-        uv = chol_solve_factored(L, hg * (B @ rv - hg * (K @ rq)))
-        U.append(ca.vertcat(hg * (rq + uv), uv))
-    x_new = x + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), SX.zeros(2 * n))
-    err = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), SX.zeros(2 * n))
-    return ca.Function(
-        f"{name}_step", [x, u, mech.p, h], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"]
-    )
+        xi = X + sum((a * U[j] for j, a in enumerate(tab.A[i]) if a != 0.0), ca.MX.zeros(2 * n))
+        f_val = ca.vertcat(xi[n:], qdd0 if i == 0 else dyn(xi, Uin, P))
+        ri = f_val + sum((c / H * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), ca.MX.zeros(2 * n))
+        U.append(stage(ri, Lval, Bval, P, H))
+    x_new = X + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), ca.MX.zeros(2 * n))
+    err = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), ca.MX.zeros(2 * n))
+    return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])

@@ -73,8 +73,11 @@ def build(kind: str, n: int) -> tuple[dict[str, ca.Function], dict[str, Any]]:
     """The model's functions (dense outputs) and its metadata information."""
     if kind not in BUILDERS:
         raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")
+    from .control_law import law_functions
+
     built = BUILDERS[kind](n)
     fns, info = built if isinstance(built, tuple) else (built, {})
+    fns.update(law_functions(fns, f"{kind}_n{n}"))
     # dense outputs: the runtime exchanges plain column-major arrays
     out: dict[str, ca.Function] = {}
     for key, f in fns.items():
