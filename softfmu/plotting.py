@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -72,3 +73,68 @@ def plot_shapes_3d(
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_closed_loop(res: Any, path: Path, title: str = "", max_channels: int = 12) -> Path:
+    """Figs. 3–5 style: q (true) against q_d, the tracking error q_d − q, π̂ and τ over time.
+    ``res`` is a :class:`softfmu.sim.closed_loop.ClosedLoopResult`."""
+    t = res.t
+    q_d = res["reference.q_d"][:, :max_channels]
+    nc = q_d.shape[1]
+    q = res["plant.q_true"][:, :nc]
+    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    cmap = plt.get_cmap("tab20" if nc > 10 else "tab10")
+    for j in range(nc):
+        c = cmap(j % cmap.N)
+        axes[0].plot(t, q[:, j], color=c, lw=1.0, label=f"q[{j + 1}]")
+        axes[0].plot(t, q_d[:, j], color=c, lw=0.8, ls="--")
+        axes[1].plot(t, q_d[:, j] - q[:, j], color=c, lw=0.8)
+    axes[0].set_ylabel("q (solid), q_d (dashed)")
+    axes[0].legend(ncol=6, fontsize=7, loc="upper right")
+    axes[1].set_ylabel("e = q_d − q")
+    pi = res["controller.pi_hat"]
+    if pi.shape[1]:
+        axes[2].plot(t, pi, lw=0.7)
+        axes[2].plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.5, label="‖π̂‖")
+        axes[2].legend(fontsize=8, loc="upper left")
+    axes[2].set_ylabel("π̂")
+    axes[3].plot(t, res["controller.tau"], lw=0.7)
+    axes[3].set_ylabel("τ")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_shape_trace(model: Any, res: Any, path: Path, n_shapes: int = 9, title: str = "") -> Path:
+    """The robot's backbone at n_shapes instants of a closed-loop run (3D or planar)."""
+    idx = np.linspace(0, len(res.t) - 1, n_shapes).astype(int)
+    shapes = [model.backbone(res["plant.q_true"][i]) for i in idx]
+    times = [float(res.t[i]) for i in idx]
+    if shapes[0].shape[1] == 3:
+        hanging = bool(np.asarray(model.params.g)[2] > 0)
+        return plot_shapes_3d(shapes, times, path, title=title, gravity_down_z=hanging)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    cmap = plt.get_cmap("viridis")
+    for i, (pts, tk) in enumerate(zip(shapes, times, strict=True)):
+        ax.plot(pts[:, 0], pts[:, 1], color=cmap(i / max(1, n_shapes - 1)), lw=1.5, label=f"t = {tk:.1f} s")
+        ax.plot(pts[-1, 0], pts[-1, 1], "o", color=cmap(i / max(1, n_shapes - 1)), ms=3)
+    ax.plot(0, 0, "ks", ms=6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)

@@ -95,6 +95,27 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
     return a
 
 
+def per_column(spec: dict[str, Any], columns: list[str], pi_nominal: np.ndarray) -> np.ndarray:
+    """K_π from a table: ``default`` for every column, or ``relative = γ`` for
+    K_π,p = γ π_p(nominal)² (adaptation scaled to each product's order of magnitude, so every
+    estimate moves at the same relative rate); other keys are substrings of column names
+    (e.g. ``"|g|"``) whose columns get that value (later keys win)."""
+    if "default" in spec:
+        out = np.full(len(columns), float(spec["default"]))
+    elif "relative" in spec:
+        out = float(spec["relative"]) * np.asarray(pi_nominal, dtype=float) ** 2
+    else:
+        raise ParameterError(f"controller.K_pi table needs 'default' or 'relative', got keys {sorted(spec)}")
+    for key, value in spec.items():
+        if key in ("default", "relative"):
+            continue
+        hit = np.array([key in c for c in columns])
+        if not hit.any():
+            raise ParameterError(f"controller.K_pi: no regressor column name contains {key!r}")
+        out[hit] = float(value)
+    return out
+
+
 @dataclass
 class Scenario:
     name: str
@@ -207,6 +228,11 @@ class Scenario:
         g = {k: v for k, v in sec.items() if k not in ("kind", "model", "n", "nominal", "nominal_error")}
         try:
             if kind == "slotine_li":
+                if isinstance(g.get("K_pi"), dict):
+                    variant = g.get("variant", "auto")
+                    g["K_pi"] = per_column(
+                        g["K_pi"], model.regressor_names(variant), model.pi(variant=variant)
+                    )
                 return SlotineLi(model, **g)
             if kind == "pd_plus":
                 return PDPlus(model, **{k: g[k] for k in ("Lambda", "Kd")})
