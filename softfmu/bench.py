@@ -11,6 +11,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -119,10 +120,157 @@ def main_planar_pendulum(args: argparse.Namespace) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if getattr(args, "fmus_only", False):
+        main_fmus(args)
+        return 0
     print("3D PCC robot (inertia = m L0²/12, hanging), medians over", args.repeat, "blocks")
     _header()
     for n in args.segments:
         for backend in ("c", "casadi"):
             _row(f"robot3d n={n}", backend, bench_robot3d(n, backend, args.repeat))
     main_planar_pendulum(args)
+    main_fmus(args)
     return 0
+
+
+# -- FMUs ------------------------------------------------------------------------------------
+def bench_fmus(repeat: int, out_dir: str | None = None) -> dict[str, float]:
+    """µs per communication step through fmpy (FMU2Slave, one setReal/getReal call per
+    direction): the 3D plant (n = 4, scenario-3 defaults, 1 ms step) with 12 inputs set and 24
+    outputs read, and its Slotine–Li controller with 60 inputs set and τ (12) or all 100
+    outputs read; the library's own step beside each."""
+    import shutil
+    import tempfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from .fmu.build import build_fmu
+    from .fmu.slave import make_controller, make_plant
+    from .fmu.spec import controller_spec, plant_spec
+
+    tmp = tempfile.mkdtemp(prefix="softfmu_bench_")
+    out: dict[str, float] = {}
+    try:
+        specs = {"plant": plant_spec("robot3d", 4), "controller": controller_spec("slotine_li", "robot3d", 4)}
+        fmus = {}
+        for role, s in specs.items():
+            path = build_fmu(s, out_dir or tmp)
+            md = read_model_description(str(path))
+            d = extract(str(path), unzipdir=tempfile.mkdtemp(dir=tmp))
+            f = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=d,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=role,
+            )
+            f.instantiate(loggingOn=False)
+            f.setupExperiment(startTime=0.0)
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+            fmus[role] = (f, {v.name: v.valueReference for v in md.modelVariables})
+        h = 1e-3
+        rng = np.random.default_rng(0)
+        plant, vr = fmus["plant"]
+        tau_vr = [vr[f"tau[{k}]"] for k in range(1, 13)]
+        out_vr = [vr[f"q[{k}]"] for k in range(1, 13)] + [vr[f"qd[{k}]"] for k in range(1, 13)]
+        tau = [0.0] * 12
+        k = [0]
+
+        def plant_step() -> None:
+            plant.setReal(tau_vr, tau)
+            plant.doStep(k[0] * h, h)
+            plant.getReal(out_vr)
+            k[0] += 1
+
+        plant_step()  # the first interval resolves the initial layer
+        out["plant_fmu_us"] = _median_restored(plant, plant_step, 200, repeat)
+        lib = make_plant(specs["plant"].to_json(), _SpecValues(specs["plant"]), 0.0, _library_model)
+        lib.step(h)
+        s1 = lib.get_state()
+
+        def lib_step() -> None:
+            lib.set_state(s1)
+            lib.step(h, np.zeros(12))
+
+        out["plant_library_us"] = _median_us(lib_step, 300, repeat)
+
+        ctrl, vr = fmus["controller"]
+        in_vr = [vr[f"{n}[{j}]"] for n in ("q", "qd", "q_d", "qd_d", "qdd_d") for j in range(1, 13)]
+        vals = list(rng.normal(0, 0.1, 60))
+        tau_out = [vr[f"tau[{j}]"] for j in range(1, 13)]
+        all_out = tau_out + [vr[f"e[{j}]"] for j in range(1, 13)] + [vr[f"pi_hat[{j}]"] for j in range(1, 77)]
+
+        def ctrl_step(outs: list[int]) -> Callable[[], None]:
+            def run() -> None:
+                ctrl.setReal(in_vr, vals)
+                ctrl.doStep(k[0] * h, h)
+                ctrl.getReal(outs)
+                k[0] += 1
+
+            return run
+
+        out["controller_fmu_us"] = _median_restored(ctrl, ctrl_step(tau_out), 200, repeat)
+        out["controller_fmu_all_outputs_us"] = _median_restored(ctrl, ctrl_step(all_out), 200, repeat)
+        out["controller_doStep_only_us"] = _median_us(lambda: ctrl.doStep(0.0, h), 300, repeat)
+        c = make_controller(specs["controller"].to_json(), _SpecValues(specs["controller"]), _library_model)
+        x = [np.array(vals[i * 12 : (i + 1) * 12]) for i in range(5)]
+        q, qd, q_d, qd_d, qdd_d = x
+        out["controller_library_us"] = _median_us(lambda: c.step(q, qd, q_d, qd_d, qdd_d, h), 300, repeat)
+        for f, _ in fmus.values():
+            f.terminate()
+            f.freeInstance()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _median_restored(fmu: Any, fn: Callable[[], None], number: int, repeat: int) -> float:
+    """As :func:`_median_us`, every block from the same FMU state (no drift over long runs)."""
+    state = fmu.getFMUstate()
+    times = []
+    for _ in range(repeat):
+        fmu.setFMUstate(state)
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
+    fmu.freeFMUstate(state)
+    return statistics.median(times) * 1e6
+
+
+class _SpecValues:
+    def __init__(self, spec: object) -> None:
+        self._g = {g.name: g for g in spec.groups}  # type: ignore[attr-defined]
+
+    def vec(self, name: str) -> np.ndarray:
+        return np.array(self._g[name].start, dtype=float)
+
+    def scalar(self, name: str) -> float:
+        return float(self._g[name].start[0])
+
+    def integer(self, name: str) -> int:
+        return int(self._g[name].start[0])
+
+
+def _library_model(kind: str, n: int, params: Any) -> Model:
+    from .models import MODELS
+
+    return MODELS[kind](params)
+
+
+def main_fmus(args: argparse.Namespace) -> None:
+    print("FMUs through fmpy (3D robot, 4 segments, 1 ms step), medians over", args.repeat, "blocks")
+    r = bench_fmus(args.repeat)
+    print(
+        f"  plant FMU: set 12 inputs + doStep + get 24 outputs  {r['plant_fmu_us']:8.1f} µs"
+        f"   (library Plant.step {r['plant_library_us']:.1f} µs; target ≤ 150)"
+    )
+    print(
+        f"  controller FMU: set 60 inputs + doStep + get τ (12) {r['controller_fmu_us']:8.1f} µs"
+        f"   (library step {r['controller_library_us']:.1f} µs; target ≤ 100)"
+    )
+    print(
+        f"  controller FMU: ... + get all 100 outputs           {r['controller_fmu_all_outputs_us']:8.1f} µs"
+    )
+    print(f"  controller FMU: doStep alone                         {r['controller_doStep_only_us']:8.1f} µs")

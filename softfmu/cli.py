@@ -57,6 +57,21 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(args)
 
 
+def _env(args: argparse.Namespace) -> int:
+    from .fmu.env import host_env_lines
+
+    print("\n".join(host_env_lines()))
+    return 0
+
+
+def _build(args: argparse.Namespace) -> int:
+    from .fmu.build import build_all
+
+    paths = build_all(args.out)
+    print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -68,7 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("bench", help="measure µs per dynamics evaluation and per integration step")
     b.add_argument("--segments", type=int, nargs="*", default=[1, 2, 4, 8])
     b.add_argument("--repeat", type=int, default=5)
+    b.add_argument("--fmus-only", action="store_true", help="only the FMU step through fmpy")
     b.set_defaults(func=_bench)
+    f = sub.add_parser("build", help="build every FMU and its README into a folder")
+    f.add_argument("--out", default="fmus")
+    f.set_defaults(func=_build)
+    e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
+    e.set_defaults(func=_env)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

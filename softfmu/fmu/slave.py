@@ -47,6 +47,22 @@ _SPEC: dict[str, Any] | None = None
 REFERENCE_KINDS = ("constant", "sine", "smooth_step")
 
 
+_HELD: list[dict[str, Any]] = []
+
+
+def hold(module_globals: dict[str, Any]) -> None:
+    """Keep one more reference to a slave module's globals.
+
+    pythonfmu 0.7.0's ``findClass`` (run at every fmi2Instantiate) executes the slave module's
+    code again in the module's namespace and then releases a reference to that namespace it
+    never took (``Py_DECREF`` of the borrowed ``PyModule_GetDict``).  A slave module that
+    defines no functions has few references to its namespace, so after an instantiation or two
+    the namespace is freed and the next instantiation fails ("module has no attribute").  The
+    generated slave module calls this at every execution: one reference taken per one released.
+    """
+    _HELD.append(module_globals)
+
+
 class Values(Protocol):
     """Parameter values by name (the slave, or the spec's defaults at build time)."""
 
@@ -144,7 +160,7 @@ class SoftSlave(Fmi2Slave):
         return name in self._slot
 
     def publish(self, name: str, values: Any) -> None:
-        self._v[self._slot[name]] = [float(x) for x in values]
+        self._v[self._slot[name]] = np.asarray(values, dtype=float).reshape(-1).tolist()
 
     def _bad_vr(self, vrs: Any, real: bool) -> str:
         for vr in vrs:
@@ -178,21 +194,21 @@ class SoftSlave(Fmi2Slave):
 
     def _set(self, vrs: list[int], values: list[Any], real: bool) -> None:
         try:
-            bad = self._bad_vr(vrs, real)
-            if bad:
-                self.log(f"set: {bad}; ignored", Fmi2Status.error)
-                return
-            v, is_param = self._v, self._is_param
+            v, is_real, is_param = self._v, self._is_real, self._is_param
+            conv = float if real else int
             for vr, x in zip(vrs, values, strict=True):
-                if self._initialized and is_param[vr] and v[vr] != x:
-                    self.log(
-                        f"parameter {self.vars[vr].name} cannot change after initialization; ignored",
-                        Fmi2Status.warning,
-                    )
-                    continue
-                v[vr] = float(x) if real else int(x)
+                if vr < 0 or is_real[vr] != real:
+                    self.log(f"set: {self._bad_vr([vr], real)}; ignored", Fmi2Status.error)
+                elif self._initialized and is_param[vr]:
+                    if v[vr] != x:
+                        self.log(
+                            f"parameter {self.vars[vr].name} cannot change after initialization; ignored",
+                            Fmi2Status.warning,
+                        )
+                else:
+                    v[vr] = conv(x)
         except Exception:
-            self.log(f"set: {traceback.format_exc()}", Fmi2Status.error)
+            self.log(f"set: {self._bad_vr(vrs, real) or traceback.format_exc()}", Fmi2Status.error)
 
     # -- life cycle ----------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: Any = None, tolerance: Any = None) -> None:

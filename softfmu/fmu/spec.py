@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.reference import ReferenceChannel
 from ..models import MODELS, Model
 from ..params import Field, ModelParams
 
@@ -271,15 +272,28 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
     model = _model(kind, n)
     params = _default_params(kind, n)
     sc = _scenario_for(kind, n, "plant")
-    q0 = np.zeros(model.nq)
-    qd0 = np.zeros(model.nq)
+    q0, qd0 = np.zeros(model.nq), np.zeros(model.nq)
     noise: dict[str, Any] = {}
     dist: dict[str, Any] = {}
     integ: dict[str, Any] = {}
-    if sc is not None:
-        q0, qd0 = sc.initial_state(model)
-        sec = sc.data["plant"]
-        noise, dist, integ = sec.get("noise", {}), sec.get("disturbance", {}), sec.get("integrator", {})
+    if sc is not None:  # the scenario's plant, as the library builds it
+        pl = sc.plant()
+        q0, qd0 = pl.q_true, pl.qd_true
+        noise = {"q_std": pl.noise.q_std, "qd_std": pl.noise.qd_std, "seed": pl.noise.seed}
+        d = pl.disturbance
+        dist = {
+            "magnitude": d.magnitude,
+            "direction": d.direction,
+            "start": d.start if np.isfinite(d.start) else 0.0,
+        }
+        st = pl.integrator.settings
+        integ = {
+            "rtol": st.rtol,
+            "atol": st.atol,
+            "h_init": st.h_init,
+            "h_max": st.h_max,
+            "max_substeps": st.max_substeps,
+        }
     dim = model.DIM
     labels = _coord_labels(kind, model)
     tip_labels = tuple(f"tip of segment {i // dim + 1}, {'xyz'[i % dim]}" for i in range(model.n_ext))
@@ -388,7 +402,12 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
     nq, nu = model.nq, model.nu
     labels = _coord_labels(kind, model)
     sc = _scenario_for(kind, n, "controller")
-    gains = dict(sc.data["controller"]) if sc is not None else {}
+    gains: dict[str, Any] = {}
+    if sc is not None:  # the scenario's controller gains, as the library reads them
+        c = sc.controller()
+        gains = {"Lambda": getattr(c, "Lambda", 7.0), "Kd": getattr(c, "Kd", 1.0)}
+        if getattr(c, "variant", None) == variant and hasattr(c, "K_pi"):
+            gains.update(K_pi=c.K_pi, pi_hat0=c.pi_hat0)
     params = _default_params(kind, n, "controller")
     groups = [
         *_io(kind, model, "input", ("q", "qd"), "measured "),
@@ -489,11 +508,11 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
     nq = model.nq
     labels = _coord_labels(kind, model)
     sc = _scenario_for(kind, n, "controller")
-    chans: list[dict[str, Any]] = list(sc.data["reference"]["channels"]) if sc is not None else []
-    chans += [{}] * (nq - len(chans))
+    chans: list[Any] = list(sc.reference().channels) if sc is not None else []
+    chans += [ReferenceChannel()] * (nq - len(chans))
 
     def col(key: str, default: float) -> list[float]:
-        return [float(c.get(key, default)) for c in chans]
+        return [float(getattr(c, key)) for c in chans]
 
     qu = _coord_units(kind, nq, "q")
     groups = [
@@ -502,7 +521,7 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
             "kind",
             "parameter",
             "channel kind: " + ", ".join(f"{i} = {k}" for i, k in enumerate(REFERENCE_KINDS)),
-            [REFERENCE_KINDS.index(c.get("kind", "constant")) for c in chans],
+            [REFERENCE_KINDS.index(c.kind) for c in chans],
             ("",) * nq,
             labels,
             typ="Integer",
