@@ -137,6 +137,12 @@ class SoftSlave(Fmi2Slave):
         self._error = ""  # set when initialization failed: every step refuses with it
         self._initialized = False
 
+    def log(
+        self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None
+    ) -> None:
+        """As pythonfmu's, with ``%`` escaped: FMI loggers treat the message as a printf format."""
+        super().log(msg.replace("%", "%%"), status, category)
+
     # -- values --------------------------------------------------------------------------
     def _getter(self, vr: int) -> Any:
         return lambda: self._v[vr]
