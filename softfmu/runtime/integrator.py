@@ -24,6 +24,12 @@ class IntegratorSettings:
     h_init : first substep [s] (None: the interval itself, shrunk by the controller)
     h_max : largest substep [s] (None: no limit)
     max_substeps : per interval, before the run is declared diverged
+    velocity_error : ``"absolute"`` — q̇ errors measured like q's, against atol + rtol |q̇|;
+        ``"position"`` — a q̇ error is weighed by the substep, h δq̇ (the position error it
+        causes), against the position tolerance: the velocities of near-massless modes then
+        count like the algebraic variables they nearly are (the index-2 scaling of RADAU5).
+        The planar robot's light modes (time constants ~0.3 µs) re-excited by every jump of a
+        sampled τ otherwise force ~300 substeps of 10 ns per interval.
     """
 
     rtol: float = 1e-6
@@ -32,6 +38,7 @@ class IntegratorSettings:
     h_max: float | None = None
     h_min: float = 1e-12
     max_substeps: int = 100_000
+    velocity_error: str = "absolute"
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol", "h_min"):
@@ -42,6 +49,10 @@ class IntegratorSettings:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"integrator: {name} must be > 0 s or None, got {v!r}")
+        if self.velocity_error not in ("absolute", "position"):
+            raise ParameterError(
+                f"integrator: velocity_error must be 'absolute' or 'position', got {self.velocity_error!r}"
+            )
         if self.max_substeps < 1:
             raise ParameterError(f"integrator: max_substeps must be >= 1, got {self.max_substeps}")
 
@@ -95,6 +106,8 @@ class Integrator:
         done = 0.0
         h = min(self.h_next or H, s.h_max or math.inf)
         n_sub = 0
+        by_position = s.velocity_error == "position"
+        nq = xk.size // 2
         while done < H:
             n_sub += 1
             if n_sub > s.max_substeps:
@@ -109,6 +122,12 @@ class Integrator:
             self._step.eval()
             x_new = self._x_new
             r = self._err / (s.atol + s.rtol * np.maximum(np.abs(xk), np.abs(x_new)))
+            if by_position:
+                r[nq:] = (
+                    h_try
+                    * self._err[nq:]
+                    / (s.atol + s.rtol * np.maximum(np.abs(xk[:nq]), np.abs(x_new[:nq])))
+                )
             e = math.sqrt(float(r @ r) / r.size)
             if not math.isfinite(e):  # also catches a non-finite x_new (it enters the scale)
                 e = math.inf

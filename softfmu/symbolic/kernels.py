@@ -89,5 +89,8 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
         ri = f_val + sum((c / H * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), ca.MX.zeros(2 * n))
         U.append(stage(ri, Lval, Bval, P, H))
     x_new = X + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), ca.MX.zeros(2 * n))
-    err = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), ca.MX.zeros(2 * n))
+    err_raw = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), ca.MX.zeros(2 * n))
+    # filtered estimate (I − hγW)⁻¹ err (Shampine's filter, as in RADAU5): the embedded
+    # solution does not damp the stiff modes; one more stage solve
+    err = stage(err_raw / (H * tab.GAMMA), Lval, Bval, P, H)
     return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])
