@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     f.set_defaults(func=_build)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)
+    from .scenarios.cli import add_commands as scenario_commands
+
+    scenario_commands(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -22,7 +22,7 @@ from ..sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
 from ..sim.plant import Disturbance, Noise, Plant
 
 DATA = Path(__file__).with_name("data")
-CONTROLLERS = ("slotine_li", "pd_plus", "computed_torque", "lqr")
+CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
 
 
 def available() -> list[str]:
@@ -236,6 +236,8 @@ class Scenario:
                 return SlotineLi(model, **g)
             if kind == "pd_plus":
                 return PDPlus(model, **{k: g[k] for k in ("Lambda", "Kd")})
+            if kind == "pd":  # the same law without any model: π̂ ≡ 0
+                return SlotineLi(model, g["Lambda"], g["Kd"], 0.0)
             if kind == "computed_torque":
                 return ComputedTorque(model, g["Kp"], g["Kv"])
             if kind == "lqr":

@@ -1,0 +1,116 @@
+"""``softfmu scenario …``: the paper's scenarios run in the library (no FMI)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from ..errors import ParameterError
+
+
+def _overrides(pairs: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ParameterError(f"--set needs KEY=VALUE (TOML value), got {pair!r}")
+        try:
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"--set {key}: {value!r} is not a TOML value ({exc})") from exc
+    return out
+
+
+def _list(args: argparse.Namespace) -> int:
+    from .scenario import available, load
+
+    for name in available():
+        sc = load(name)
+        print(f"{name:10s} {sc.title}")
+        print(f"{'':10s} variants: {', '.join(sorted(sc.data.get('variants', {}))) or '–'}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .report import run_scenario
+
+    s = run_scenario(args.name, args.variant, args.out, _overrides(args.set), progress=not args.quiet)
+    m = s["metrics"]
+    print(
+        f"{s['scenario']} {' '.join(s['variants'])}: {s['status']} {s['message']}\n"
+        f"  RMS error {m['rms_e']:.4g} (after the disturbance {m['rms_e_dist']:.4g}), "
+        f"max ‖π̂‖ {m['pi_hat_max']:.4g}, max |τ| {m['tau_peak']:.4g}\n"
+        f"  {s['t_end']:g} s simulated in {s['wall_s']:.2f} s: {s['real_time_factor']:.1f}x real time"
+    )
+    for f in s["files"]:
+        print(f"  wrote {f}")
+    return 0 if s["status"] == "ok" else 2
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import compare, markdown_table
+
+    rows = compare(args.name, args.variant, args.error, overrides=_overrides(args.set))
+    table = markdown_table(rows)
+    print(table)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tag = "_".join([args.name, *args.variant])
+    (out / f"{tag}_compare.md").write_text(table + "\n")
+    (out / f"{tag}_compare.json").write_text(json.dumps(rows, indent=2, default=float))
+    return 0
+
+
+def _stability(args: argparse.Namespace) -> int:
+    from ..sim.stability import loop_stability, max_stable_step
+    from .scenario import load
+
+    sc = load(args.name, args.variant, _overrides(args.set))
+    plant, ctrl = sc.plant_model(), sc.controller()
+    z = plant.pi() if ctrl.n_pi == len(plant.regressor_columns) else None
+    scheme = sc.experiment.get("scheme", "jacobi")
+    st = loop_stability(plant, ctrl, sc.h, z_star=z, scheme=scheme)
+    h_max = max_stable_step(plant, ctrl, 1e-5, 1.0, scheme=scheme, z_star=z, n_grid=21)
+    print(
+        f"{sc.name} {' '.join(args.variant)} ({scheme}, at q = 0"
+        f"{', π̂ = π(p)' if z is not None else ''}): spectral radius {st.rho:.6f} at h = {sc.h:g} s "
+        f"({'stable' if st.stable else 'UNSTABLE'}, {st.n_neutral} neutral); largest stable h ≈ {h_max:.3g} s"
+    )
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("scenario", help="the paper's scenarios in the library: list, run, compare, stability")
+    ss = p.add_subparsers(dest="scenario_command", required=True)
+    ls = ss.add_parser("list", help="the shipped scenarios and their variants")
+    ls.set_defaults(func=_list)
+    for name, func, helptext in (
+        ("run", _run, "run a scenario, write CSV, metrics and plots"),
+        ("compare", _compare, "adaptive vs fixed-gain baselines with a wrong model"),
+        ("stability", _stability, "sampled-loop spectral radius and largest stable step"),
+    ):
+        c = ss.add_parser(name, help=helptext)
+        c.add_argument("name", help="scenario name (softfmu scenario list) or a TOML file")
+        c.add_argument("--variant", "-v", action="append", default=[], help="variant (repeatable)")
+        c.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a scenario value, e.g. controller.Lambda=3",
+        )
+        if name != "stability":
+            c.add_argument("--out", default="out", help="output folder")
+        if name == "run":
+            c.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "compare":
+            c.add_argument(
+                "--error",
+                type=float,
+                default=1.5,
+                help="factor on every physical parameter of the controllers' model",
+            )
+        c.set_defaults(func=func)
