@@ -1,0 +1,118 @@
+"""The paper's scenarios (data files) and what a reproduction must show (issue 4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softfmu.errors import ParameterError
+from softfmu.scenarios import available, load
+from softfmu.scenarios.cli import _overrides
+from softfmu.scenarios.compare import compare
+
+
+def test_every_scenario_and_variant_builds() -> None:
+    assert available() == ["pendulum", "planar", "robot3d"]
+    for name in available():
+        sc = load(name)
+        for v in [None, *sc.data.get("variants", {})]:
+            s = load(name, [v] if v else [])
+            plant, ctrl, ref = s.plant(), s.controller(), s.reference()
+            assert ref.n == ctrl.nq <= plant.nq
+            assert s.h > 0 and s.t_end > s.h
+
+
+def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ParameterError, match="unknown scenario 'nope'"):
+        load("nope")
+    with pytest.raises(ParameterError, match="has no variant 'x'; variants"):
+        load("planar", ["x"])
+    with pytest.raises(ParameterError, match="'nosuch' is not a table"):
+        load("planar", overrides={"nosuch.value": 1})
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant\nmodel = 1")
+    with pytest.raises(ParameterError, match="is not valid TOML"):
+        load(bad)
+    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]"):
+        load("planar", overrides={"plant.params.mass": 1.0}).plant_params()
+    with pytest.raises(ParameterError, match="plant.model must be one of"):
+        load("planar", overrides={"plant.model": "robot9d"}).plant_model()
+    with pytest.raises(ParameterError, match=r"segment 2: m must be > 0 kg, got -1"):
+        load("planar", overrides={"plant.params.m": [0.01, -1.0, 0.01, 0.01]}).plant_params()
+    with pytest.raises(ParameterError, match="controller.kind must be one of"):
+        load("planar", overrides={"controller.kind": "fuzzy"}).controller()
+    with pytest.raises(ParameterError, match="no regressor column name contains 'zz'"):
+        load("robot3d", overrides={"controller.K_pi": {"default": 1.0, "zz": 2.0}}).controller()
+    assert _overrides(["controller.Lambda=3", "plant.noise.seed=4", "x.y=[1, 2]"]) == {
+        "controller.Lambda": 3,
+        "plant.noise.seed": 4,
+        "x.y": [1, 2],
+    }
+    with pytest.raises(ParameterError, match="--set needs KEY=VALUE"):
+        _overrides(["Lambda"])
+
+
+def test_initial_state_is_the_papers_initial_error() -> None:
+    sc = load("robot3d")
+    q0, qd0 = sc.initial_state(sc.plant_model())
+    q_d0 = sc.reference().sample(0.0)[0]
+    assert np.allclose(q_d0 - q0, [0.05] * 6 + [-0.05] * 6) and not qd0.any()
+    sc = load("pendulum")
+    q0, _ = sc.initial_state(sc.plant_model())
+    assert np.allclose(-q0, [np.pi / 4, -np.pi / 4])  # θ_d = 0, error (π/4, −π/4)
+    sc = load("planar")
+    q0, _ = sc.initial_state(sc.plant_model())
+    assert np.allclose(sc.reference().sample(0.0)[0] - q0, [1, -1, 1, -1])
+
+
+def _tail(res, a: float, b: float) -> float:  # type: ignore[no-untyped-def]
+    e = res["reference.q_d"] - res["plant.q_true"][:, : res["reference.q_d"].shape[1]]
+    sel = (res.t >= a) & (res.t < b)
+    return float(np.sqrt(np.mean(e[sel] ** 2)))
+
+
+def test_scenario3_tracks_bounded_and_recovers() -> None:
+    sc = load("robot3d")
+    res = sc.run()
+    m = sc.metrics(res)
+    assert res.status == "ok"
+    assert _tail(res, 20, 50) < 0.5 * _tail(res, 0, 10)  # converging
+    assert m.rms_e < 0.06 and m.rms_e_dist < 0.06  # measured 0.048, 0.042
+    assert m.pi_hat_max < 100  # bounded (measured 54)
+    assert _tail(res, 80, 100) < _tail(res, 50, 55)  # recovers after the 5 N payload
+
+
+def test_scenario1_higher_gains_converge_faster() -> None:
+    low, high = load("planar"), load("planar", ["high"])
+    r_low, r_high = low.run(), high.run()
+    assert r_low.status == r_high.status == "ok"
+    m_low, m_high = low.metrics(r_low), high.metrics(r_high)
+    assert m_high.rms_e < 0.25 * m_low.rms_e  # measured 0.027 vs 0.18
+    for r in (r_low, r_high):
+        assert _tail(r, 15, 25) < 0.6 * _tail(r, 0, 5)
+    assert m_high.rms_e_dist < 0.1 and m_high.pi_hat_max < 10
+
+
+@pytest.mark.parametrize(
+    # measured RMS θ0 over [100, 125) and [170, 200) s: 0.085/0.10, 0.009/0.017, 0.010/0.012
+    "variants, final",
+    [((), 0.15), (("k4",), 0.03), (("k4", "pcc"), 0.03)],
+)
+def test_scenario2_pendulum_reaches_upright(variants: tuple[str, ...], final: float) -> None:
+    """From (θ0, θ1) = (−π/4, π/4) the pendulum falls, whips and comes back upright (θ_d = 0):
+    RMS θ0 small before the disturbance at 125 s and again after it.  (The k = 1 PCC plant with
+    the paper's gains is still recovering at 200 s — see the README — and is not asserted.)"""
+    sc = load("pendulum", list(variants))
+    res = sc.run()
+    assert res.status == "ok"
+    assert _tail(res, 100, 125) < final
+    assert _tail(res, 170, 200) < final
+    assert sc.metrics(res).pi_hat_max < 5
+
+
+def test_adaptive_beats_the_baselines_with_50_percent_error_planar() -> None:
+    rows = {r["controller"]: r for r in compare("planar", ["high"], 1.5)}
+    adaptive = rows.pop("slotine_li")
+    assert adaptive["status"] == "ok"
+    for r in rows.values():
+        assert r["status"] != "ok" or r["rms_e"] > 5 * adaptive["rms_e"]
