@@ -82,11 +82,79 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the runs behind the README's scenario tables: (scenario, variants)
+PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("planar", ()),
+    ("planar", ("high",)),
+    ("planar", ("high", "push")),
+    ("pendulum", ()),
+    ("pendulum", ("k4",)),
+    ("pendulum", ("pcc",)),
+    ("pendulum", ("k4", "pcc")),
+    ("pendulum", ("consistent",)),
+    ("pendulum", ("consistent", "k4")),
+    ("pendulum", ("consistent", "k4", "pcc")),
+    ("robot3d", ()),
+)
+PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("planar", ()),
+    ("planar", ("high",)),
+    ("pendulum", ()),
+    ("pendulum", ("k4",)),
+    ("pendulum", ("pcc",)),
+    ("pendulum", ("k4", "pcc")),
+    ("robot3d", ()),
+)
+
+
+def _paper(args: argparse.Namespace) -> int:
+    """Every run and comparison of the README's tables; writes ``summary.md`` and the plots."""
+    from .compare import compare, markdown_table
+    from .report import run_scenario
+
+    out = Path(args.out)
+    lines = [
+        "# The paper's scenarios, reproduced",
+        "",
+        "## Runs",
+        "",
+        "| scenario | variants | status | RMS e | RMS e after dist. | peak e after dist. | max ‖π̂‖ "
+        "| max abs τ | real time × |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, variants in PAPER_RUNS:
+        s = run_scenario(name, variants, out, progress=not args.quiet)
+        m = s["metrics"]
+        lines.append(
+            f"| {name} | {' '.join(variants) or '–'} | {s['status']} | {m['rms_e']:.4g} | {m['rms_e_dist']:.4g} "
+            f"| {m['e_dist_peak']:.4g} | {m['pi_hat_max']:.4g} | {m['tau_peak']:.4g} | {s['real_time_factor']:.0f} |"
+        )
+        print(lines[-1], flush=True)
+    lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
+    for name, variants in PAPER_COMPARISONS:
+        lines += [
+            f"### {name} {' '.join(variants)}",
+            "",
+            markdown_table(compare(name, variants, args.error)),
+            "",
+        ]
+        print(lines[-2], flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'summary.md'} and the plots next to it")
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("scenario", help="the paper's scenarios in the library: list, run, compare, stability")
     ss = p.add_subparsers(dest="scenario_command", required=True)
     ls = ss.add_parser("list", help="the shipped scenarios and their variants")
     ls.set_defaults(func=_list)
+    pp = ss.add_parser("paper", help="every run and comparison of the README's tables (a few minutes)")
+    pp.add_argument("--out", default="out/paper")
+    pp.add_argument("--error", type=float, default=1.5)
+    pp.add_argument("--quiet", action="store_true")
+    pp.set_defaults(func=_paper)
     for name, func, helptext in (
         ("run", _run, "run a scenario, write CSV, metrics and plots"),
         ("compare", _compare, "adaptive vs fixed-gain baselines with a wrong model"),
