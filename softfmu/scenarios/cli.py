@@ -125,10 +125,10 @@ def _paper(args: argparse.Namespace) -> int:
     for name, variants in PAPER_RUNS:
         s = run_scenario(name, variants, out, progress=not args.quiet)
         m = s["metrics"]
-        lines.append(
-            f"| {name} | {' '.join(variants) or '–'} | {s['status']} | {m['rms_e']:.4g} | {m['rms_e_dist']:.4g} "
-            f"| {m['e_dist_peak']:.4g} | {m['pi_hat_max']:.4g} | {m['tau_peak']:.4g} | {s['real_time_factor']:.0f} |"
-        )
+        cells = [name, " ".join(variants) or "–", s["status"]]
+        cells += [f"{m[k]:.4g}" for k in ("rms_e", "rms_e_dist", "e_dist_peak", "pi_hat_max", "tau_peak")]
+        cells.append(f"{s['real_time_factor']:.0f}")
+        lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
     lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
     for name, variants in PAPER_COMPARISONS:
