@@ -58,7 +58,7 @@ def compare(
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     out = [
-        "| controller | status | RMS e (before dist.) | RMS e (after dist.) | max ‖π̂‖ | max |τ| |",
+        "| controller | status | RMS e (before dist.) | RMS e (after dist.) | max ‖π̂‖ | max abs τ |",
         "|---|---|---|---|---|---|",
     ]
 
