@@ -93,6 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     from .scenarios.cli import add_commands as scenario_commands
 
     scenario_commands(sub)
+    from .campaign.cli import add_commands as campaign_commands
+
+    campaign_commands(sub)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

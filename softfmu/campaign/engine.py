@@ -1,0 +1,219 @@
+"""The campaign engine: plan the runs, skip the stored ones, execute the rest, store each one
+as it finishes, then judge the criteria and write the report.
+
+The engine never cares where a run executes (:mod:`.executors`) or how (:mod:`.worker`'s
+back-ends).  Interrupting it (Ctrl-C, a killed process) loses at most the runs in flight;
+starting it again with the same campaign and folder runs only what is missing.  A run lost by
+the executor (a killed worker) is given to the executor again, up to ``max_lost`` times.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from .executors import DaskPool, LocalPool, make_executor
+from .sampling import plan as make_plan
+from .spec import CampaignSpec
+from .store import Store
+
+MAX_LOST = 3
+
+
+def _fmt(s: float) -> str:
+    s = max(0, int(round(s)))
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
+class Progress:
+    """``name [#####·····] 12/40 runs, 1 not ok | 0.8 runs/s | 0:15 elapsed | eta 0:35``."""
+
+    def __init__(self, label: str, total: int, stored: int, stream: TextIO | None) -> None:
+        self.label, self.total, self.stored = label, total, stored
+        self.stream = stream
+        self.start = time.perf_counter()
+        self.done = 0
+        self.bad = 0
+        self._last = 0.0
+        self._tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+
+    def update(self, status: str | None = None, force: bool = False) -> None:
+        if status is not None:
+            self.done += 1
+            self.bad += status != "ok"
+        if self.stream is None:
+            return
+        now = time.perf_counter()
+        if not force and status is None and now - self._last < 1.0:
+            return
+        if not self._tty and not force and status is None:
+            return
+        self._last = now
+        el = now - self.start
+        n = self.stored + self.done
+        frac = n / self.total if self.total else 1.0
+        bar = "#" * int(frac * 25)
+        todo = self.total - n
+        rate = self.done / el if el > 0 and self.done else 0.0
+        eta = _fmt(todo / rate) if rate > 0 else "--:--"
+        line = (
+            f"{self.label} [{bar:<25}] {n}/{self.total} runs, {self.bad} not ok | "
+            f"{rate:.2f} runs/s | {_fmt(el)} elapsed | eta {eta}"
+        )
+        self.stream.write(("\r" + line + "  ") if self._tty else line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is not None and self._tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclass
+class CampaignOutcome:
+    folder: Path
+    total: int
+    counts: dict[str, int]
+    ran: int
+    elapsed_s: float
+    interrupted: bool = False
+    criteria: list[dict[str, Any]] = field(default_factory=list)
+    passed: bool | None = None
+    report: Path | None = None
+    executor: str = ""
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: TextIO | None = sys.stderr,
+    retry_failed: bool = False,
+    restart: bool = False,
+    report: bool = True,
+    executor: LocalPool | DaskPool | None = None,
+) -> CampaignOutcome:
+    """Run every missing run of ``spec`` into the folder ``out``; see the module docstring."""
+    folder = Path(out)
+    t_start = time.perf_counter()
+    plan = make_plan(spec)
+    with Store(folder) as store:
+        store.bind(spec.fingerprint(), spec.definition(), force=restart)
+        if retry_failed:
+            store.forget(("error", "crashed"))
+        stored = store.done()
+        todo = deque(i for i in range(spec.n_runs) if i not in stored)
+        fmu_dir = None
+        if todo and spec.target.backend == "fmu":
+            fmu_dir = str(_build_fmus(plan, folder / "fmus"))
+        prog = Progress(spec.name, spec.n_runs, spec.n_runs - len(todo), progress)
+        ran = 0
+        interrupted = False
+        ex = None
+        if todo:
+            ex = executor or make_executor(workers, scheduler)
+        inflight: dict[Any, int] = {}
+        lost = dict.fromkeys(todo, 0)
+        crashed = dict.fromkeys(todo, 0)
+        try:
+            if ex is not None:
+                window = 2 * ex.slots
+                prog.update(force=True)
+                while todo or inflight:
+                    while todo and len(inflight) < window:
+                        i = todo.popleft()
+                        task = plan.task(i)
+                        task["fmu_dir"] = fmu_dir
+                        inflight[ex.submit(task)] = i
+                    for fut in ex.wait(list(inflight), timeout=1.0):
+                        i = inflight.pop(fut)
+                        try:
+                            res = fut.result()
+                        except ex.lost_errors as exc:
+                            ex.lost(fut)
+                            lost[i] += 1
+                            if lost[i] <= MAX_LOST:
+                                todo.appendleft(i)
+                                continue
+                            res = {
+                                "index": i,
+                                "status": "crashed",
+                                "params": plan.values(i),
+                                "message": f"lost {lost[i]} times by the executor: "
+                                f"{type(exc).__name__}: {exc}",
+                                "metrics": None,
+                                "timings": {},
+                            }
+                        except Exception as exc:  # the executor delivered an error instead of a result
+                            res = {
+                                "index": i,
+                                "status": "error",
+                                "params": plan.values(i),
+                                "message": f"{type(exc).__name__}: {exc}",
+                                "metrics": None,
+                                "timings": {},
+                            }
+                        if res["status"] == "crashed" and crashed[i] < spec.target.retries:
+                            crashed[i] += 1
+                            todo.appendleft(i)
+                            continue
+                        store.put(res, attempts=1 + crashed[i] + lost[i])
+                        ran += 1
+                        prog.update(res["status"])
+                    prog.update()
+        except KeyboardInterrupt:
+            interrupted = True
+            if ex is not None:
+                ex.cancel(list(inflight))
+        finally:
+            prog.close()
+            if ex is not None and executor is None:
+                ex.close(abort=interrupted)
+        counts: dict[str, int] = {}
+        for status in store.done().values():
+            counts[status] = counts.get(status, 0) + 1
+    outcome = CampaignOutcome(
+        folder,
+        spec.n_runs,
+        counts,
+        ran,
+        time.perf_counter() - t_start,
+        interrupted,
+        executor=ex.description if ex is not None else "",
+    )
+    if interrupted:
+        raise CampaignInterrupted(outcome)
+    from .report import judge, write_report
+
+    outcome.criteria, outcome.passed = judge(spec, folder)
+    if report:
+        outcome.report = write_report(spec, folder)
+    return outcome
+
+
+class CampaignInterrupted(KeyboardInterrupt):
+    """Raised after a Ctrl-C once the stored runs are safe; ``outcome`` says how many."""
+
+    def __init__(self, outcome: CampaignOutcome) -> None:
+        super().__init__(f"interrupted: {sum(outcome.counts.values())} of {outcome.total} runs stored")
+        self.outcome = outcome
+
+
+def _build_fmus(plan: Any, folder: Path) -> Path:
+    """The base scenario's FMUs, built once per campaign folder (a resumed campaign keeps
+    running the FMUs it started with)."""
+    from ..fmu.build import build_fmu
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for spec in plan.fmu_specs().values():
+        if not (folder / f"{spec.identifier}.fmu").exists():
+            build_fmu(spec, folder)
+    return folder

@@ -1,0 +1,483 @@
+"""Judging a campaign and writing its report (from the stored runs alone).
+
+:func:`judge` evaluates every criterion over the stored runs (a run without metrics — error,
+crash — fails every criterion).  :func:`write_report` writes into the campaign folder
+``report.md`` (with the PNGs beside it), ``report.html`` (the same, self-contained: PNGs
+embedded), ``runs.csv`` (one row per run: status, varied values, metrics, timings) and
+``summary.json``.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import METRICS, CampaignSpec
+from .store import RunRecord, Store, write_atomic
+
+_NUMERIC = tuple(m for m in METRICS if m != "diverged")
+
+
+def judge(spec: CampaignSpec, folder: str | Path) -> tuple[list[dict[str, Any]], bool | None]:
+    """Per criterion: passed/total runs, the share required, and the verdict; overall verdict
+    (None without criteria).  The verdict needs every run of the campaign stored."""
+    with Store(folder) as store:
+        recs = [r for r in store.records() if r.idx < spec.n_runs]
+    return _judge(spec, recs)
+
+
+def _judge(spec: CampaignSpec, recs: list[RunRecord]) -> tuple[list[dict[str, Any]], bool | None]:
+    out = []
+    complete = len(recs) == spec.n_runs
+    for c in spec.criteria:
+        ok = [r.idx for r in recs if c.check(r.metrics)]
+        n = len(recs)
+        share = len(ok) / n if n else 0.0
+        out.append(
+            {
+                "name": c.name,
+                "rule": c.text,
+                "passed": len(ok),
+                "runs": n,
+                "share": share,
+                "required": c.fraction,
+                "verdict": bool(complete and share >= c.fraction - 1e-12),
+                "failing": [r.idx for r in recs if r.idx not in set(ok)],
+            }
+        )
+    return out, (all(x["verdict"] for x in out) if out else None)
+
+
+def _quantiles(v: np.ndarray) -> dict[str, float]:
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {k: math.nan for k in ("min", "p5", "median", "p95", "max")} | {"n": 0}
+    q = np.percentile(v, [0, 5, 50, 95, 100])
+    return {"min": q[0], "p5": q[1], "median": q[2], "p95": q[3], "max": q[4], "n": int(v.size)}
+
+
+def _g(x: Any) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        return "–" if math.isnan(x) else f"{x:.4g}"
+    if isinstance(x, list):
+        if len(x) > 4:
+            a = np.asarray(x, dtype=float)
+            return f"[{len(x)} values {a.min():.3g}…{a.max():.3g}]"
+        return "[" + ", ".join(_g(v) for v in x) + "]"
+    return str(x)
+
+
+def _flat(params: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, list) and v and all(isinstance(x, int | float) for x in v):
+            for j, x in enumerate(v):
+                out[f"{k}[{j + 1}]"] = x
+        else:
+            out[k] = v
+    return out
+
+
+# -- figures ---------------------------------------------------------------------------------------
+def _png(fig: Any) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _histograms(spec: CampaignSpec, recs: list[RunRecord]) -> bytes | None:
+    from ..plotting import plt
+
+    cols = [m for m in _NUMERIC if any(r.metrics and _finite(r.metrics.get(m)) for r in recs)]
+    if not cols:
+        return None
+    fig, axes = plt.subplots(1, len(cols), figsize=(3.2 * len(cols), 2.8), squeeze=False)
+    for ax, m in zip(axes[0], cols, strict=True):
+        v = np.array([r.metrics[m] for r in recs if r.metrics and _finite(r.metrics.get(m))], dtype=float)
+        ax.hist(v, bins=min(30, max(5, v.size // 2)), color="#4878a8", alpha=0.85)
+        for c in spec.criteria:
+            if c.metric == m and c.op in ("max", "min"):
+                ax.axvline(float(c.value), color="#c03030", ls="--", lw=1.2, label=f"{c.op} {c.value:g}")
+                ax.legend(fontsize=7)
+        ax.set_title(m, fontsize=9)
+        ax.set_xlabel({"rms_e": "rad or m", "rms_e_dist": "rad or m", "e_dist_peak": "rad or m"}.get(m, ""))
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("runs")
+    fig.suptitle(f"{spec.name}: metric distributions over {len(recs)} runs", fontsize=10)
+    return _png(fig)
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _envelope(spec: CampaignSpec, store: Store, recs: list[RunRecord], worst: list[int]) -> bytes | None:
+    from ..plotting import plt
+
+    series: list[tuple[RunRecord, dict[str, np.ndarray]]] = []
+    for r in recs:
+        s = store.series(r)
+        if s is not None and "e_rms" in s and s["time"].size > 1:
+            series.append((r, s))
+    if not series:
+        return None
+    t_ref = max((s["time"] for _, s in series), key=lambda t: t.size)
+    E = np.full((len(series), t_ref.size), np.nan)
+    for j, (_, s) in enumerate(series):
+        t, e = s["time"], s["e_rms"]
+        inside = t_ref <= t[-1] + 1e-12
+        E[j, inside] = np.interp(t_ref[inside], t, e)
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    with np.errstate(all="ignore"):
+        lo, p5, med, p95, hi = (np.nanpercentile(E, q, axis=0) for q in (0, 5, 50, 95, 100))
+    ax.fill_between(t_ref, lo, hi, color="#4878a8", alpha=0.18, lw=0, label="min–max")
+    ax.fill_between(t_ref, p5, p95, color="#4878a8", alpha=0.35, lw=0, label="5–95 %")
+    ax.plot(t_ref, med, color="#1f3f66", lw=1.2, label="median")
+    for j, (r, _) in enumerate(series):
+        if r.idx in worst[:3]:
+            ax.plot(t_ref, E[j], lw=0.8, alpha=0.9, label=f"run {r.idx}")
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("RMS over channels of q_d − q")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=3, loc="upper right")
+    alive = np.isfinite(E).sum(axis=0)
+    if alive.min() < len(series):
+        ax.set_title(
+            f"error envelope ({len(series)} runs; {len(series) - alive[-1]} ended early)", fontsize=10
+        )
+    else:
+        ax.set_title(f"error envelope over {len(series)} runs", fontsize=10)
+    return _png(fig)
+
+
+def _scatter(spec: CampaignSpec, recs: list[RunRecord], metric: str) -> bytes | None:
+    from ..plotting import plt
+
+    keys = [d.key for d in spec.parameters if d.kind not in ("index",)]
+    pts = [r for r in recs if r.metrics and _finite(r.metrics.get(metric))]
+    if not keys or len(pts) < 3:
+        return None
+    keys = keys[:8]
+    fig, axes = plt.subplots(1, len(keys), figsize=(2.8 * len(keys), 2.6), squeeze=False, sharey=True)
+    for ax, k in zip(axes[0], keys, strict=True):
+        xs, ys = [], []
+        for r in pts:
+            v = r.params.get(k)
+            try:
+                x = float(np.mean(np.asarray(v, dtype=float)))
+            except (TypeError, ValueError):
+                continue
+            xs.append(x)
+            ys.append(float(r.metrics[metric]))  # type: ignore[index]
+        ax.scatter(xs, ys, s=10, color="#4878a8")
+        ax.set_xlabel(
+            k + (" (mean)" if any(isinstance(r.params.get(k), list) for r in pts) else ""), fontsize=7
+        )
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel(metric)
+    fig.suptitle(f"{metric} against the varied values", fontsize=10)
+    return _png(fig)
+
+
+# -- the page --------------------------------------------------------------------------------------
+def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
+    """The numbers the report shows (also written as summary.json)."""
+    with Store(folder) as store:
+        recs = [r for r in store.records() if r.idx < spec.n_runs]
+    criteria, passed = _judge(spec, recs)
+    counts: dict[str, int] = {}
+    for r in recs:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    dist = {
+        m: _quantiles(np.array([r.metrics[m] for r in recs if r.metrics and m in r.metrics], dtype=float))
+        for m in _NUMERIC
+    }
+    timing = {
+        k: _quantiles(np.array([getattr(r, k) for r in recs if getattr(r, k) is not None], dtype=float))
+        for k in ("wall_s", "sim_s", "overhead_s")
+    }
+    return {
+        "name": spec.name,
+        "runs": spec.n_runs,
+        "stored": len(recs),
+        "counts": counts,
+        "criteria": criteria,
+        "passed": passed,
+        "metrics": dist,
+        "timings": timing,
+    }
+
+
+def _rank_metric(spec: CampaignSpec) -> str:
+    for c in spec.criteria:
+        if c.metric in _NUMERIC:
+            return c.metric
+    return "rms_e"
+
+
+def _worst(spec: CampaignSpec, recs: list[RunRecord], n: int = 5) -> list[RunRecord]:
+    m = _rank_metric(spec)
+
+    def key(r: RunRecord) -> float:
+        if r.status != "ok" or not r.metrics or not _finite(r.metrics.get(m)):
+            return math.inf
+        return float(r.metrics[m])
+
+    return sorted(recs, key=key, reverse=True)[:n]
+
+
+def write_report(spec: CampaignSpec, folder: str | Path) -> Path:
+    """Write report.md, report.html, runs.csv, summary.json and the PNGs; the HTML's path."""
+    folder = Path(folder)
+    s = summarize(spec, folder)
+    with Store(folder) as store:
+        recs = [r for r in store.records() if r.idx < spec.n_runs]
+        worst = _worst(spec, recs)
+        made = {
+            "histograms.png": _histograms(spec, recs),
+            "envelope.png": _envelope(spec, store, recs, [r.idx for r in worst]),
+            "sensitivity.png": _scatter(spec, recs, _rank_metric(spec)),
+        }
+    figs = {k: v for k, v in made.items() if v is not None}
+    for name, data in figs.items():
+        write_atomic(folder / name, data)
+    _write_csv(folder / "runs.csv", recs)
+    write_atomic(folder / "summary.json", json.dumps(s, indent=1, default=_jsonable).encode())
+
+    md = _markdown(spec, s, recs, worst, list(figs))
+    write_atomic(folder / "report.md", md.encode())
+    page = _html(md, figs)
+    path = folder / "report.html"
+    write_atomic(path, page.encode())
+    return path
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    return str(x)
+
+
+def _write_csv(path: Path, recs: list[RunRecord]) -> None:
+    keys: dict[str, None] = {}
+    for r in recs:
+        keys.update(dict.fromkeys(_flat(r.params)))
+    head = [
+        "run",
+        "status",
+        *keys,
+        *METRICS,
+        "wall_s",
+        "sim_s",
+        "overhead_s",
+        "attempts",
+        "worker",
+        "message",
+    ]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(head)
+    for r in recs:
+        fp = _flat(r.params)
+        m = r.metrics or {}
+        w.writerow(
+            [
+                r.idx,
+                r.status,
+                *(fp.get(k, "") for k in keys),
+                *(m.get(k, "") for k in METRICS),
+                r.wall_s,
+                r.sim_s,
+                r.overhead_s,
+                r.attempts,
+                r.worker,
+                r.message.splitlines()[0] if r.message else "",
+            ]
+        )
+    write_atomic(path, buf.getvalue().encode())
+
+
+def _markdown(
+    spec: CampaignSpec, s: dict[str, Any], recs: list[RunRecord], worst: list[RunRecord], figs: list[str]
+) -> str:
+    t = spec.target
+    what = f"scenario `{Path(t.scenario).name if t.scenario else ''}`" if t.scenario else f"SSP `{t.ssp}`"
+    if t.variants:
+        what += f" (variants {', '.join(t.variants)})"
+    if t.parameter_set:
+        what += f" (parameter set {t.parameter_set})"
+    verdict = {True: "**PASS**", False: "**FAIL**", None: "no criteria"}[s["passed"]]
+    counts = ", ".join(f"{v} {k}" for k, v in sorted(s["counts"].items())) or "none"
+    lines = [
+        f"# Campaign {spec.name}: {verdict}",
+        "",
+        spec.description,
+        "",
+        f"- target: {what}, back-end `{t.backend}`"
+        + (f", stop time {t.stop_time:g} s" if t.stop_time else "")
+        + (f", step {t.step_size:g} s" if t.step_size else ""),
+        f"- runs: {s['stored']} of {s['runs']} stored ({counts}); seed {spec.seed}; "
+        f"fingerprint `{spec.fingerprint()}`",
+        "- varied: "
+        + (
+            "; ".join(
+                f"`{d.key}` {d.kind} {_args_text(d.args)}{'' if d.per_element else ' (shared)'}"
+                for d in spec.parameters
+            )
+            or "nothing"
+        ),
+    ]
+    if spec.overrides:
+        lines.append("- fixed: " + "; ".join(f"`{k}` = {_g(v)}" for k, v in spec.overrides.items()))
+    tm = s["timings"]
+    if tm["wall_s"]["n"]:
+        lines.append(
+            f"- time per run (median): {tm['wall_s']['median']:.2f} s, of which the simulation "
+            f"{tm['sim_s']['median']:.2f} s and overhead (process start, imports, FMU load) "
+            f"{tm['overhead_s']['median']:.2f} s"
+        )
+    lines += ["", "## Acceptance criteria", ""]
+    if s["criteria"]:
+        lines += ["| criterion | rule | runs passing | required | verdict |", "|---|---|---|---|---|"]
+        for c in s["criteria"]:
+            fail = "" if not c["failing"] else f" (failing: {_idx_list(c['failing'])})"
+            lines.append(
+                f"| {c['name']} | {c['rule']} | {c['passed']}/{c['runs']} ({c['share']:.0%}){fail} | "
+                f"{c['required']:.0%} | {'PASS' if c['verdict'] else 'FAIL'} |"
+            )
+        if s["stored"] < s["runs"]:
+            lines += ["", f"Incomplete: {s['runs'] - s['stored']} runs missing, no criterion can pass yet."]
+    else:
+        lines.append("None given.")
+    lines += [
+        "",
+        "## Metric distributions",
+        "",
+        "| metric | runs | min | 5 % | median | 95 % | max |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m, q in s["metrics"].items():
+        lines.append(
+            f"| {m} | {q['n']} | "
+            + " | ".join(_g(q[k]) for k in ("min", "p5", "median", "p95", "max"))
+            + " |"
+        )
+    lines.append("")
+    for f in figs:
+        lines += [f"![{f}]({f})", ""]
+    rank = _rank_metric(spec)
+    lines += [f"## Worst runs (by {rank}; runs that did not finish first)", ""]
+    keys = [d.key for d in spec.parameters]
+    lines += [
+        "| run | status | " + " | ".join(keys) + f" | {rank} | message |",
+        "|---|---|" + "---|" * len(keys) + "---|---|",
+    ]
+    for r in worst:
+        m = (r.metrics or {}).get(rank)
+        msg = html.escape(r.message.splitlines()[0][:160]) if r.message else ""
+        lines.append(
+            f"| {r.idx} | {r.status} | "
+            + " | ".join(_g(r.params.get(k)) for k in keys)
+            + f" | {_g(m)} | {msg} |"
+        )
+    bad = [r for r in recs if r.status != "ok"]
+    if bad:
+        lines += ["", "## Runs that did not finish", "", "| run | status | reason |", "|---|---|---|"]
+        for r in bad[:50]:
+            msg = html.escape(r.message.splitlines()[0][:300]) if r.message else ""
+            lines.append(f"| {r.idx} | {r.status} | {msg} |")
+        if len(bad) > 50:
+            lines.append(f"| … | | {len(bad) - 50} more in runs.csv |")
+    lines += [
+        "",
+        "Every run: `runs.csv`; run index: `runs.sqlite`; time series: `series/run_NNNNNN.npz`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _idx_list(ix: list[int], n: int = 12) -> str:
+    return ", ".join(str(i) for i in ix[:n]) + (f", … ({len(ix)} in all)" if len(ix) > n else "")
+
+
+def _args_text(a: dict[str, Any]) -> str:
+    return "(" + ", ".join(f"{k} {_g(v)}" for k, v in a.items()) + ")" if a else ""
+
+
+def _html(md: str, figs: dict[str, bytes]) -> str:
+    """The Markdown page as self-contained HTML (tables, headings, lists, embedded PNGs)."""
+    out = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>campaign report</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;"
+        "font-size:13px}th{background:#eee}img{max-width:100%}code{background:#f4f4f4}</style>",
+        "</head><body>",
+    ]
+    rows: list[list[str]] = []
+    in_list = False
+
+    def inline(s: str) -> str:
+        import re
+
+        s = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
+        return re.sub(r"`(.+?)`", r"<code>\1</code>", s)
+
+    def flush_table() -> None:
+        if rows:
+            out.append("<table>")
+            out.append("<tr>" + "".join(f"<th>{inline(c)}</th>" for c in rows[0]) + "</tr>")
+            for r in rows[1:]:
+                out.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in r) + "</tr>")
+            out.append("</table>")
+            rows.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if not all(set(c) <= {"-"} for c in cells):
+                rows.append(cells)
+            continue
+        flush_table()
+        if line.startswith("- "):
+            if not in_list:
+                out.append("<ul>")
+                in_list = True
+            out.append(f"<li>{inline(line[2:])}</li>")
+            continue
+        if in_list:
+            out.append("</ul>")
+            in_list = False
+        if line.startswith("!["):
+            name = line[line.index("(") + 1 : line.rindex(")")]
+            b64 = base64.b64encode(figs[name]).decode()
+            out.append(f"<p><img alt='{name}' src='data:image/png;base64,{b64}'></p>")
+        elif line.startswith("## "):
+            out.append(f"<h2>{inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            out.append(f"<h1>{inline(line[2:])}</h1>")
+        elif line.strip():
+            out.append(f"<p>{inline(line)}</p>")
+    flush_table()
+    if in_list:
+        out.append("</ul>")
+    out.append("</body></html>")
+    return "\n".join(out)

@@ -1,0 +1,200 @@
+"""One run, on whatever executes it (a local pool process or a Dask worker): :func:`execute`.
+
+``execute(task) -> result`` is the only function an executor calls.  Back-ends:
+
+* ``fmu``: the scenario's plant, controller and reference FMUs in a process of their own
+  (``python -m softfmu.campaign.child``, fmi.md: pythonfmu can break the process that hosts
+  it), run by the Jacobi master of :mod:`.fmurun`;
+* ``ssp``: an SSP through the co-simulation master of :mod:`softfmu.cosim` (``run_ssp``), in a
+  process of its own as well;
+* ``monolithic``: the library's closed loop (:mod:`softfmu.sim.closed_loop`) in this process.
+
+Whatever happens in the run, ``execute`` returns a result (``status`` ok, diverged, error or
+crashed, with the reason in ``message``); only a failure of the executor itself raises.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from .store import pack_series
+
+CHILD = "softfmu.campaign.child"
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def execute(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one task (see :meth:`softfmu.campaign.sampling.ScenarioPlan.task`)."""
+    t0 = time.perf_counter()
+    base = {"index": task["index"], "params": task.get("params", {}), "worker": worker_name()}
+    try:
+        if task["backend"] == "monolithic":
+            out = _monolithic(task)
+        elif task["backend"] == "fmu":
+            out = _in_child(_fmu_job(task), task)
+        elif task["backend"] == "ssp":
+            out = _in_child({**task, "kind": "ssp"}, task)
+        else:
+            raise ValueError(f"unknown backend {task['backend']!r}")
+    except Exception as exc:
+        out = {"status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None}
+        if not _is_user_error(exc):
+            out["message"] += "\n" + traceback.format_exc(limit=8)
+        out.setdefault("timings", {})
+    out["timings"]["wall_s"] = time.perf_counter() - t0
+    return {**base, **out}
+
+
+def _is_user_error(exc: Exception) -> bool:
+    from ..errors import SoftFMUError
+
+    return isinstance(exc, SoftFMUError)
+
+
+def _windows(sc: Any) -> dict[str, float]:
+    """Scenario.metrics' windows (t_transient, t_dist, t_recover) for a run computed elsewhere."""
+    exp = sc.experiment
+    dist = sc.data["plant"].get("disturbance", {})
+    t_dist = float(dist.get("start", math.inf)) if dist.get("magnitude", 0.0) else math.inf
+    return {
+        "t_transient": float(exp.get("t_transient", 0.0)),
+        "t_dist": t_dist,
+        "t_recover": float(exp.get("t_recover", 0.0)),
+    }
+
+
+def _monolithic(task: dict[str, Any]) -> dict[str, Any]:
+    from ..scenarios import load
+    from ..sim.closed_loop import simulate
+
+    t0 = time.perf_counter()
+    sc = load(task["scenario"], task["variants"], task["overrides"])
+    plant, ctrl, ref = sc.plant(), sc.controller(), sc.reference()
+    t1 = time.perf_counter()
+    res = simulate(plant, ctrl, ref, sc.h, sc.t_end, sc.experiment.get("scheme", "jacobi"))
+    t2 = time.perf_counter()
+    m = sc.metrics(res)
+    series = pack_series(res, task["max_samples"], _signals(task))
+    return {
+        "status": res.status,
+        "message": res.message,
+        "metrics": m.as_dict(),
+        "series": series,
+        "timings": {"setup_s": t1 - t0, "sim_s": t2 - t1, "post_s": time.perf_counter() - t2},
+    }
+
+
+def _signals(task: dict[str, Any]) -> tuple[str, ...] | None:
+    return tuple(task["signals"]) if task.get("signals") is not None else None
+
+
+def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
+    """The child's job: FMU paths (built here if the coordinator's are not visible, e.g. on a
+    cluster without a shared file system), every parameter value, connections, windows."""
+    from ..scenarios import load
+    from .fmurun import connections, scenario_setup
+
+    sc = load(task["scenario"], task["variants"], task["overrides"])
+    setup = scenario_setup(sc)
+    fmus = ensure_fmus(setup.specs, task.get("fmu_dir"))
+    return {
+        "kind": "fmus",
+        "fmus": fmus,
+        "params": setup.params,
+        "connections": connections(setup),
+        "h": setup.h,
+        "n_steps": setup.n_steps,
+        "windows": _windows(sc),
+        "max_samples": task["max_samples"],
+        "signals": task.get("signals"),
+    }
+
+
+def ensure_fmus(specs: dict[str, Any], folder: str | None) -> dict[str, str]:
+    """role → FMU path: ``folder/<identifier>.fmu`` when there, else built once per machine
+    into the softfmu cache (under a file lock, so concurrent workers build it once)."""
+    import fcntl
+
+    out = {}
+    missing = {}
+    for role, spec in specs.items():
+        p = Path(folder) / f"{spec.identifier}.fmu" if folder else None
+        if p is not None and p.exists():
+            out[role] = str(p)
+        else:
+            missing[role] = spec
+    if missing:
+        from ..runtime.cache import cache_root, source_hash
+
+        local = cache_root() / "campaign-fmus" / source_hash()
+        local.mkdir(parents=True, exist_ok=True)
+        with open(local / ".lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            from ..fmu.build import build_fmu
+
+            for role, spec in missing.items():
+                p = local / f"{spec.identifier}.fmu"
+                if not p.exists():
+                    build_fmu(spec, local)
+                out[role] = str(p)
+    return out
+
+
+def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
+    """Run ``job`` in ``python -m softfmu.campaign.child``; its result, or ``crashed``."""
+    with tempfile.TemporaryDirectory(prefix="softfmu-run-") as tmp:
+        job = {**job, "series_path": str(Path(tmp) / "series.npz"), "parent": os.getpid()}
+        job_path = Path(tmp) / "job.json"
+        job_path.write_text(json.dumps(job))
+        spawned = time.time()
+        env = dict(os.environ, SOFTFMU_SPAWNED=repr(spawned))
+        try:
+            proc = subprocess.run(
+                [sys.executable, "-m", CHILD, str(job_path)],
+                capture_output=True,
+                text=True,
+                timeout=float(task.get("timeout") or 3600.0),
+                env=env,
+            )
+        except subprocess.TimeoutExpired as exc:
+            return {
+                "status": "crashed",
+                "message": f"timed out after {exc.timeout:g} s (the run's process was killed)",
+                "metrics": None,
+                "timings": {},
+            }
+        lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+        result = None
+        if lines:
+            try:
+                result = json.loads(lines[-1])
+            except json.JSONDecodeError:
+                result = None
+        series_path = Path(job["series_path"])
+        if result is None or (result.get("series") and not series_path.exists()):
+            how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit status {proc.returncode}"
+            return {
+                "status": "crashed",
+                "message": f"the run's process died ({how}): {proc.stderr[-1500:].strip()}",
+                "metrics": None,
+                "timings": {},
+            }
+        if result.get("series"):
+            result["series"] = series_path.read_bytes()
+        else:
+            result["series"] = None
+        result.setdefault("timings", {})
+        return dict(result)
