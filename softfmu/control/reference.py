@@ -74,6 +74,10 @@ class Reference:
         self._sine = kinds == "sine"
         self._step = kinds == "smooth_step"
         self._any_step = bool(self._step.any())
+        # sine channels: q = c + a sin(ωt + φ), precomputed coefficients (0 for other kinds)
+        self._a_sine = np.where(self._sine, self._a, 0.0)
+        self._aw_sine = self._a_sine * self._w
+        self._aww_sine = -self._aw_sine * self._w
 
     @property
     def n(self) -> int:
@@ -84,14 +88,13 @@ class Reference:
         return cls([ReferenceChannel("constant", offset=float(v)) for v in values])
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        a = self._a
         arg = self._w * t + self._phi
-        sin, cos = np.sin(arg), np.cos(arg)
-        q = np.where(self._sine, self._c + a * sin, self._c)
-        qd = np.where(self._sine, a * self._w * cos, 0.0)
-        qdd = np.where(self._sine, -a * self._w * self._w * sin, 0.0)
+        sin = np.sin(arg)
+        q = self._c + self._a_sine * sin
+        qd = self._aw_sine * np.cos(arg)
+        qdd = self._aww_sine * sin
         if self._any_step:
-            T = self._T
+            a, T = self._a, self._T
             s = np.clip((t - self._t0) / T, 0.0, 1.0)
             q = np.where(self._step, self._c + a * s**3 * (10 - 15 * s + 6 * s * s), q)
             qd = np.where(self._step, a * 30 * s * s * (1 - s) ** 2 / T, qd)

@@ -85,17 +85,22 @@ class Controller:
     def reset(self) -> None:
         """Back to the initial internal state."""
 
-    def _inputs(self, *vectors: Any) -> list[np.ndarray]:
-        out = [np.asarray(v, dtype=float).reshape(-1) for v in vectors]
-        n = self.nq
-        if any(a.size != n for a in out) or not np.isfinite(np.concatenate(out)).all():
-            for name, a in zip(("q", "qd", "q_d", "qd_d", "qdd_d"), out, strict=True):
-                if a.size != n:
-                    raise ParameterError(f"controller input {name} must have {n} entries, got {a.size}")
+    def _inputs(self, *vectors: Any) -> np.ndarray:
+        """The five inputs stacked as rows (5, nq), checked: sizes, finite."""
+        try:
+            X = np.array(vectors, dtype=float).reshape(5, self.nq)
+        except ValueError:
+            X = None
+        if X is None or not np.isfinite(X).all():
+            for name, v in zip(("q", "qd", "q_d", "qd_d", "qdd_d"), vectors, strict=True):
+                a = np.asarray(v, dtype=float).reshape(-1)
+                if a.size != self.nq:
+                    raise ParameterError(f"controller input {name} must have {self.nq} entries, got {a.size}")
                 if not np.all(np.isfinite(a)):
                     i = int(np.flatnonzero(~np.isfinite(a))[0])
                     raise StateError(f"controller input {name}[{i + 1}] is not finite ({a[i]})")
-        return out
+        assert X is not None
+        return X
 
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
         raise NotImplementedError
@@ -181,14 +186,14 @@ class SlotineLi(Controller):
         """τ from the compiled law kernel (v = Y π̂ + K_d σ, Yᵀσ, A, σ), then A τ = v."""
         law = self._law
         ins = law.inputs
-        for buf, a in zip(ins, self._inputs(q, qd, q_d, qd_d, qdd_d), strict=False):
-            buf[:] = a
+        X = self._inputs(q, qd, q_d, qd_d, qdd_d)
+        ins[0][:], ins[1][:], ins[2][:], ins[3][:], ins[4][:] = X
         ins[5][:] = self._pi_hat
         law.eval()
         v, Ysig, A, sigma = law.outputs
         self._Y_sigma = Ysig.copy()
         tau, singular = self.actuation.solve(A.reshape(self.nu, self.nq).T, v)
-        return ControllerOutput(tau, ins[2] - ins[0], sigma.copy(), singular)
+        return ControllerOutput(tau, X[2] - X[0], sigma.copy(), singular)
 
     def advance(self, h: float) -> None:
         self._pi_hat = self._pi_hat + h * self.K_pi * self._Y_sigma

@@ -145,6 +145,30 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    """Real-time factor of each scenario's monolithic run (best of --repeat)."""
+    import time
+
+    from .scenario import load
+
+    for name, variants in (
+        (n, tuple(v.split("+")) if v else ()) for n, v in (x.partition(":")[::2] for x in args.runs)
+    ):
+        sc = load(name, variants)
+        best = float("inf")
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            res = sc.run()
+            best = min(best, time.perf_counter() - t0)
+        steps = len(res.t) - 1
+        print(
+            f"{name:9s} {'+'.join(variants) or '-':18s} {res.t[-1]:6.0f} s in {best:6.2f} s: "
+            f"{res.t[-1] / best:6.1f}x real time, {best / steps * 1e6:6.1f} µs per {sc.h * 1e3:g} ms step",
+            flush=True,
+        )
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("scenario", help="the paper's scenarios in the library: list, run, compare, stability")
     ss = p.add_subparsers(dest="scenario_command", required=True)
@@ -155,6 +179,15 @@ def add_commands(sub: Any) -> None:
     pp.add_argument("--error", type=float, default=1.5)
     pp.add_argument("--quiet", action="store_true")
     pp.set_defaults(func=_paper)
+    bb = ss.add_parser("bench", help="real-time factor of the monolithic scenario runs")
+    bb.add_argument(
+        "runs",
+        nargs="*",
+        default=["robot3d", "planar", "planar:high", "pendulum", "pendulum:k4+pcc"],
+        help="NAME or NAME:VARIANT+VARIANT",
+    )
+    bb.add_argument("--repeat", type=int, default=3)
+    bb.set_defaults(func=_bench)
     for name, func, helptext in (
         ("run", _run, "run a scenario, write CSV, metrics and plots"),
         ("compare", _compare, "adaptive vs fixed-gain baselines with a wrong model"),

@@ -70,15 +70,18 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
     K, D = mech.K, mech.D
     L = chol_factor(B + hg * D + hg**2 * K)
     tril = [(i, j) for i in range(n) for j in range(i + 1)]
-    start = ca.Function(f"{name}_step_start", [x, u, p, h], [qdd, ca.vertcat(*[L[i][j] for i, j in tril]), B])
-    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd])
+    cse = {"cse": True}
+    start = ca.Function(
+        f"{name}_step_start", [x, u, p, h], [qdd, ca.vertcat(*[L[i][j] for i, j in tril]), B], cse
+    )
+    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd], cse)
     r, Lv, Bs = SX.sym("r", 2 * n), SX.sym("L", len(tril)), SX.sym("B", n, n)
     Lm = [[SX(0)] * n for _ in range(n)]
     for k, (i, j) in enumerate(tril):
         Lm[i][j] = Lv[k]
     rq, rv = r[:n], r[n:]
     uv = chol_solve_factored(Lm, hg * (Bs @ rv - hg * (K @ rq)))
-    stage = ca.Function(f"{name}_step_stage", [r, Lv, Bs, p, h], [ca.vertcat(hg * (rq + uv), uv)])
+    stage = ca.Function(f"{name}_step_stage", [r, Lv, Bs, p, h], [ca.vertcat(hg * (rq + uv), uv)], cse)
 
     X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
     qdd0, Lval, Bval = start(X, Uin, P, H)
