@@ -91,8 +91,6 @@ class LQR(Controller):
         R: Any = 1.0,
         q_star: Any = None,
     ) -> None:
-        import control  # here, not at the top: PD+ and computed torque run without python-control (FMUs)
-
         super().__init__(model)
         if not (np.isfinite(h) and h > 0):
             raise ParameterError(f"LQR: h must be > 0 s, got {h!r}")
@@ -102,9 +100,16 @@ class LQR(Controller):
         F, G, self.u_star = linearize(model, self.q_star)
         Q = np.diag(np.concatenate([_diag(Q_q, n, "Q_q"), _diag(Q_qd, n, "Q_qd", allow_zero=True)]))
         Rm = np.diag(_diag(R, self.nu, "R"))
-        sysd = control.c2d(control.ss(F, G, np.eye(2 * n), np.zeros((2 * n, self.nu))), self.h, "zoh")
-        K, _, _ = control.dlqr(sysd.A, sysd.B, Q, Rm)
-        self.K = np.asarray(K)
+        self.K = self._design(F, G, Q, Rm)
+
+    def _design(self, F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The discrete LQR gain of ẋ = F x + G u sampled with zero-order hold at h."""
+        import control  # here, not at the top: PD+ and computed torque run without python-control (FMUs)
+
+        nx, nu = G.shape
+        sysd = control.c2d(control.ss(F, G, np.eye(nx), np.zeros((nx, nu))), self.h, "zoh")
+        K, _, _ = control.dlqr(sysd.A, sysd.B, Q, R)
+        return np.asarray(K)
 
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
         q, qd, q_d, qd_d, qdd_d = self._inputs(q, qd, q_d, qd_d, qdd_d)

@@ -8,15 +8,10 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import scipy.linalg
 
-from ..control.baselines import LQR, linearize
-from ..control.slotine_li import Controller, _diag
-from ..errors import ParameterError
-from ..models.base import Model
+from ..control.baselines import LQR
 
 
 def dlqr_gain(F: np.ndarray, G: np.ndarray, h: float, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -33,22 +28,5 @@ def dlqr_gain(F: np.ndarray, G: np.ndarray, h: float, Q: np.ndarray, R: np.ndarr
 class ScipyLQR(LQR):
     """:class:`~softfmu.control.LQR` (same arguments, same law), designed with scipy."""
 
-    def __init__(
-        self,
-        model: Model,
-        h: float,
-        Q_q: Any = 1.0,
-        Q_qd: Any = 0.01,
-        R: Any = 1.0,
-        q_star: Any = None,
-    ) -> None:
-        Controller.__init__(self, model)
-        if not (np.isfinite(h) and h > 0):
-            raise ParameterError(f"LQR: h must be > 0 s, got {h!r}")
-        n = self.nq
-        self.h = float(h)
-        self.q_star = model._vec(q_star, n, "q_star")
-        F, G, self.u_star = linearize(model, self.q_star)
-        Q = np.diag(np.concatenate([_diag(Q_q, n, "Q_q"), _diag(Q_qd, n, "Q_qd", allow_zero=True)]))
-        Rm = np.diag(_diag(R, self.nu, "R"))
-        self.K = dlqr_gain(F, G, self.h, Q, Rm)
+    def _design(self, F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+        return dlqr_gain(F, G, self.h, Q, R)
