@@ -16,6 +16,8 @@ that the damping was active.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg.lapack import dgesv
 
@@ -47,8 +49,9 @@ class ActuationInverse:
         n = A.shape[0]
         lu, _, x, info = dgesv(A, v)
         if info == 0:
-            det = abs(float(np.prod(np.diagonal(lu))))
-            if det / (float(np.einsum("ij,ij", A, A)) / (n - 1)) ** ((n - 1) / 2) >= self.eps:
+            det = abs(math.prod(lu.diagonal().tolist()))
+            fro2 = float(np.vdot(A, A))
+            if det / (fro2 / (n - 1)) ** ((n - 1) / 2) >= self.eps:
                 return x, False
         U, s, Vt = np.linalg.svd(A)
         if s[-1] >= self.eps:

@@ -185,7 +185,9 @@ class Model:
     # -- integration -------------------------------------------------------------------
     def integrator(self, settings: IntegratorSettings | None = None) -> Integrator:
         """A fresh integrator over this model's ``step`` kernel (own buffers)."""
-        return Integrator(self.kernels["step"].clone(), self.p, settings, self.check_state)
+        # the integrator only accepts finite states (a non-finite one fails its error test),
+        # so each accepted substep needs the domain check alone
+        return Integrator(self.kernels["step"].clone(), self.p, settings, self.check_domain)
 
     def simulate(
         self,
@@ -214,9 +216,14 @@ class Model:
         return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], integ.stats)
 
     def check_state(self, x: np.ndarray) -> None:
+        """Raise StateError unless x is finite and inside the model's domain."""
         if not np.isfinite(x).all():
             bad = int(np.flatnonzero(~np.isfinite(x))[0])
             raise StateError(f"state entry {bad + 1} is not finite ({x[bad]})")
+        self.check_domain(x)
+
+    def check_domain(self, x: np.ndarray) -> None:
+        """Raise StateError if a finite x leaves the model's domain (none by default)."""
 
 
 def regressor_rank(

@@ -24,8 +24,7 @@ class SoftRobot3D(Model):
 
     params: Robot3DParams
 
-    def check_state(self, x: np.ndarray) -> None:
-        super().check_state(x)
+    def check_domain(self, x: np.ndarray) -> None:
         q = x[: self.nq]
         L = q[2::3] + self.params.L0
         if L.min() <= 0:

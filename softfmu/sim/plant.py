@@ -141,14 +141,16 @@ class Plant:
         y = self.x.copy()
         # always draw both blocks so the stream does not depend on which std is zero
         w = self._rng.standard_normal(2 * n)
-        y[:n] += self.noise.q_std * w[:n]
-        y[n:] += self.noise.qd_std * w[n:]
+        if self.noise.q_std:
+            y[:n] += self.noise.q_std * w[:n]
+        if self.noise.qd_std:
+            y[n:] += self.noise.qd_std * w[n:]
         return y
 
     def step(self, h: float, tau: Any = None, f_ext: Any = None) -> None:
         """Advance over [t, t + h] with τ and f_ext held; raises StateError on divergence."""
         u = self.model._u(tau, f_ext)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             bad = int(np.flatnonzero(~np.isfinite(u))[0])
             what = "tau" if bad < self.model.nu else "f_ext"
             idx = bad + 1 if bad < self.model.nu else bad - self.model.nu + 1
