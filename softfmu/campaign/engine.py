@@ -1,5 +1,7 @@
 """The campaign engine: plan the runs, skip the stored ones, execute the rest, store each one
-as it finishes, then judge the criteria and write the report.
+as it finishes, then judge the criteria and write the report.  Besides its runs 0 … n−1 a
+campaign runs its nominal run (index −1: the target without the varied values), the
+reference of relative criteria and of the report.
 
 The engine never cares where a run executes (:mod:`.executors`) or how (:mod:`.worker`'s
 back-ends).  Interrupting it (Ctrl-C, a killed process) loses at most the runs in flight;
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .executors import DaskPool, LocalPool, make_executor
+from .sampling import NOMINAL
 from .sampling import plan as make_plan
 from .spec import CampaignSpec
 from .store import Store
@@ -110,11 +113,11 @@ def run_campaign(
         if retry_failed:
             store.forget(("error", "crashed"))
         stored = store.done()
-        todo = deque(i for i in range(spec.n_runs) if i not in stored)
+        todo = deque(i for i in range(NOMINAL, spec.n_runs) if i not in stored)
         fmu_dir = None
         if todo and spec.target.backend == "fmu":
             fmu_dir = str(_build_fmus(plan, folder / "fmus"))
-        prog = Progress(spec.name, spec.n_runs, spec.n_runs - len(todo), progress)
+        prog = Progress(spec.name, spec.n_runs + 1, spec.n_runs + 1 - len(todo), progress)
         ran = 0
         interrupted = False
         ex = None
@@ -178,8 +181,9 @@ def run_campaign(
             if ex is not None and executor is None:
                 ex.close(abort=interrupted)
         counts: dict[str, int] = {}
-        for status in store.done().values():
-            counts[status] = counts.get(status, 0) + 1
+        for i, status in store.done().items():
+            if 0 <= i < spec.n_runs:
+                counts[status] = counts.get(status, 0) + 1
     outcome = CampaignOutcome(
         folder,
         spec.n_runs,

@@ -18,6 +18,8 @@ from typing import Any
 
 from .worker import execute
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
 
 def _init_pool_worker() -> None:
     """A pool process ignores Ctrl-C (the coordinator handles it) and dies with the coordinator."""
@@ -44,6 +46,8 @@ class LocalPool:
         self.description = f"local pool of {self.slots} process{'es' if self.slots > 1 else ''}"
 
     def _new(self) -> cf.ProcessPoolExecutor:
+        for var in _THREAD_VARS:  # one core per run: no BLAS/OpenMP thread pools fighting over them
+            os.environ.setdefault(var, "1")
         return cf.ProcessPoolExecutor(
             self.slots, mp_context=multiprocessing.get_context("spawn"), initializer=_init_pool_worker
         )
@@ -60,16 +64,16 @@ class LocalPool:
     def lost(self, future: Any) -> None:
         """A future failed with a lost error: replace a broken pool (once per breakage)."""
         if getattr(future, "generation", self.generation) == self.generation:
-            self._pool.shutdown(wait=False, cancel_futures=True)
             self._kill()
+            self._pool.shutdown(wait=False, cancel_futures=True)
             self.generation += 1
             self._pool = self._new()
 
     def pids(self) -> list[int]:
-        return [p.pid for p in getattr(self._pool, "_processes", {}).values() if p.pid]
+        return [p.pid for p in (getattr(self._pool, "_processes", None) or {}).values() if p.pid]
 
     def _kill(self) -> None:
-        for p in list(getattr(self._pool, "_processes", {}).values()):
+        for p in list((getattr(self._pool, "_processes", None) or {}).values()):
             try:
                 p.kill()
             except (OSError, AttributeError):
@@ -81,8 +85,8 @@ class LocalPool:
 
     def close(self, abort: bool = False) -> None:
         if abort:
-            self._pool.shutdown(wait=False, cancel_futures=True)
             self._kill()
+            self._pool.shutdown(wait=False, cancel_futures=True)
         else:
             self._pool.shutdown(wait=True)
 

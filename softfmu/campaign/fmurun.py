@@ -166,6 +166,16 @@ def connections(setup: FmuSetup) -> list[tuple[str, str, str, str]]:
 
 
 # -- the master ---------------------------------------------------------------------------------
+_LOG: dict[str, list[tuple[str, str]]] = {}
+_CALLBACKS: list[Any] = []
+
+
+def _on_log(env: Any, instance: Any, status: int, category: Any, message: bytes) -> None:
+    name = instance.decode(errors="replace") if isinstance(instance, bytes) else str(instance)
+    label = LABELS[status] if 0 <= status < len(LABELS) else str(status)
+    _LOG.setdefault(name, []).append((label, message.decode(errors="replace")))
+
+
 class _Instance:
     """One FMU2Slave with logging on, value references by name, preallocated ctypes buffers."""
 
@@ -184,19 +194,17 @@ class _Instance:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-        self.messages: list[tuple[str, str]] = []
-
-        def on_log(env: Any, instance: Any, status: int, category: Any, message: bytes) -> None:
-            self.messages.append(
-                (LABELS[status] if 0 <= status < len(LABELS) else str(status), message.decode())
-            )
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(on_log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        self._cb = cb
+        # fmpy's logger proxy is one per process (the last callbacks registered receive every
+        # instance's messages), so all instances share one log, told apart by instance name
+        self.messages = _LOG.setdefault(name, [])
+        if not _CALLBACKS:
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(_on_log)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(cb))
+            _CALLBACKS.append(cb)
+        cb = _CALLBACKS[0]
         self.fmu = FMU2Slave(
             guid=md.guid,
             unzipDirectory=unzip_dir,

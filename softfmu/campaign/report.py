@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .sampling import NOMINAL
 from .spec import METRICS, CampaignSpec
 from .store import RunRecord, Store, write_atomic
 
@@ -30,21 +31,35 @@ def judge(spec: CampaignSpec, folder: str | Path) -> tuple[list[dict[str, Any]],
     """Per criterion: passed/total runs, the share required, and the verdict; overall verdict
     (None without criteria).  The verdict needs every run of the campaign stored."""
     with Store(folder) as store:
-        recs = [r for r in store.records() if r.idx < spec.n_runs]
-    return _judge(spec, recs)
+        recs, nominal = _records(spec, store)
+    return _judge(spec, recs, nominal)
 
 
-def _judge(spec: CampaignSpec, recs: list[RunRecord]) -> tuple[list[dict[str, Any]], bool | None]:
+def _records(spec: CampaignSpec, store: Store) -> tuple[list[RunRecord], RunRecord | None]:
+    """The campaign's runs 0 … n−1 and its nominal run (None if not stored)."""
+    recs, nominal = [], None
+    for r in store.records():
+        if r.idx == NOMINAL:
+            nominal = r
+        elif 0 <= r.idx < spec.n_runs:
+            recs.append(r)
+    return recs, nominal
+
+
+def _judge(
+    spec: CampaignSpec, recs: list[RunRecord], nominal: RunRecord | None
+) -> tuple[list[dict[str, Any]], bool | None]:
     out = []
     complete = len(recs) == spec.n_runs
+    nom = nominal.metrics if nominal is not None else None
     for c in spec.criteria:
-        ok = [r.idx for r in recs if c.check(r.metrics)]
+        ok = [r.idx for r in recs if c.check(r.metrics, nom)]
         n = len(recs)
         share = len(ok) / n if n else 0.0
         out.append(
             {
                 "name": c.name,
-                "rule": c.text,
+                "rule": c.text(nom),
                 "passed": len(ok),
                 "runs": n,
                 "share": share,
@@ -103,7 +118,7 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _histograms(spec: CampaignSpec, recs: list[RunRecord]) -> bytes | None:
+def _histograms(spec: CampaignSpec, recs: list[RunRecord], nominal: RunRecord | None) -> bytes | None:
     from ..plotting import plt
 
     cols = [m for m in _NUMERIC if any(r.metrics and _finite(r.metrics.get(m)) for r in recs)]
@@ -113,10 +128,15 @@ def _histograms(spec: CampaignSpec, recs: list[RunRecord]) -> bytes | None:
     for ax, m in zip(axes[0], cols, strict=True):
         v = np.array([r.metrics[m] for r in recs if r.metrics and _finite(r.metrics.get(m))], dtype=float)
         ax.hist(v, bins=min(30, max(5, v.size // 2)), color="#4878a8", alpha=0.85)
+        nom = nominal.metrics if nominal is not None else None
         for c in spec.criteria:
-            if c.metric == m and c.op in ("max", "min"):
-                ax.axvline(float(c.value), color="#c03030", ls="--", lw=1.2, label=f"{c.op} {c.value:g}")
-                ax.legend(fontsize=7)
+            b = c.bound(nom)
+            if c.metric == m and isinstance(b, float | int) and not isinstance(b, bool):
+                ax.axvline(float(b), color="#c03030", ls="--", lw=1.2, label=f"bound {float(b):.3g}")
+        if nom and _finite(nom.get(m)):
+            ax.axvline(float(nom[m]), color="k", ls=":", lw=1.2, label="nominal")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
         ax.set_title(m, fontsize=9)
         ax.set_xlabel({"rms_e": "rad or m", "rms_e_dist": "rad or m", "e_dist_peak": "rad or m"}.get(m, ""))
         ax.grid(alpha=0.3)
@@ -129,7 +149,9 @@ def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _envelope(spec: CampaignSpec, store: Store, recs: list[RunRecord], worst: list[int]) -> bytes | None:
+def _envelope(
+    spec: CampaignSpec, store: Store, recs: list[RunRecord], worst: list[int], nominal: RunRecord | None
+) -> bytes | None:
     from ..plotting import plt
 
     series: list[tuple[RunRecord, dict[str, np.ndarray]]] = []
@@ -154,6 +176,9 @@ def _envelope(spec: CampaignSpec, store: Store, recs: list[RunRecord], worst: li
     for j, (r, _) in enumerate(series):
         if r.idx in worst[:3]:
             ax.plot(t_ref, E[j], lw=0.8, alpha=0.9, label=f"run {r.idx}")
+    ns = store.series(nominal) if nominal is not None else None
+    if ns is not None and "e_rms" in ns:
+        ax.plot(ns["time"], ns["e_rms"], color="k", ls="--", lw=0.9, label="nominal")
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("RMS over channels of q_d − q")
@@ -202,8 +227,8 @@ def _scatter(spec: CampaignSpec, recs: list[RunRecord], metric: str) -> bytes | 
 def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
     """The numbers the report shows (also written as summary.json)."""
     with Store(folder) as store:
-        recs = [r for r in store.records() if r.idx < spec.n_runs]
-    criteria, passed = _judge(spec, recs)
+        recs, nominal = _records(spec, store)
+    criteria, passed = _judge(spec, recs, nominal)
     counts: dict[str, int] = {}
     for r in recs:
         counts[r.status] = counts.get(r.status, 0) + 1
@@ -223,6 +248,9 @@ def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
         "criteria": criteria,
         "passed": passed,
         "metrics": dist,
+        "nominal": None
+        if nominal is None
+        else {"status": nominal.status, "message": nominal.message, "metrics": nominal.metrics},
         "timings": timing,
     }
 
@@ -250,11 +278,11 @@ def write_report(spec: CampaignSpec, folder: str | Path) -> Path:
     folder = Path(folder)
     s = summarize(spec, folder)
     with Store(folder) as store:
-        recs = [r for r in store.records() if r.idx < spec.n_runs]
+        recs, nominal = _records(spec, store)
         worst = _worst(spec, recs)
         made = {
-            "histograms.png": _histograms(spec, recs),
-            "envelope.png": _envelope(spec, store, recs, [r.idx for r in worst]),
+            "histograms.png": _histograms(spec, recs, nominal),
+            "envelope.png": _envelope(spec, store, recs, [r.idx for r in worst], nominal),
             "sensitivity.png": _scatter(spec, recs, _rank_metric(spec)),
         }
     figs = {k: v for k, v in made.items() if v is not None}
@@ -372,15 +400,18 @@ def _markdown(
         "",
         "## Metric distributions",
         "",
-        "| metric | runs | min | 5 % | median | 95 % | max |",
-        "|---|---|---|---|---|---|---|",
+        "| metric | nominal run | runs | min | 5 % | median | 95 % | max |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    nom = (s["nominal"] or {}).get("metrics") or {}
     for m, q in s["metrics"].items():
         lines.append(
-            f"| {m} | {q['n']} | "
+            f"| {m} | {_g(nom.get(m))} | {q['n']} | "
             + " | ".join(_g(q[k]) for k in ("min", "p5", "median", "p95", "max"))
             + " |"
         )
+    if s["nominal"] is not None and s["nominal"]["status"] != "ok":
+        lines += ["", f"The nominal run ended {s['nominal']['status']}: {s['nominal']['message'][:300]}"]
     lines.append("")
     for f in figs:
         lines += [f"![{f}]({f})", ""]

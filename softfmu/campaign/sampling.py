@@ -14,6 +14,9 @@ import numpy as np
 from ..errors import ParameterError
 from .spec import CampaignSpec
 
+#: the run index of the nominal run: the target with the fixed overrides only
+NOMINAL = -1
+
 
 def _get_dotted(data: dict[str, Any], key: str) -> Any:
     node: Any = data
@@ -72,8 +75,10 @@ class ScenarioPlan:
         return _get_dotted(self.base.data, key)
 
     def values(self, run_index: int) -> dict[str, Any]:
-        """The varied keys' values of run ``run_index``."""
+        """The varied keys' values of run ``run_index`` (none for the nominal run)."""
         s = self.spec
+        if run_index == NOMINAL:
+            return {}
         grid = s.grid_point(run_index)
         out = {}
         for d in s.parameters:

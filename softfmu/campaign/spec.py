@@ -33,7 +33,8 @@ A campaign is a TOML file::
     [[criteria]]
     name = "tracking after the transient"
     metric = "rms_e"                # a field of softfmu.sim.closed_loop.Metrics
-    max = 0.08                      # or min = …, or equals = false
+    max = 0.08                      # or min = …, equals = false, max_vs_nominal = 2.0 (× the
+                                    # nominal run's value: the target without varied values)
     fraction = 1.0                  # share of the runs that must pass (default: all)
 
     [store]
@@ -190,7 +191,9 @@ class Distribution:
 
 @dataclass(frozen=True)
 class Criterion:
-    """metric ≤ max, ≥ min or == equals, for at least ``fraction`` of the runs."""
+    """metric ≤ max, ≥ min, == equals, or ≤ max_vs_nominal × (the nominal run's metric), for at
+    least ``fraction`` of the runs.  The nominal run is the target without the varied values
+    (run index −1, run by every campaign), so a relative bound follows the scenario's numbers."""
 
     name: str
     metric: str
@@ -206,15 +209,19 @@ class Criterion:
         metric = spec.pop("metric", None)
         if metric not in METRICS:
             raise _fail(where, f"criterion metric must be one of {METRICS}, got {metric!r}")
-        ops = [k for k in ("max", "min", "equals") if k in spec]
+        ops = [k for k in ("max", "min", "equals", "max_vs_nominal") if k in spec]
         if len(ops) != 1:
-            raise _fail(where, f"criterion on {metric!r} needs exactly one of max, min, equals")
+            raise _fail(
+                where, f"criterion on {metric!r} needs exactly one of max, min, equals, max_vs_nominal"
+            )
         op = ops[0]
         value = spec.pop(op)
         if metric == "diverged" and (op != "equals" or not isinstance(value, bool)):
             raise _fail(where, "criterion on 'diverged' must be equals = true or false")
         if metric != "diverged" and not (isinstance(value, int | float) and not isinstance(value, bool)):
             raise _fail(where, f"criterion on {metric!r}: {op} must be a number, got {value!r}")
+        if op == "max_vs_nominal" and not value > 0:
+            raise _fail(where, f"criterion on {metric!r}: max_vs_nominal must be > 0, got {value!r}")
         fraction = spec.pop("fraction", 1.0)
         if not (isinstance(fraction, int | float) and 0 < fraction <= 1):
             raise _fail(where, f"criterion on {metric!r}: fraction must be in (0, 1], got {fraction!r}")
@@ -222,25 +229,38 @@ class Criterion:
         if spec:
             raise _fail(where, f"criterion on {metric!r}: unknown keys {sorted(spec)}")
         c = cls(str(name), metric, op, value, float(fraction))
-        return c if name else cls(c.text, metric, op, value, float(fraction))
+        return c if name else cls(c.text(), metric, op, value, float(fraction))
 
-    @property
-    def text(self) -> str:
+    def bound(self, nominal: dict[str, Any] | None = None) -> float | bool | None:
+        """The threshold (None: relative to a nominal run that has no finite value)."""
+        if self.op != "max_vs_nominal":
+            return self.value
+        v = (nominal or {}).get(self.metric)
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            return None
+        return float(self.value) * float(v)
+
+    def text(self, nominal: dict[str, Any] | None = None) -> str:
+        share = "" if self.fraction == 1 else f" in ≥ {self.fraction:.0%} of the runs"
+        if self.op == "max_vs_nominal":
+            b = self.bound(nominal)
+            at = f" = {b:.4g}" if isinstance(b, float) else ""
+            return f"{self.metric} ≤ {self.value:g} × nominal{at}{share}"
         sym = {"max": "≤", "min": "≥", "equals": "="}[self.op]
         val = str(self.value).lower() if isinstance(self.value, bool) else f"{self.value:g}"
-        share = "" if self.fraction == 1 else f" in ≥ {self.fraction:.0%} of the runs"
         return f"{self.metric} {sym} {val}{share}"
 
-    def check(self, metrics: dict[str, Any] | None) -> bool:
+    def check(self, metrics: dict[str, Any] | None, nominal: dict[str, Any] | None = None) -> bool:
         """Whether one run's metrics pass (a run without metrics fails every criterion)."""
         if not metrics or self.metric not in metrics:
             return False
         v = metrics[self.metric]
         if self.op == "equals":
             return bool(v) == self.value
-        if v is None or not math.isfinite(float(v)):
+        b = self.bound(nominal)
+        if v is None or b is None or not math.isfinite(float(v)):
             return False
-        return float(v) <= float(self.value) if self.op == "max" else float(v) >= float(self.value)
+        return float(v) >= float(b) if self.op == "min" else float(v) <= float(b)
 
 
 @dataclass(frozen=True)

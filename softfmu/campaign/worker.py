@@ -161,6 +161,8 @@ def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
         job_path.write_text(json.dumps(job))
         spawned = time.time()
         env = dict(os.environ, SOFTFMU_SPAWNED=repr(spawned))
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, "1")
         try:
             proc = subprocess.run(
                 [sys.executable, "-m", CHILD, str(job_path)],

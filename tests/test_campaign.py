@@ -1,0 +1,390 @@
+"""Batch validation campaigns: sampling, the three scenarios' small campaigns against their
+criteria, nothing lost when interrupted, Dask = local pool, failures recorded.
+
+Campaign runs go through the FMUs (one process per run) unless a test says otherwise; the
+campaigns are short (planar 10 s runs) except the three scenario campaigns, which run the
+scenarios' full experiments.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from softfmu.campaign.engine import run_campaign
+from softfmu.campaign.report import summarize
+from softfmu.campaign.sampling import ScenarioPlan
+from softfmu.campaign.spec import load, parse
+from softfmu.campaign.store import Store
+from softfmu.errors import ParameterError
+from softfmu.scenarios import load as load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+CAMPAIGNS = ROOT / "campaigns"
+
+# a short planar campaign: 6 runs of 10 s through the FMUs (about 1 s each)
+SHORT = """
+name = "short"
+seed = 5
+runs = 6
+[target]
+scenario = "planar"
+backend = "{backend}"
+stop_time = 10.0
+[metrics]
+t_transient = 5.0
+[parameters]
+"plant.params.m" = {{ dist = "uniform", rel = 0.3 }}
+"plant.params.k" = {{ dist = "loguniform", factor = [0.5, 2.0] }}
+"plant.noise.seed" = {{ dist = "index", offset = 40 }}
+[[criteria]]
+metric = "diverged"
+equals = false
+[[criteria]]
+metric = "rms_e"
+max_vs_nominal = 3.0
+"""
+
+
+def short_spec(tmp: Path, backend: str = "fmu", extra: str = "") -> Path:
+    p = tmp / f"short_{backend}.toml"
+    p.write_text(SHORT.format(backend=backend) + extra)
+    return p
+
+
+def rows(folder: Path) -> dict[int, tuple[Any, ...]]:
+    """Every stored run: index → (status, params, metrics) as stored (JSON text)."""
+    with sqlite3.connect(folder / "runs.sqlite") as db:
+        return {r[0]: r[1:] for r in db.execute("SELECT idx, status, params, metrics FROM runs")}
+
+
+def series(folder: Path) -> dict[int, dict[str, np.ndarray]]:
+    with Store(folder) as st:
+        return {r.idx: st.series(r) for r in st.records()}  # type: ignore[misc]
+
+
+def assert_same_results(a: Path, b: Path) -> None:
+    ra, rb = rows(a), rows(b)
+    assert sorted(ra) == sorted(rb)
+    assert ra == rb  # same status, parameters and metrics, to the last bit
+    sa, sb = series(a), series(b)
+    for i in sa:
+        assert sa[i].keys() == sb[i].keys()
+        for k in sa[i]:
+            np.testing.assert_array_equal(sa[i][k], sb[i][k])
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short campaign, uninterrupted, on the local pool."""
+    tmp = tmp_path_factory.mktemp("reference")
+    out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
+    assert out.counts == {"ok": 6} and out.passed
+    return tmp / "run"
+
+
+# -- the campaign file and its sampling ------------------------------------------------------------
+def test_sampling_depends_only_on_seed_run_and_key(tmp_path: Path) -> None:
+    spec = load(short_spec(tmp_path))
+    plan = ScenarioPlan(spec)
+    v3 = plan.values(3)
+    assert plan.values(3) == v3 and ScenarioPlan(load(short_spec(tmp_path))).values(3) == v3
+    # more runs, other keys before it: the same values for the same (seed, run, key)
+    more = parse(
+        {
+            "seed": 5,
+            "runs": 50,
+            "target": {"scenario": "planar"},
+            "parameters": {
+                "plant.params.beta": {"dist": "uniform", "rel": 0.1},
+                "plant.params.k": {"dist": "loguniform", "factor": [0.5, 2.0]},
+            },
+        }
+    )
+    assert ScenarioPlan(more).values(3)["plant.params.k"] == v3["plant.params.k"]
+    assert plan.values(4) != v3
+    # ranges: 4 masses of 0.01 kg ±30 %, 4 stiffnesses ×[0.5, 2], the seed 40 + index
+    ms = np.array([plan.values(i)["plant.params.m"] for i in range(6)])
+    ks = np.array([plan.values(i)["plant.params.k"] for i in range(6)])
+    assert ms.shape == (6, 4) and np.all((ms >= 0.007) & (ms <= 0.013)) and np.unique(ms).size == 24
+    assert np.all((ks >= 0.5) & (ks <= 2.0)) and ks.min() < 0.8 and ks.max() > 1.3
+    assert [plan.values(i)["plant.noise.seed"] for i in range(3)] == [40, 41, 42]
+    # the run is the scenario with these values; the controller keeps the nominal model
+    sc = load_scenario("planar", [], plan.overrides(v3))
+    np.testing.assert_array_equal(sc.plant_params().m, v3["plant.params.m"])
+    np.testing.assert_array_equal(sc.controller_params().m, load_scenario("planar").plant_params().m)
+
+
+def test_grids_form_a_full_factorial() -> None:
+    spec = parse(
+        {
+            "runs": 2,
+            "target": {"scenario": "planar", "backend": "monolithic"},
+            "parameters": {
+                "controller.Lambda": {"grid": [1.0, 2.0, 3.0]},
+                "plant.disturbance.magnitude": {"dist": "grid", "values": [0.0, 0.5]},
+                "plant.noise.seed": {"dist": "integers", "low": 0, "high": 10},
+            },
+        }
+    )
+    plan = ScenarioPlan(spec)
+    assert spec.n_runs == 12
+    pts = [
+        (plan.values(i)["controller.Lambda"], plan.values(i)["plant.disturbance.magnitude"])
+        for i in range(12)
+    ]
+    assert sorted(set(pts)) == [(a, b) for a in (1.0, 2.0, 3.0) for b in (0.0, 0.5)]
+    assert pts[:6] == pts[6:]  # every grid point once, then again
+    assert all(0 <= plan.values(i)["plant.noise.seed"] <= 10 for i in range(12))
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        ({"target": {}}, "exactly one of scenario or ssp"),
+        ({"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "gauss"}}}, "dist must be one of"),
+        (
+            {"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "uniform", "rel": 2}}},
+            "rel must be",
+        ),
+        ({"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "uniform"}}}, "arguments must be"),
+        ({"target": {"scenario": "planar"}, "criteria": [{"metric": "rms"}]}, "metric must be one of"),
+        ({"target": {"scenario": "planar"}, "criteria": [{"metric": "rms_e"}]}, "needs exactly one of"),
+        ({"target": {"scenario": "planar", "backend": "gpu"}}, "backend must be one of"),
+        ({"target": {"scenario": "planar"}, "runs": 0}, "runs must be a positive integer"),
+        ({"target": {"scenario": "planar"}, "colour": 1}, "unknown top-level keys"),
+    ],
+)
+def test_bad_campaign_files_are_refused_with_the_reason(data: dict[str, Any], needle: str) -> None:
+    with pytest.raises(ParameterError, match=needle):
+        parse(data)
+
+
+# -- the three scenarios ---------------------------------------------------------------------------
+@pytest.mark.parametrize("scenario", ["robot3d", "planar", "pendulum"])
+def test_scenario_campaign_meets_its_acceptance_criteria(scenario: str, tmp_path: Path) -> None:
+    """4 runs of the full scenario through the FMUs with parameter errors (±20 %, the pendulum
+    ±10 %), other noise seeds and disturbances: no divergence, RMS error after the transient and
+    after the disturbance within 2× the nominal run's, π̂ within 10× of it."""
+    spec = load(CAMPAIGNS / f"smoke_{scenario}.toml")
+    assert {c.metric for c in spec.criteria} == {"diverged", "rms_e", "rms_e_dist", "pi_hat_max"}
+    out = run_campaign(spec, tmp_path, progress=None)
+    s = summarize(spec, tmp_path)
+    detail = [(c["name"], c["passed"], c["failing"]) for c in s["criteria"]]
+    assert out.counts == {"ok": 4}, detail
+    assert out.passed, detail
+    nominal = s["nominal"]["metrics"]
+    assert s["nominal"]["status"] == "ok" and np.isfinite(nominal["rms_e_dist"])
+    # the report: criteria, distributions, worst runs, figures embedded in one page
+    page = (tmp_path / "report.html").read_text()
+    for text in ("Acceptance criteria", "Metric distributions", "Worst runs", "data:image/png;base64,"):
+        assert text in page
+    assert "src='http" not in page and 'src="http' not in page
+    for f in ("report.md", "envelope.png", "histograms.png", "runs.csv", "summary.json"):
+        assert (tmp_path / f).stat().st_size > 0
+
+
+def test_fmu_runs_equal_library_runs(tmp_path: Path) -> None:
+    """The FMU back-end is the monolithic closed loop of the same scenario (Jacobi, same sampling)."""
+    extra = "\n"
+    a = run_campaign(load(short_spec(tmp_path, "fmu", extra)).with_runs(2), tmp_path / "fmu", progress=None)
+    b = run_campaign(
+        load(short_spec(tmp_path, "monolithic", extra)).with_runs(2), tmp_path / "lib", progress=None
+    )
+    assert a.counts == b.counts == {"ok": 2}
+    sa, sb = series(tmp_path / "fmu"), series(tmp_path / "lib")
+    with Store(tmp_path / "fmu") as fa, Store(tmp_path / "lib") as fb:
+        ma = {r.idx: r.metrics for r in fa.records()}
+        mb = {r.idx: r.metrics for r in fb.records()}
+    for i in (-1, 0, 1):
+        for k, v in ma[i].items():
+            assert v == pytest.approx(mb[i][k], rel=1e-9, abs=1e-12, nan_ok=True), (i, k)
+        np.testing.assert_allclose(sa[i]["e_rms"], sb[i]["e_rms"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(sa[i]["controller.tau"], sb[i]["controller.tau"], rtol=1e-6, atol=1e-6)
+
+
+# -- nothing lost -----------------------------------------------------------------------------------
+def _start(spec: Path, folder: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=ROOT,
+    )
+
+
+def _wait_stored(folder: Path, n: int, proc: subprocess.Popen[str], timeout: float = 120.0) -> int:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if (folder / "runs.sqlite").exists():
+            try:
+                k = len(rows(folder))
+            except sqlite3.OperationalError:
+                k = 0
+            if k >= n:
+                return k
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} runs stored after {timeout} s")
+
+
+def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path, reference: Path) -> None:
+    """SIGKILL to the whole campaign (coordinator, pool, run processes) mid-way, then the same
+    command again: every run exactly once, results identical to the uninterrupted campaign."""
+    spec, folder = short_spec(tmp_path), tmp_path / "run"
+    proc = _start(spec, folder)
+    stored = _wait_stored(folder, 3, proc)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = rows(folder)
+    assert stored <= len(before) < 7  # interrupted mid-way, what was stored stays
+    again = _start(spec, folder)
+    out, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    after = rows(folder)
+    assert sorted(after) == list(range(-1, 6))
+    assert all(after[i] == before[i] for i in before)  # stored runs were not run again
+    assert_same_results(folder, reference)
+    with Store(folder) as st:
+        assert all(r.attempts == 1 for r in st.records())
+
+
+def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
+    """A pool process killed mid-campaign: its runs are run again by a new pool, the campaign
+    completes.  Ctrl-C: the campaign stops (exit 130) with what finished stored; run again, it
+    completes.  Both give the uninterrupted campaign's results."""
+    import psutil
+
+    spec = short_spec(tmp_path)
+    folder = tmp_path / "worker"
+    proc = _start(spec, folder)
+    _wait_stored(folder, 1, proc)
+    pool = [c for c in psutil.Process(proc.pid).children() if "multiprocessing" in " ".join(c.cmdline())]
+    assert pool, "no pool processes found"
+    pool[0].kill()
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert sorted(rows(folder)) == list(range(-1, 6))
+    assert_same_results(folder, reference)
+
+    folder = tmp_path / "ctrl_c"
+    proc = _start(spec, folder)
+    _wait_stored(folder, 2, proc)
+    os.kill(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "run the same command again to continue" in err
+    assert len(rows(folder)) < 7
+    again = _start(spec, folder)
+    out, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert_same_results(folder, reference)
+
+
+def test_failing_and_diverging_runs_are_recorded_with_their_reason(tmp_path: Path) -> None:
+    """A bad parameter (error), an unstable gain (diverged) and a run past its timeout (crashed,
+    retried once) are stored with the reason; the other runs finish."""
+    p = tmp_path / "failures.toml"
+    p.write_text(
+        """
+runs = 1
+[target]
+scenario = "planar"
+stop_time = 10.0
+[parameters]
+"plant.params.m" = { grid = [0.01, -0.01] }
+"controller.Kd" = { grid = [0.02, 5.0] }
+[[criteria]]
+metric = "diverged"
+equals = false
+"""
+    )
+    out = run_campaign(load(p), tmp_path / "run", progress=None)
+    assert out.counts == {"ok": 1, "error": 2, "diverged": 1}
+    assert out.passed is False
+    with Store(tmp_path / "run") as st:
+        recs = {r.idx: r for r in st.records()}
+    assert "m must be > 0 kg, got -0.01" in recs[1].message and recs[1].metrics is None
+    assert recs[2].status == "diverged" and "integrator" in recs[2].message and recs[2].metrics["diverged"]
+    assert recs[0].status == "ok" and recs[0].series
+
+    slow = tmp_path / "timeout.toml"
+    slow.write_text(
+        SHORT.format(backend="fmu").replace("stop_time = 10.0", "stop_time = 10.0\ntimeout = 0.05")
+    )
+    out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None)
+    assert out.counts == {"crashed": 1}
+    with Store(tmp_path / "timeout") as st:
+        r = [r for r in st.records() if r.idx == 0][0]
+    assert "timed out" in r.message and r.attempts == 2
+
+
+def test_a_changed_campaign_does_not_mix_with_stored_runs(tmp_path: Path) -> None:
+    p = short_spec(tmp_path, "monolithic")
+    run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None, report=False)
+    p.write_text(p.read_text().replace("seed = 5", "seed = 6"))
+    with pytest.raises(ParameterError, match="another campaign definition"):
+        run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None)
+    out = run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None, restart=True, report=False)
+    assert out.ran == 2
+
+
+# -- Dask ------------------------------------------------------------------------------------------
+def test_dask_local_cluster_gives_the_local_pool_results(tmp_path: Path, reference: Path) -> None:
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        out = run_campaign(
+            load(short_spec(tmp_path)), tmp_path / "dask", scheduler=cluster.scheduler_address, progress=None
+        )
+    assert "Dask scheduler" in out.executor and out.counts == {"ok": 6}
+    assert_same_results(tmp_path / "dask", reference)
+
+
+# -- the command -----------------------------------------------------------------------------------
+def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None:
+    spec = short_spec(tmp_path, "monolithic")
+    cmd = [
+        sys.executable,
+        "-m",
+        "softfmu.cli",
+        "campaign",
+        str(spec),
+        "--out",
+        str(tmp_path / "c"),
+        "--runs",
+        "2",
+    ]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "verdict: PASS" in r.stdout and "report:" in r.stdout
+    assert "eta" in r.stderr  # the progress bar
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[target]\nscenario = "nowhere"\n')
+    r = subprocess.run([*cmd[:4], str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert r.returncode == 1 and "softfmu: error:" in r.stderr and "unknown scenario" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+# -- the paper's claim (long) -----------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["robot3d", "planar", "pendulum"])
+def test_paper_claim_tracking_under_50_percent_parameter_errors(scenario: str) -> None:
+    """campaigns/paper_<scenario>.toml: every mass, length, damping (and inertia, thickness)
+    ±50 %, stiffness ×[0.5, 2], other noise seeds; results in out/campaigns/paper_<scenario>."""
+    spec = load(CAMPAIGNS / f"paper_{scenario}.toml")
+    out = run_campaign(spec, ROOT / "out" / "campaigns" / spec.name, progress=None)
+    s = summarize(spec, out.folder)
+    detail = [(c["name"], f"{c['passed']}/{c['runs']}", c["failing"]) for c in s["criteria"]]
+    assert out.passed, detail
