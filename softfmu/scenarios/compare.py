@@ -64,6 +64,8 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
 
     def f(r: dict[str, Any], key: str) -> str:
         v = r.get(key)
+        if r.get("status") != "ok" and key.startswith("rms"):
+            return "–"  # a diverged run's partial windows are not comparable
         return "–" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.4g}"
 
     for r in rows:
