@@ -64,14 +64,6 @@ def _env(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build(args: argparse.Namespace) -> int:
-    from .fmu.build import build_all
-
-    paths = build_all(args.out)
-    print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="softfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -85,14 +77,14 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--repeat", type=int, default=5)
     b.add_argument("--fmus-only", action="store_true", help="only the FMU step through fmpy")
     b.set_defaults(func=_bench)
-    f = sub.add_parser("build", help="build every FMU and its README into a folder")
-    f.add_argument("--out", default="fmus")
-    f.set_defaults(func=_build)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)
     from .scenarios.cli import add_commands as scenario_commands
 
     scenario_commands(sub)
+    from .cosim.cli import add_commands as cosim_commands  # build, run, validate, info
+
+    cosim_commands(sub)
     from .campaign.cli import add_commands as campaign_commands
 
     campaign_commands(sub)

@@ -1,8 +1,12 @@
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from softfmu.fmu.build import build_all
+from softfmu.fmu.spec import FmuSpec, default_specs, plant_spec
 from softfmu.models import SoftRobot3D
 from softfmu.params import Robot3DParams
 
@@ -32,3 +36,19 @@ def robot(n: int, backend: str = "casadi", params: Robot3DParams | None = None) 
         _MODELS[key] = SoftRobot3D(Robot3DParams.uniform(n), backend=backend)  # type: ignore[arg-type]
     base = _MODELS[key]
     return base if params is None else base.with_params(params)  # type: ignore[return-value]
+
+
+# -- FMUs, built once per session (tests/test_fmus.py, tests/test_cosim.py) --------------------
+@pytest.fixture(scope="session")
+def specs() -> dict[str, FmuSpec]:
+    out = {s.identifier: s for s in default_specs()}
+    extra = plant_spec("robot3d", 2)  # another n: two plant variants of one model in one process
+    out[extra.identifier] = extra
+    return out
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("fmus")
+    paths = build_all(out, specs.values(), log=False)
+    return {p.stem: p for p in paths}

@@ -23,10 +23,10 @@ from lxml import etree
 from softfmu.control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
 from softfmu.control.actuation import ActuationInverse
 from softfmu.errors import BuildError
-from softfmu.fmu.build import build_all, model_description
+from softfmu.fmu.build import model_description
 from softfmu.fmu.controllers import ScipyLQR
 from softfmu.fmu.env import host_env, host_env_lines
-from softfmu.fmu.spec import FmuSpec, default_specs, fmu_table, plant_spec
+from softfmu.fmu.spec import FmuSpec, default_specs, fmu_table
 from softfmu.models import MODELS, Model
 from softfmu.runtime.bundle import BundledKernelSet, write_bundle
 from softfmu.runtime.cache import KernelSet
@@ -38,19 +38,7 @@ HOST = Path(__file__).with_name("fmu_host.py")
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="session")
-def specs() -> dict[str, FmuSpec]:
-    out = {s.identifier: s for s in default_specs()}
-    extra = plant_spec("robot3d", 2)  # another n: two plant variants of one model in one process
-    out[extra.identifier] = extra
-    return out
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    paths = build_all(out, specs.values(), log=False)
-    return {p.stem: p for p in paths}
+# the session fixtures ``specs`` and ``fmus`` (every FMU built once) are in conftest.py
 
 
 def host(job: dict[str, Any], tmp_path: Path, env: dict[str, str] | None = None) -> dict[str, Any]:
@@ -212,7 +200,15 @@ def _library_plant(s: FmuSpec, params: dict[str, Any]) -> Plant:
         Disturbance(
             float(vals["dist_magnitude"][0]), tuple(vals["dist_direction"]), float(vals["dist_start"][0])
         ),
-        IntegratorSettings(rtol=float(vals["integrator_rtol"][0]), atol=float(vals["integrator_atol"][0])),
+        IntegratorSettings(
+            rtol=float(vals["integrator_rtol"][0]),
+            atol=float(vals["integrator_atol"][0]),
+            h_init=float(vals["integrator_h_init"][0]) or None,
+            h_max=float(vals["integrator_h_max"][0]) or None,
+            h_min=float(vals["integrator_h_min"][0]),
+            max_substeps=int(vals["integrator_max_substeps"][0]),
+            velocity_error=("absolute", "position")[int(vals["integrator_velocity_error"][0])],
+        ),
     )
 
 
@@ -303,8 +299,17 @@ def test_reference_fmu_equals_library(
         **named("duration", [1.0, 1.0, 0.01, 1.0]),
     }
     h, steps = 1e-3, 15
+    outs = [n for g in ("q_d", "qd_d", "qdd_d") for n in s.group(g).names()]
+    params.update(named("f_ext_const", np.arange(1.0, 9.0)))
     res = host(
-        {"task": "run", "fmu": str(fmus[s.identifier]), "params": params, "h": h, "inputs": [{}] * steps},
+        {
+            "task": "run",
+            "fmu": str(fmus[s.identifier]),
+            "params": params,
+            "h": h,
+            "inputs": [{}] * steps,
+            "outputs": outs + s.group("f_ext").names(),
+        },
         tmp_path,
     )
     kinds = ("constant", "sine", "smooth_step")
@@ -320,7 +325,7 @@ def test_reference_fmu_equals_library(
             for j in range(1, 5)
         ]
     )
-    rows = [np.concatenate(ref.sample(k * h)) for k in range(steps + 1)]
+    rows = [np.concatenate([*ref.sample(k * h), np.arange(1.0, 9.0)]) for k in range(steps + 1)]
     np.testing.assert_allclose(np.array(res["rows"]), np.array(rows), rtol=0, atol=1e-12)
 
 

@@ -45,6 +45,7 @@ _PKG = Path(__file__).resolve().parents[1]
 _SPEC_FILE = _PKG / "fmu.json"
 _SPEC: dict[str, Any] | None = None
 REFERENCE_KINDS = ("constant", "sine", "smooth_step")
+VELOCITY_ERRORS = ("absolute", "position")  # = spec.VELOCITY_ERRORS (this module is bundled alone)
 
 
 _HELD: list[dict[str, Any]] = []
@@ -326,6 +327,16 @@ def _model_params(kind: str, get: Values) -> Any:
     return cls(**{f.name: get.vec(f.name) for f in cls.FIELDS})
 
 
+def _velocity_error(index: int) -> str:
+    if not 0 <= index < len(VELOCITY_ERRORS):
+        raise ValueError(
+            "integrator_velocity_error must be "
+            + " or ".join(f"{i} ({k})" for i, k in enumerate(VELOCITY_ERRORS))
+            + f", got {index}"
+        )
+    return VELOCITY_ERRORS[index]
+
+
 def make_plant(sp: dict[str, Any], get: Values, t0: float, factory: ModelFactory = bundled_model) -> Plant:
     """The plant an FMU of spec ``sp`` runs, from its parameter values."""
     model = factory(sp["model"], sp["n"], _model_params(sp["model"], get))
@@ -334,7 +345,9 @@ def make_plant(sp: dict[str, Any], get: Values, t0: float, factory: ModelFactory
         atol=get.scalar("integrator_atol"),
         h_init=get.scalar("integrator_h_init") or None,
         h_max=get.scalar("integrator_h_max") or None,
+        h_min=get.scalar("integrator_h_min"),
         max_substeps=get.integer("integrator_max_substeps"),
+        velocity_error=_velocity_error(get.integer("integrator_velocity_error")),
     )
     noise = Noise(get.scalar("noise_q_std"), get.scalar("noise_qd_std"), get.integer("noise_seed"))
     dist = Disturbance(
@@ -486,6 +499,8 @@ class ReferenceSlave(SoftSlave):
         self.publish("q_d", q_d)
         self.publish("qd_d", qd_d)
         self.publish("qdd_d", qdd_d)
+        if self.has("f_ext"):
+            self.publish("f_ext", self.vec("f_ext_const"))
 
     def _step(self, t: float, h: float) -> None:
         self._outputs(t + h)

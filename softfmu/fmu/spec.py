@@ -37,6 +37,8 @@ _FIELD_UNITS = {"m": "kg", "L0": "m", "D": "m", "inertia": "kg.m2", "g": "m/s2"}
 
 #: the reference generator's channel kinds (Integer parameter ``kind[j]``)
 REFERENCE_KINDS = ("constant", "sine", "smooth_step")
+#: the plant's Integer parameter ``integrator_velocity_error`` (IntegratorSettings.velocity_error)
+VELOCITY_ERRORS = ("absolute", "position")
 CONTROLLERS = ("slotine_li", "pd_plus", "computed_torque", "lqr")
 ROLES = ("plant", "controller", "reference")
 
@@ -292,7 +294,9 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
             "atol": st.atol,
             "h_init": st.h_init,
             "h_max": st.h_max,
+            "h_min": st.h_min,
             "max_substeps": st.max_substeps,
+            "velocity_error": VELOCITY_ERRORS.index(st.velocity_error),
         }
     dim = model.DIM
     labels = _coord_labels(kind, model)
@@ -349,10 +353,19 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
         _scalar(
             "integrator_h_max", "integrator: largest substep, 0 = no limit", integ.get("h_max") or 0.0, "s"
         ),
+        _scalar("integrator_h_min", "integrator: smallest substep", integ.get("h_min", 1e-12), "s"),
         _scalar(
             "integrator_max_substeps",
             "integrator: substeps per communication step before the step fails",
             integ.get("max_substeps", 100_000),
+            typ="Integer",
+        ),
+        _scalar(
+            "integrator_velocity_error",
+            "integrator: velocity error measure, "
+            + ", ".join(f"{i} = {k}" for i, k in enumerate(VELOCITY_ERRORS))
+            + " (see IntegratorSettings)",
+            integ.get("velocity_error", 0),
             typ="Integer",
         ),
     ]
@@ -515,8 +528,18 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
         return [float(getattr(c, key)) for c in chans]
 
     qu = _coord_units(kind, nq, "q")
+    dim = model.DIM
+    tips = tuple(f"tip of segment {i // dim + 1}, {'xyz'[i % dim]}" for i in range(model.n_ext))
     groups = [
         *_io(kind, model, "output", ("q_d", "qd_d", "qdd_d"), ""),
+        _vec(
+            "f_ext",
+            "output",
+            "external tip force for the plant's f_ext input (world frame; = f_ext_const)",
+            0.0,
+            ("N",) * model.n_ext,
+            tips,
+        ),
         _vec(
             "kind",
             "parameter",
@@ -534,13 +557,23 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
         _vec(
             "duration", "parameter", "duration (smooth_step), > 0", col("duration", 1.0), ("s",) * nq, labels
         ),
+        _vec(
+            "f_ext_const",
+            "parameter",
+            "constant external tip force output as f_ext (0 = none; the plant's own step disturbance "
+            "is separate)",
+            0.0,
+            ("N",) * model.n_ext,
+            tips,
+        ),
     ]
     return FmuSpec(
         f"Reference_{_suffix(kind, n)}",
         "reference",
         kind,
         n,
-        f"softfmu reference generator: {nq} channels (constant, sine, quintic smooth step), {kind} model",
+        f"softfmu reference generator: {nq} channels (constant, sine, quintic smooth step), {kind} model, "
+        "and a constant external tip force for the plant",
         tuple(groups),
     )
 

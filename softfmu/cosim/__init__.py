@@ -1,0 +1,13 @@
+"""Co-simulation of SSP systems: the master (:func:`run_ssp`, on fmpy's FMU2Slave), SSP
+reading and checking (:mod:`.ssp`), the systems generated from the scenario data
+(:mod:`.generate`, written to ``ssp/``) and the ``softfmu`` sub-commands (:mod:`.cli`).
+
+    from softfmu.cosim import run_ssp
+    res = run_ssp("ssp/robot3d.ssp", "nominal", stop_time=10.0, overrides={"plant.m[1]": 1.2})
+    res["plant.q_true"]            # (N+1, 12); res.t; res.status; res.to_csv("out.csv")
+"""
+
+from .master import ALGORITHMS, CosimResult, LogMessage, run_ssp
+from .ssp import SSPError
+
+__all__ = ["ALGORITHMS", "CosimResult", "LogMessage", "SSPError", "run_ssp"]

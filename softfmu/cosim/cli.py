@@ -1,0 +1,415 @@
+"""``softfmu build | run | validate | info``: FMUs and SSP systems from the command line.
+
+Malformed input ends with ``softfmu: error: <what, where>`` on stderr and exit status 1
+(never a traceback; ``SOFTFMU_DEBUG=1`` shows one for internal errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tomllib
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..errors import SoftFMUError
+from .ssp import SSPError
+
+
+def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Every failure becomes a message: SoftFMUError passes to softfmu.cli.main's handler,
+    OS errors and anything unexpected are turned into one."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except (SoftFMUError, KeyboardInterrupt):
+            raise
+        except OSError as exc:
+            raise SSPError(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")) from None
+        except Exception as exc:
+            if os.environ.get("SOFTFMU_DEBUG"):
+                traceback.print_exc()
+            raise SSPError(
+                f"internal error: {type(exc).__name__}: {exc} (SOFTFMU_DEBUG=1 shows the traceback)"
+            ) from None
+
+    return run
+
+
+def _overrides(pairs: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise SSPError(f"--set needs component.variable=VALUE, got {pair!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value.strip()  # a string (or a bad number: the master says so)
+    return out
+
+
+# -- build ------------------------------------------------------------------------------------
+def _build(args: argparse.Namespace) -> int:
+    from .generate import build_ssps, write_sources
+
+    if args.sources_only:
+        gens = write_sources(args.ssp_dir)
+        print(f"wrote the sources of {len(gens)} SSP systems to {args.ssp_dir}/")
+        return 0
+    from ..fmu.build import build_all
+
+    paths = build_all(args.out)
+    print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
+    ssps = build_ssps(args.ssp_dir, args.out)
+    print(f"{len(ssps)} SSP systems: {', '.join(str(p) for p in ssps)} (folders beside them)")
+    return 0
+
+
+# -- run --------------------------------------------------------------------------------------
+def _printer(verbose: bool) -> Callable[[Any], None]:
+    def show(m: Any) -> None:
+        if m.status != "ok" or verbose:
+            sys.stderr.write(f"\n{m}\n" if m.status != "ok" else f"{m}\n")
+            sys.stderr.flush()
+
+    return show
+
+
+def plant_model(unzipped: str | Path, params: dict[str, Any]) -> Any:
+    """The library model of a softfmu plant FMU (unpacked in ``unzipped``) with the parameter
+    values of a run; None if it is not a softfmu plant."""
+    from ..models import MODELS
+
+    metas = sorted(Path(unzipped).glob("resources/softfmu_*/fmu.json"))
+    try:
+        meta = json.loads(metas[0].read_text()) if metas else {}
+    except (OSError, ValueError):
+        return None
+    if meta.get("role") != "plant" or meta.get("model") not in MODELS:
+        return None
+    cls = MODELS[meta["model"]]
+    vals = {}
+    groups = {g["name"]: g for g in meta["groups"]}
+    for f in cls.Params.FIELDS:
+        g = groups[f.name]
+        vals[f.name] = [float(params.get(n, s)) for n, s in zip(g["names"], g["start"], strict=True)]
+    return cls(cls.Params(**vals))
+
+
+def _json(o: Any) -> Any:
+    try:
+        return float(o)
+    except (TypeError, ValueError):
+        return str(o)
+
+
+def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True) -> list[Path]:
+    """CSV, summary JSON (info, metrics of the scenario) and the figures of a run."""
+    from ..plotting import plot_closed_loop, plot_shape_trace
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = [res.to_csv(out / f"{tag}.csv")]
+    summary: dict[str, Any] = {
+        "status": res.status,
+        "message": res.message,
+        **{k: v for k, v in res.info.items() if k != "components"},
+        "components": {
+            c: {k: v for k, v in d.items() if k != "unzipped"}
+            for c, d in res.info.get("components", {}).items()
+        },
+    }
+    if res.info.get("scenario"):
+        from ..scenarios import load
+
+        try:
+            sc = load(res.info["scenario"], res.info.get("scenario_variants", []))
+            summary["metrics"] = sc.metrics(res).as_dict()
+        except (SoftFMUError, KeyError) as exc:
+            summary["metrics_error"] = str(exc)
+    if plots and all(
+        s in res for s in ("reference.q_d", "plant.q_true", "controller.tau", "controller.pi_hat")
+    ):
+        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title))
+        plant = res.info.get("components", {}).get("plant", {})
+        model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
+        if model is not None:
+            files.append(plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title))
+    summary["files"] = [str(f) for f in files]
+    js = out / f"{tag}_summary.json"
+    js.write_text(json.dumps(summary, indent=2, default=_json))
+    files.append(js)
+    return files
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..scenarios.report import progress_bar
+    from .master import run_ssp
+
+    path = Path(args.ssp)
+    label = path.name.removesuffix(".ssp")
+    res = run_ssp(
+        path,
+        args.parameter_set,
+        stop_time=args.stop_time,
+        step_size=args.step_size,
+        start_time=args.start_time,
+        algorithm=args.algorithm,
+        order=args.order.split(",") if args.order else None,
+        overrides=_overrides(args.set),
+        progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm})"),
+        log=_printer(args.verbose),
+        allow_unconnected=args.allow_unconnected,
+    )
+    name = res.info["system"] or label
+    tag = args.tag or "_".join(
+        x
+        for x in (
+            name,
+            res.info["parameter_set"] if args.parameter_set else "",
+            "gs" if args.algorithm == "gauss-seidel" else "",
+        )
+        if x
+    )
+    title = name
+    if res.info.get("scenario"):
+        from ..scenarios import load
+
+        title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
+    title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {args.algorithm}"
+    files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots)
+    i = res.info
+    print(
+        f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['n_steps']} steps of "
+        f"{i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s ({i['real_time_factor']:.1f}x real time)"
+    )
+    for f in files:
+        print(f"wrote {f}")
+    return 0 if res.status == "ok" else 2
+
+
+# -- validate ---------------------------------------------------------------------------------
+def validate_fmu(path: Path) -> list[str]:
+    from fmpy.validation import validate_fmu as fmpy_validate
+
+    try:
+        return [str(p) for p in fmpy_validate(str(path))]
+    except Exception as exc:
+        return [f"cannot be read ({exc})"]
+
+
+def validate_ssp(path: Path) -> tuple[list[str], list[str]]:
+    """(problems, warnings) of an SSP: schema, structure against its FMUs, every parameter set,
+    its FMUs; a softfmu-generated one also against the scenario data of now."""
+    from .master import load_fmus
+    from .ssp import check, open_ssp
+
+    warnings: list[str] = []
+    try:
+        with open_ssp(path) as system:
+            warnings += system.warnings
+            fmus = load_fmus(system)
+            problems = check(system, fmus)
+            for c in system.components.values():
+                problems += [f"{c.source}: {p}" for p in validate_fmu(c.path)]
+            if system.scenario:
+                warnings += _stale(system)
+    except SSPError as exc:
+        return [str(exc)], warnings
+    return problems, warnings
+
+
+def _stale(system: Any) -> list[str]:
+    from .generate import SYSTEMS, generate
+
+    spec = next((s for s in SYSTEMS if s.name == system.name), None)
+    if spec is None:
+        return []
+    try:
+        gen = generate(spec)
+    except SoftFMUError as exc:
+        return [f"cannot regenerate {system.name} from the scenario data: {exc}"]
+    changed = [
+        rel
+        for rel, data in gen.files.items()
+        if not (system.root / rel).is_file() or (system.root / rel).read_bytes() != data
+    ]
+    if changed:
+        return [
+            f"{system.name}: {', '.join(changed)} differ from what the scenario data generates now "
+            "(run softfmu build)"
+        ]
+    return []
+
+
+def _validate(args: argparse.Namespace) -> int:
+    paths = [Path(p) for p in args.paths]
+    if not paths:
+        paths = sorted(Path(args.fmu_dir).glob("*.fmu")) + sorted(Path(args.ssp_dir).glob("*.ssp"))
+        if not paths:
+            raise SSPError(
+                f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
+            )
+    bad = 0
+    for p in paths:
+        if not p.exists():
+            raise SSPError(f"{p}: no such file or folder")
+        warnings: list[str] = []
+        if p.suffix.lower() == ".fmu":
+            problems = validate_fmu(p)
+        else:
+            problems, warnings = validate_ssp(p)
+        for w in warnings:
+            print(f"{p}: warning: {w}")
+        if problems:
+            bad += 1
+            print(f"{p}: {len(problems)} problem{'s' if len(problems) > 1 else ''}:")
+            for prob in problems:
+                print(f"  {prob}")
+        else:
+            print(f"{p}: ok")
+    if bad:
+        print(f"softfmu: error: {bad} of {len(paths)} invalid", file=sys.stderr)
+        return 1
+    return 0
+
+
+# -- info -------------------------------------------------------------------------------------
+def _fmu_lines(info: Any, indent: str = "", values: dict[str, Any] | None = None) -> list[str]:
+    """Ports and parameters grouped by vector; ``values``: what a parameter set sets (shown
+    instead of the FMU's start values)."""
+    from .ssp import ranges
+
+    lines = []
+    for caus in ("input", "output", "parameter"):
+        vs = info.of(caus)
+        if not vs:
+            continue
+        lines.append(f"{indent}{caus}s:")
+        groups: dict[str, list[Any]] = {}
+        for v in vs:
+            groups.setdefault(v.name.partition("[")[0], []).append(v)
+        for members in groups.values():
+            v0 = members[0]
+            starts = [(values or {}).get(m.name, m.start) for m in members]
+            start = (
+                starts[0]
+                if len(set(starts)) == 1
+                else ", ".join(str(s) for s in starts[:4]) + (", …" if len(starts) > 4 else "")
+            )
+            desc = v0.description.split(": ", 1)[-1] if ": " in v0.description else v0.description
+            what = "value" if values and members[0].name in values else "start"
+            lines.append(
+                f"{indent}  {ranges([m.name for m in members]):24s} {v0.type:8s} {v0.unit or '-':10s} "
+                f"{what} {start}  {desc}"
+            )
+    return lines
+
+
+def _info(args: argparse.Namespace) -> int:
+    from .master import _parameters, load_fmus
+    from .ssp import fmu_info, open_ssp, ranges
+
+    p = Path(args.path)
+    if p.suffix.lower() == ".fmu":
+        info = fmu_info(p, str(p))
+        print(f"{p}: {info.identifier} — {info.description}")
+        if info.step_size:
+            print(f"default step size {info.step_size:g} s")
+        print("\n".join(_fmu_lines(info)))
+        return 0
+    with open_ssp(p) as system:
+        fmus = load_fmus(system)
+        first = system.default_parameter_set()
+        applied = _parameters(system, fmus, first, {})
+        print(f"{p}: system {system.name!r}" + (f" (scenario {system.scenario})" if system.scenario else ""))
+        exp = f"start {system.start_time:g} s"
+        if system.stop_time is not None:
+            exp += f", stop {system.stop_time:g} s"
+        if system.step_size is not None:
+            exp += f", step {system.step_size:g} s"
+        print(f"default experiment: {exp}")
+        sets = system.parameter_sets()
+        for s in sets:
+            e = system.set_experiments.get(s)
+            extra = ""
+            if e is not None:
+                extra = " " + " ".join(
+                    x
+                    for x in (
+                        f"variants: {' '.join(e.variants)}" if e.variants else "",
+                        f"step {e.step_size:g} s" if e.step_size else "",
+                        f"stop {e.stop_time:g} s" if e.stop_time else "",
+                    )
+                    if x
+                )
+            print(f"parameter set {s!r}{extra}{' (shown below)' if s == first else ''}")
+        for c in system.components.values():
+            f = fmus[c.name]
+            print(f"\ncomponent {c.name!r}: {c.source} ({f.identifier}) — {f.description}")
+            bound = sorted({b.set_name for b in c.bindings})
+            print(f"  parameter sets: {', '.join(bound) or '-'}")
+            print("\n".join(_fmu_lines(f, "  ", applied[c.name])))
+        print("\nconnections:")
+        groups: dict[tuple[str, str, str, str, float, float], list[tuple[str, str]]] = {}
+        for k in system.connections:
+            key = (
+                k.start_element,
+                k.start_connector.partition("[")[0],
+                k.end_element,
+                k.end_connector.partition("[")[0],
+                k.factor,
+                k.offset,
+            )
+            groups.setdefault(key, []).append((k.start_connector, k.end_connector))
+        for (se, _, ee, _, fac, off), pairs in groups.items():
+            tr = "" if (fac, off) == (1.0, 0.0) else f"  (x {fac:g} + {off:g})"
+            print(f"  {se}.{ranges([a for a, _ in pairs])} -> {ee}.{ranges([b for _, b in pairs])}{tr}")
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    """Register build, run, validate and info on the ``softfmu`` parser's sub-parsers."""
+    b = sub.add_parser("build", help="build every FMU (fmus/) and the SSP systems of the scenarios (ssp/)")
+    b.add_argument("--out", default="fmus", help="folder of the FMUs (default fmus)")
+    b.add_argument("--ssp-dir", default="ssp", help="folder of the SSP systems (default ssp)")
+    b.add_argument(
+        "--sources-only",
+        action="store_true",
+        help="only regenerate the .ssd/.ssv sources from the scenario data (no FMUs, no archives)",
+    )
+    b.set_defaults(func=_guard(_build))
+
+    r = sub.add_parser("run", help="run an SSP through the softfmu master; writes the CSV and the figures")
+    r.add_argument("ssp", help="an .ssp archive, a folder with SystemStructure.ssd, or an .ssd file")
+    r.add_argument("-p", "--parameter-set", help="the ParameterSet to apply (default: the first, nominal)")
+    r.add_argument("--stop-time", type=float, help="default: the SSP's (its parameter set's) stop time")
+    r.add_argument("--step-size", type=float, help="default: the SSP's (its parameter set's) step size")
+    r.add_argument("--start-time", type=float)
+    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
+    r.add_argument("--order", help="Gauss–Seidel order, comma-separated (default: the SSD's element order)")
+    r.add_argument(
+        "--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter"
+    )
+    r.add_argument("--out", default="out", help="output folder (default out)")
+    r.add_argument("--tag", help="file name stem of the outputs (default: system[_set][_gs])")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    r.add_argument("-v", "--verbose", action="store_true", help="show the FMUs' informational messages too")
+    r.set_defaults(func=_guard(_run))
+
+    v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
+    v.add_argument("paths", nargs="*", help="FMUs and SSPs (default: fmus/*.fmu and ssp/*.ssp)")
+    v.add_argument("--fmu-dir", default="fmus")
+    v.add_argument("--ssp-dir", default="ssp")
+    v.set_defaults(func=_guard(_validate))
+
+    i = sub.add_parser("info", help="an FMU's or SSP's ports, parameters, connections and parameter sets")
+    i.add_argument("path")
+    i.set_defaults(func=_guard(_info))

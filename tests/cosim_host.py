@@ -1,0 +1,180 @@
+"""Host side of the co-simulation tests: runs SSPs in the softfmu master, libcosim and ECOS, in
+a process of its own (pythonfmu can break the process that hosts it, and libcosim aborts the
+process when an FMU fails to initialize; fmi.md).
+
+``python tests/cosim_host.py JOB.json`` prints one JSON line last; series go to ``job["npz"]``.
+A job is ``{"task": name, ...}``, see the ``task_*`` functions.  Ends with ``os._exit``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import io
+import json
+import os
+import sys
+import traceback
+from typing import Any
+
+import numpy as np
+
+
+def _jsonable(x: Any) -> Any:
+    try:
+        json.dumps(x)
+        return x
+    except TypeError:
+        if isinstance(x, dict):
+            return {str(k): _jsonable(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [_jsonable(v) for v in x]
+        return str(x)
+
+
+def task_master(job: dict[str, Any]) -> dict[str, Any]:
+    """run_ssp with the job's keyword arguments; series to job["npz"]."""
+    from softfmu.cosim import run_ssp
+
+    kw = {
+        k: job[k]
+        for k in (
+            "parameter_set",
+            "stop_time",
+            "step_size",
+            "algorithm",
+            "order",
+            "overrides",
+            "record",
+            "allow_unconnected",
+        )
+        if k in job
+    }
+    res = run_ssp(job["ssp"], log=None, **kw)
+    if job.get("csv"):
+        res.to_csv(job["csv"])
+    np.savez(job["npz"], t=res.t, data=res.data, names=np.array(res.names))
+    return {
+        "status": res.status,
+        "message": res.message,
+        "info": _jsonable({k: v for k, v in res.info.items() if k != "components"}),
+        "parameters": _jsonable(res.parameters),
+        "messages": [[m.instance, m.status, m.message] for m in res.messages],
+    }
+
+
+def task_masters(job: dict[str, Any]) -> dict[str, Any]:
+    return {"results": [task_master(j) for j in job["jobs"]]}
+
+
+def task_libcosim(job: dict[str, Any]) -> dict[str, Any]:
+    """The SSP in libcosim (it applies every component's first parameter binding), stepped one
+    step at a time; ``record`` [[component, variable], ...] after steps 1..steps (libcosim
+    initializes inside its first step, so there is no row for t0 here)."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    h_ns = int(round(job["h"] * 1e9))
+    ex = CosimExecution.from_ssp_file(job["ssp"], step_size=h_ns)
+    idx = {s.name.decode(): s.index for s in ex.slave_infos()}
+    vrs = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for c, i in idx.items()}
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    by_comp: dict[str, list[int]] = {}
+    for c, v in job["record"]:
+        by_comp.setdefault(c, []).append(vrs[c][v])
+
+    def row() -> list[float]:
+        vals = {c: obs.last_real_values(idx[c], refs) for c, refs in by_comp.items()}
+        pos = {c: 0 for c in by_comp}
+        out = []
+        for c, _ in job["record"]:
+            out.append(vals[c][pos[c]])
+            pos[c] += 1
+        return out
+
+    rows, times = [], []
+    for _ in range(job["steps"]):
+        assert ex.step(1), "libcosim step failed"
+        rows.append(row())
+        times.append(ex.status().current_time)
+    np.savez(job["npz"], rows=np.array(rows), t_ns=np.array(times))
+    return {}
+
+
+def _ecospy() -> Any:
+    import ctypes
+
+    for p in glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so.12*")):
+        ctypes.CDLL(p, mode=ctypes.RTLD_GLOBAL)  # libecosc.so needs libtbb.so.12 (PyPI 'tbb' wheel)
+        break
+    import ecospy
+
+    return ecospy
+
+
+def task_ecos(job: dict[str, Any]) -> dict[str, Any]:
+    """The SSP folder in ECOS with ``init(parameter_set=...)``; ``record`` after every step."""
+    ecospy = _ecospy()
+    from ecospy import EcosSimulation, SimulationListener
+
+    ecospy.EcosLib.set_log_level("err")
+    names = [f"{c}::{v}" for c, v in job["record"]]
+    rows: list[list[float]] = []
+    times: list[float] = []
+    with EcosSimulation(ssp_path=job["ssp"], step_size=job["h"]) as sim:
+
+        class Rec(SimulationListener):  # type: ignore[misc]
+            def post(self, info: Any) -> None:
+                rows.append([sim.get_real(n) for n in names])
+                times.append(info.time)
+
+        sim.add_listener("rec", Rec())
+        assert sim.init(parameter_set=job.get("parameter_set"))
+        rows.append([sim.get_real(n) for n in names])
+        times.append(0.0)
+        sim.step(job["steps"])
+        sim.terminate()
+    np.savez(job["npz"], rows=np.array(rows), t=np.array(times))
+    return {}
+
+
+def task_cli(job: dict[str, Any]) -> dict[str, Any]:
+    """softfmu.cli.main on each argv in this process: exit code, stdout, stderr, and whether an
+    exception escaped (a traceback)."""
+    from softfmu.cli import main
+
+    out = []
+    for argv in job["cases"]:
+        o, e = io.StringIO(), io.StringIO()
+        escaped = ""
+        with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+            try:
+                rc = main(argv)
+            except SystemExit as exc:  # argparse
+                rc = int(exc.code or 0)
+            except BaseException:
+                rc, escaped = -1, traceback.format_exc()
+        out.append(
+            {"argv": argv, "rc": rc, "stdout": o.getvalue(), "stderr": e.getvalue(), "escaped": escaped}
+        )
+    return {"cases": out}
+
+
+def main() -> None:
+    job = json.loads(open(sys.argv[1]).read())
+    try:
+        result = globals()["task_" + job["task"]](job)
+        result["ok"] = True
+    except Exception:
+        result = {"ok": False, "error": traceback.format_exc()}
+    sys.stdout.write("\n" + json.dumps(result, allow_nan=True) + "\n")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    main()
