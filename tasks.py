@@ -4,6 +4,7 @@
     python3 tasks.py main    # set up, then run the main job (simulate the 3D robot, write plots)
     python3 tasks.py test    # set up, then lint, type-check and run the test suite
     python3 tasks.py bench   # set up, then run the benchmark
+    python3 tasks.py validate  # set up, then the long batch validation (campaigns/paper_*.toml)
 
 Set-up creates ./.venv and installs the package (editable) with its dev tools once; later runs
 reuse it.  Any further arguments are passed to the command (e.g. ``test -k kinematics``).
@@ -39,7 +40,7 @@ def setup() -> None:
 
 def main() -> int:
     task, args = (sys.argv[1] if len(sys.argv) > 1 else "help"), sys.argv[2:]
-    if task not in ("main", "test", "bench"):
+    if task not in ("main", "test", "bench", "validate"):
         print(__doc__)
         return 2
     setup()
@@ -50,6 +51,15 @@ def main() -> int:
             run(env_bin / "softfmu", "demo", *args)
         elif task == "bench":
             run(env_bin / "softfmu", "bench", *args)
+        elif task == "validate":  # every campaign, then the verdict (a failed one does not stop the rest)
+            failed = []
+            for f in sorted((ROOT / "campaigns").glob("paper_*.toml")):
+                try:
+                    run(env_bin / "softfmu", "campaign", f.relative_to(ROOT), *args)
+                except subprocess.CalledProcessError:
+                    failed.append(f.stem)
+            print("validation: " + (f"FAILED {', '.join(failed)}" if failed else "every campaign passed"))
+            return 1 if failed else 0
         else:
             run(env_bin / "ruff", "check", "softfmu", "tests", "tasks.py")
             run(env_bin / "mypy")

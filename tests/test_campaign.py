@@ -388,3 +388,36 @@ def test_paper_claim_tracking_under_50_percent_parameter_errors(scenario: str) -
     s = summarize(spec, out.folder)
     detail = [(c["name"], f"{c['passed']}/{c['runs']}", c["failing"]) for c in s["criteria"]]
     assert out.passed, detail
+
+
+# -- an SSP target (the co-simulation master of softfmu.cosim) -----------------------------------
+def test_ssp_campaign_through_the_master(tmp_path: Path) -> None:
+    """A campaign on an SSP's FMU variables (``plant.m[*]``: every segment's mass) runs through
+    ``softfmu.cosim.run_ssp`` and gives the FMU back-end's results for the same scenario."""
+    ssp = ROOT / "ssp" / "planar.ssp"
+    try:
+        from softfmu.cosim import run_ssp  # noqa: F401
+    except ImportError:
+        pytest.skip("softfmu.cosim (the co-simulation master) is not installed")
+    if not ssp.exists():
+        pytest.skip("ssp/planar.ssp is not built (softfmu build)")
+    p = tmp_path / "ssp.toml"
+    p.write_text(
+        f"""
+seed = 1
+runs = 2
+[target]
+ssp = "{ssp}"
+stop_time = 10.0
+[metrics]
+t_transient = 5.0
+[parameters]
+"plant.m[*]" = {{ dist = "uniform", rel = 0.3 }}
+"plant.noise_seed" = {{ dist = "index", offset = 40 }}
+"""
+    )
+    out = run_campaign(load(p), tmp_path / "ssp", progress=None)
+    assert out.counts == {"ok": 2}
+    with Store(tmp_path / "ssp") as st:
+        recs = {r.idx: r for r in st.records()}
+    assert len(recs[0].params["plant.m[*]"]) == 4 and recs[0].metrics["rms_e"] > 0

@@ -169,7 +169,7 @@ class Store:
         idx = int(result["index"])
         series_name = None
         if result.get("series"):
-            series_name = f"run_{idx:06d}.npz"
+            series_name = "run_nominal.npz" if idx < 0 else f"run_{idx:06d}.npz"
             write_atomic(self.folder / "series" / series_name, result["series"])
         t = dict(result.get("timings", {}))
         wall, sim = t.get("wall_s"), t.get("sim_s")
