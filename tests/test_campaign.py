@@ -270,7 +270,7 @@ def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
     folder = tmp_path / "worker"
     proc = _start(spec, folder)
     _wait_stored(folder, 1, proc)
-    pool = [c for c in psutil.Process(proc.pid).children() if "multiprocessing" in " ".join(c.cmdline())]
+    pool = [c for c in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(c.cmdline())]
     assert pool, "no pool processes found"
     pool[0].kill()
     out, err = proc.communicate(timeout=300)

@@ -51,6 +51,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
             job["h"],
             job["n_steps"],
             timings=timings,
+            unzipped=job.get("unzipped"),
         )
     elif job["kind"] == "ssp":
         from .ssp import run_ssp_job

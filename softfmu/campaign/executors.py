@@ -95,10 +95,22 @@ class DaskPool:
     """The workers of a running ``dask.distributed`` scheduler at ``address``."""
 
     def __init__(self, address: str, connect_timeout: float = 30.0) -> None:
-        from distributed import CancelledError, Client, KilledWorker
+        try:
+            from distributed import CancelledError, Client, KilledWorker
+        except ImportError as exc:
+            from ..errors import ParameterError
+
+            raise ParameterError(
+                "--scheduler needs dask.distributed: pip install 'softfmu[cluster]'"
+            ) from exc
 
         self.lost_errors = (KilledWorker, CancelledError, cf.CancelledError, OSError, TimeoutError)
-        self.client = Client(address, timeout=connect_timeout)
+        try:
+            self.client = Client(address, timeout=connect_timeout)
+        except (OSError, TimeoutError) as exc:
+            from ..errors import ParameterError
+
+            raise ParameterError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from exc
         threads = sum(self.client.nthreads().values())
         if threads < 1:
             self.client.wait_for_workers(1, timeout=connect_timeout)

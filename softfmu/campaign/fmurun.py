@@ -17,10 +17,15 @@ Run it in a process of its own (fmi.md): :mod:`softfmu.campaign.child` does.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import math
+import os
+import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -283,11 +288,12 @@ def run_fmus(
     t0: float = 0.0,
     progress: Callable[[float], None] | None = None,
     timings: dict[str, float] | None = None,
+    unzipped: dict[str, str] | None = None,
 ) -> ClosedLoopResult:
     """Jacobi co-simulation of ``fmus`` (component → path), parameters set in initialization
     mode, outputs of every component recorded at every t_k.  ``timings`` receives ``load_s``
-    (extract, instantiate, initialize) and ``sim_s`` (the stepping loop)."""
-    import shutil
+    (extract, instantiate, initialize) and ``sim_s`` (the stepping loop).  ``unzipped``:
+    component → an extracted copy of its FMU to use (read only) instead of extracting one."""
 
     from fmpy import extract, read_model_description
 
@@ -296,9 +302,11 @@ def run_fmus(
     dirs = []
     try:
         for name, path in fmus.items():
-            md = read_model_description(path)
-            d = extract(path)
-            dirs.append(d)
+            d = (unzipped or {}).get(name)
+            if d is None:
+                d = extract(path)
+                dirs.append(d)
+            md = read_model_description(str(Path(d) / "modelDescription.xml"))
             inst[name] = _Instance(path, name, d, md)
         for name, f in inst.items():
             f.fmu.setupExperiment(startTime=t0)
@@ -366,3 +374,30 @@ def run_fmus(
             signals[f"{name}.{var}"] = rows[name][: k_last + 1, cols]
     t_grid = t0 + h * np.arange(k_last + 1)
     return ClosedLoopResult(t_grid, signals, status, message, {"h": h, "scheme": "jacobi", "engine": "fmpy"})
+
+
+def unzipped_copy(fmu: str | Path) -> str:
+    """An extracted copy of ``fmu`` beside it (``<name>.fmu.d/``), made once (under a file lock,
+    renamed into place when complete) and shared read-only by every run on this machine."""
+    import zipfile
+
+    fmu = Path(fmu)
+    target = fmu.with_name(fmu.name + ".d")
+    stamp = f"{fmu.stat().st_size}-{fmu.stat().st_mtime_ns}"
+    marker = target / ".softfmu-extracted"
+    if marker.exists() and marker.read_text() == stamp:
+        return str(target)
+    with open(fmu.with_name(fmu.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if marker.exists() and marker.read_text() == stamp:
+            return str(target)
+        tmp = Path(tempfile.mkdtemp(prefix=".extract-", dir=fmu.parent))
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(tmp)
+        (tmp / ".softfmu-extracted").write_text(stamp)
+        if target.exists():
+            old = target.with_name(target.name + f".old{os.getpid()}")
+            os.replace(target, old)
+            shutil.rmtree(old, ignore_errors=True)
+        os.replace(tmp, target)
+    return str(target)

@@ -105,7 +105,7 @@ def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
     """The child's job: FMU paths (built here if the coordinator's are not visible, e.g. on a
     cluster without a shared file system), every parameter value, connections, windows."""
     from ..scenarios import load
-    from .fmurun import connections, scenario_setup
+    from .fmurun import connections, scenario_setup, unzipped_copy
 
     sc = load(task["scenario"], task["variants"], task["overrides"])
     setup = scenario_setup(sc)
@@ -113,6 +113,7 @@ def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
     return {
         "kind": "fmus",
         "fmus": fmus,
+        "unzipped": {role: unzipped_copy(path) for role, path in fmus.items()},
         "params": setup.params,
         "connections": connections(setup),
         "h": setup.h,
