@@ -354,22 +354,13 @@ def test_dask_local_cluster_gives_the_local_pool_results(tmp_path: Path, referen
 
 # -- the command -----------------------------------------------------------------------------------
 def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None:
-    spec = short_spec(tmp_path, "monolithic")
-    cmd = [
-        sys.executable,
-        "-m",
-        "softfmu.cli",
-        "campaign",
-        str(spec),
-        "--out",
-        str(tmp_path / "c"),
-        "--runs",
-        "2",
-    ]
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    spec = short_spec(tmp_path, "fmu")
+    cmd = [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", "c", "--runs", "1"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)  # a relative --out
     assert r.returncode == 0, r.stderr
     assert "verdict: PASS" in r.stdout and "report:" in r.stdout
     assert "eta" in r.stderr  # the progress bar
+    assert rows(tmp_path / "c")[0][0] == "ok"
     bad = tmp_path / "bad.toml"
     bad.write_text('[target]\nscenario = "nowhere"\n')
     r = subprocess.run([*cmd[:4], str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)

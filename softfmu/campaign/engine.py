@@ -116,7 +116,7 @@ def run_campaign(
         todo = deque(i for i in range(NOMINAL, spec.n_runs) if i not in stored)
         fmu_dir = None
         if todo and spec.target.backend == "fmu":
-            fmu_dir = str(_build_fmus(plan, folder / "fmus"))
+            fmu_dir = str(_build_fmus(plan, folder / "fmus").resolve())
         prog = Progress(spec.name, spec.n_runs + 1, spec.n_runs + 1 - len(todo), progress)
         ran = 0
         interrupted = False

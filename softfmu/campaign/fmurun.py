@@ -381,7 +381,7 @@ def unzipped_copy(fmu: str | Path) -> str:
     renamed into place when complete) and shared read-only by every run on this machine."""
     import zipfile
 
-    fmu = Path(fmu)
+    fmu = Path(fmu).resolve()
     target = fmu.with_name(fmu.name + ".d")
     stamp = f"{fmu.stat().st_size}-{fmu.stat().st_mtime_ns}"
     marker = target / ".softfmu-extracted"

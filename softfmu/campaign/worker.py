@@ -134,7 +134,7 @@ def ensure_fmus(specs: dict[str, Any], folder: str | None) -> dict[str, str]:
     for role, spec in specs.items():
         p = Path(folder) / f"{spec.identifier}.fmu" if folder else None
         if p is not None and p.exists():
-            out[role] = str(p)
+            out[role] = str(p.resolve())
         else:
             missing[role] = spec
     if missing:
