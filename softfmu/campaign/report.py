@@ -161,7 +161,7 @@ def _envelope(
             series.append((r, s))
     if not series:
         return None
-    t_ref = max((s["time"] for _, s in series), key=lambda t: t.size)
+    t_ref = max((s["time"] for _, s in series), key=lambda t: (t[-1], t.size))  # the longest run
     E = np.full((len(series), t_ref.size), np.nan)
     for j, (_, s) in enumerate(series):
         t, e = s["time"], s["e_rms"]
