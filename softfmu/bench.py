@@ -120,6 +120,11 @@ def main_planar_pendulum(args: argparse.Namespace) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from .cosim.bench import main_cosim  # the scenarios' SSPs through the FMUs and the master
+
+    if getattr(args, "cosim_only", False):
+        main_cosim(args)
+        return 0
     if getattr(args, "fmus_only", False):
         main_fmus(args)
         return 0
@@ -130,6 +135,7 @@ def main(args: argparse.Namespace) -> int:
             _row(f"robot3d n={n}", backend, bench_robot3d(n, backend, args.repeat))
     main_planar_pendulum(args)
     main_fmus(args)
+    main_cosim(args)
     return 0
 
 

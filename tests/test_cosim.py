@@ -273,6 +273,36 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
     assert out["parameters"]["plant"]["noise_q_std"] == 0.032  # the system binding is of set 'high'
 
 
+def test_a_discarded_step_ends_the_run_like_the_library(ssps: Path, tmp_path: Path) -> None:
+    """robot3d with point masses diverges (model.md §3): the plant FMU discards the step, the
+    run ends with status "diverged", the rows up to the last good point (= the library's) and
+    the plant's reason; the instances are freed and a next run in the same process works."""
+    lib = library("robot3d", ("point_mass",), **{"experiment.stop": 5.0})
+    assert lib.status == "diverged"
+    jobs = [
+        {
+            "task": "master",
+            "ssp": str(ssps / "robot3d"),
+            "parameter_set": "point_mass",
+            "stop_time": 5.0,
+            "npz": str(tmp_path / "d.npz"),
+        },
+        {
+            "task": "master",
+            "ssp": str(ssps / "pendulum_pcc.ssp"),
+            "stop_time": 0.5,
+            "npz": str(tmp_path / "p.npz"),
+        },
+    ]
+    bad, good = host({"task": "masters", "jobs": jobs}, tmp_path)["results"]
+    z = np.load(tmp_path / "d.npz")
+    res = CosimResult(z["t"], [str(n) for n in z["names"]], z["data"], bad["status"], bad["message"])
+    assert res.status == "diverged" and "plant: Plant_robot3d_n4: step at t = " in res.message
+    np.testing.assert_array_equal(res.t, lib.t)
+    assert max_rel_error(res, lib) < 1e-9
+    assert good["status"] == "ok"
+
+
 # -- other engines --------------------------------------------------------------------------------
 def _record(res: CosimResult) -> list[list[str]]:
     return [n.split(".", 1) for n in res.names if n.startswith(("plant.q_true", "controller.tau"))]
@@ -325,6 +355,56 @@ def test_same_ssp_in_libcosim_and_ecos(ssps: Path, tmp_path: Path) -> None:
         np.testing.assert_allclose(got_ec["t"], res.t, rtol=0, atol=1e-9)
     # the transformations changed the run (and the three engines agree on it)
     assert not np.allclose(want, master(tmp_path, ssps / "robot3d", stop_time=2.0)[0].data[:, cols])
+
+
+def test_ecos_command_line_runs_the_ssp_folder(ssps: Path, tmp_path: Path) -> None:
+    """ECOS's C++ command line with the lines of `softfmu env` and `--parameterSet nominal`:
+    the same q_true as the master (to the CSV's 6 decimals)."""
+    import importlib.util
+    import os
+
+    from softfmu.fmu.env import host_env
+
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or spec.origin is None:
+        pytest.skip("ecospy not installed")
+    bindir = tmp_path / "ecosbin"
+    bindir.mkdir()
+    for exe in ("ecos", "proxyfmu"):
+        shutil.copy(Path(spec.origin).parent / "binaries" / exe, bindir / exe)
+        (bindir / exe).chmod(0o755)  # the wheel ships them without the executable bit
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    env.update(host_env())
+    env["LD_LIBRARY_PATH"] = os.path.join(sys.prefix, "lib")  # libtbb.so.12 (PyPI 'tbb' wheel)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    proc = subprocess.run(
+        [
+            str(bindir / "ecos"),
+            "simulate",
+            "--path",
+            str(ssps / "robot3d"),
+            "--stepSize",
+            "0.005",
+            "--stopTime",
+            "1.0025",
+            "--parameterSet",
+            "nominal",
+            "--noParallel",
+        ],
+        cwd=run_dir,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = [[c.strip() for c in ln.split(",")] for ln in (run_dir / "robot3d.csv").read_text().splitlines()]
+    col = rows[0].index("plant::q_true[1][REAL]")
+    res, _ = master(tmp_path, ssps / "robot3d", stop_time=1.0)
+    assert len(rows) - 1 == len(res.t)  # 200 steps and the initial row
+    got = np.array([float(r[col]) for r in rows[1:]])
+    np.testing.assert_allclose(got, res["plant.q_true[1]"], rtol=0, atol=1e-6)
 
 
 # -- the command line -------------------------------------------------------------------------------
@@ -383,8 +463,14 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
         (["run", pend, "--stop-time", "0.013"], "whole number"),
         (["validate", str(b["type_mismatch"])], "type mismatch"),
         (["info", str(tmp_path / "nowhere.fmu")], "no such FMU"),
+        (
+            ["run", pend, "--algorithm", "gauss-seidel", "--order", "plant,controller"],
+            "order must list every",
+        ),
     ]
-    out = host({"task": "cli", "cases": [argv for argv, _ in cases]}, tmp_path)["cases"]
+    ok = ["run", pend, "--stop-time", "0.2", "-q", "--no-plots", "--out", str(tmp_path / "o")]
+    out = host({"task": "cli", "cases": [argv for argv, _ in cases] + [ok]}, tmp_path)["cases"]
+    assert out.pop()["rc"] == 0  # the process is still fine after every failure (instances freed)
     for (argv, text), r in zip(cases, out, strict=True):
         assert r["escaped"] == "" and "Traceback" not in r["stderr"], (argv, r)
         assert r["rc"] == 1, (argv, r)

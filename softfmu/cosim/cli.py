@@ -166,6 +166,8 @@ def _run(args: argparse.Namespace) -> int:
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
     )
+    if not args.quiet and res.status != "ok":
+        sys.stderr.write("\n")  # the progress bar stopped short of 100 %
     name = res.info["system"] or label
     tag = args.tag or "_".join(
         x

@@ -587,10 +587,7 @@ def _loop(
     for full in rec_names:
         c, _, v = full.partition(".")
         needed[c][v] = None
-    real_conns = [
-        k for k in system.connections if fmus[k.start_element].variables[k.start_connector].type == "Real"
-    ]
-    other_conns = [kc for kc in system.connections if kc not in real_conns]
+    real_conns = system.connections  # check() admits Real connections only
     for kc in real_conns:
         needed[kc.start_element][kc.start_connector] = None
     slot: dict[str, int] = {}
@@ -660,48 +657,67 @@ def _loop(
             if rc > 1:
                 fail(c, "fmi2SetReal", rc)
 
-    def exchange_other() -> None:  # Integer / Boolean connections (none in the generated systems)
-        for kc in other_conns:
-            src, dst = slaves[kc.start_element], slaves[kc.end_element]
-            typ = fmus[kc.start_element].variables[kc.start_connector].type
-            getter = getattr(src.fmu, f"get{typ}")
-            setter = getattr(dst.fmu, f"set{typ}")
-            val = getter([fmus[kc.start_element].variables[kc.start_connector].vr])
-            setter([fmus[kc.end_element].variables[kc.end_connector].vr], val)
-
     pending.clear()
     for c in names:
         get(c)
     for c in names:
         put(c)
-    exchange_other()
     rows[0] = y[rec_idx]
     status, message, k_last = "ok", "", n_steps
     every = max(1, n_steps // 200)
-    jac = algorithm == "jacobi"
-    seq = [ports[c] for c in (names if jac else order)]
-    seq_names = [c for c in (names if jac else order)]
+    seq_names = list(names if algorithm == "jacobi" else order)
+    # the hot loop works on prebuilt tuples: (function, instance, arrays ..., name)
+    steps = [(ports[c].slave.do_step, ports[c].slave.c, c) for c in seq_names]
+    gets = {
+        c: (p.slave.get_real, p.slave.c, p.out_vr, p.n_out, p.out_ct) for c, p in ports.items() if p.n_out
+    }
+    puts = {
+        c: (
+            p.slave.set_real,
+            p.slave.c,
+            p.in_vr,
+            p.n_in,
+            p.u_ct,
+            p.in_idx,
+            p.u[: p.n_in],
+            p.linear,
+            p.factor,
+            p.offset,
+        )
+        for c, p in ports.items()
+        if p.n_in
+    }
+    get_seq = [(c, *gets[c]) for c in seq_names if c in gets]
+    put_seq = [(c, *puts[c]) for c in seq_names if c in puts]
+    take = np.take
     loop0 = time.perf_counter()
     for k in range(n_steps):
         t = t0 + k * h
-        pending.clear()
+        if pending:
+            pending.clear()
         rc = 0
-        if jac:
-            for c, p in zip(seq_names, seq, strict=True):
-                rc = p.slave.do_step(p.slave.c, t, h, 1)
+        if algorithm == "jacobi":
+            for do_step, inst, c in steps:
+                rc = do_step(inst, t, h, 1)
                 if rc > 1:
                     if rc == 2:
                         break
                     fail(c, "fmi2DoStep", rc)
             else:
-                for c in seq_names:
-                    get(c)
-                for c in seq_names:
-                    put(c)
+                for c, get_real, inst, vr, n, ct in get_seq:
+                    if get_real(inst, vr, n, ct) > 1:
+                        fail(c, "fmi2GetReal", 3)
+                for c, set_real, inst, vr, n, ct, idx, u, linear, factor, offset in put_seq:
+                    take(y, idx, out=u)
+                    if linear:
+                        u *= factor
+                        u += offset
+                    if set_real(inst, vr, n, ct) > 1:
+                        fail(c, "fmi2SetReal", 3)
         else:
-            for c, p in zip(seq_names, seq, strict=True):
+            for do_step, inst, c in steps:
                 put(c)
-                rc = p.slave.do_step(p.slave.c, t, h, 1)
+                rc = do_step(inst, t, h, 1)
                 if rc > 1:
                     if rc == 2:
                         break
@@ -715,9 +731,7 @@ def _loop(
             )
             k_last = k
             break
-        if other_conns:
-            exchange_other()
-        np.take(y, rec_idx, out=rows[k + 1])
+        take(y, rec_idx, out=rows[k + 1])
         if progress is not None and ((k + 1) % every == 0 or k + 1 == n_steps):
             progress((k + 1) / n_steps)
     loop_s = time.perf_counter() - loop0

@@ -637,7 +637,7 @@ def check(
             problems.append(
                 f"{where}:{k.line}: type mismatch: connection {k.start} ({sv.type}) -> {k.end} ({ev.type})"
             )
-        elif sv.type not in ("Real", "Integer", "Boolean"):
+        elif sv.type != "Real":
             problems.append(
                 f"{where}:{k.line}: connection {k.start} -> {k.end}: {sv.type} connections are not supported"
             )

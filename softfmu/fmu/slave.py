@@ -492,6 +492,8 @@ class ReferenceSlave(SoftSlave):
 
     def _initialize(self) -> None:
         self.reference = make_reference(self)
+        if self.has("f_ext"):  # constant: published once
+            self.publish("f_ext", self.vec("f_ext_const"))
         self._outputs(self._t0)
 
     def _outputs(self, t: float) -> None:
@@ -499,8 +501,6 @@ class ReferenceSlave(SoftSlave):
         self.publish("q_d", q_d)
         self.publish("qd_d", qd_d)
         self.publish("qdd_d", qdd_d)
-        if self.has("f_ext"):
-            self.publish("f_ext", self.vec("f_ext_const"))
 
     def _step(self, t: float, h: float) -> None:
         self._outputs(t + h)
