@@ -7,7 +7,16 @@ reading and checking (:mod:`.ssp`), the systems generated from the scenario data
     res["plant.q_true"]            # (N+1, 12); res.t; res.status; res.to_csv("out.csv")
 """
 
-from .master import ALGORITHMS, CosimResult, LogMessage, run_ssp
-from .ssp import SSPError
+from .master import ALGORITHMS, CosimResult, LogMessage, applied_parameters, load_fmus, run_ssp
+from .ssp import SSPError, open_ssp
 
-__all__ = ["ALGORITHMS", "CosimResult", "LogMessage", "SSPError", "run_ssp"]
+__all__ = [
+    "ALGORITHMS",
+    "CosimResult",
+    "LogMessage",
+    "SSPError",
+    "applied_parameters",
+    "load_fmus",
+    "open_ssp",
+    "run_ssp",
+]

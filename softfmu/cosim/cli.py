@@ -132,9 +132,10 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
             summary["metrics"] = sc.metrics(res).as_dict()
         except (SoftFMUError, KeyError) as exc:
             summary["metrics_error"] = str(exc)
-    if plots and all(
-        s in res for s in ("reference.q_d", "plant.q_true", "controller.tau", "controller.pi_hat")
-    ):
+    need = ("reference.q_d", "plant.q_true", "controller.tau", "controller.pi_hat")
+    if plots and not all(s in res for s in need):
+        print(f"no figures: they need {', '.join(s for s in need if s not in res)} recorded")
+    elif plots:
         files.append(plot_closed_loop(res, out / f"{tag}.png", title=title))
         plant = res.info.get("components", {}).get("plant", {})
         model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
@@ -165,6 +166,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm})"),
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
+        record=args.record or None,
     )
     if not args.quiet and res.status != "ok":
         sys.stderr.write("\n")  # the progress bar stopped short of 100 %
@@ -400,6 +402,13 @@ def add_commands(sub: Any) -> None:
     )
     r.add_argument("--out", default="out", help="output folder (default out)")
     r.add_argument("--tag", help="file name stem of the outputs (default: system[_set][_gs])")
+    r.add_argument(
+        "--record",
+        action="append",
+        metavar="PATTERN",
+        help="outputs to keep (plant.q_true, 'controller.*'; repeatable; default all; the figures need "
+        "plant.q_true, reference.q_d, controller.tau and controller.pi_hat)",
+    )
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

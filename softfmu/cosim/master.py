@@ -332,6 +332,17 @@ def _parameters(
     return out
 
 
+def applied_parameters(
+    system: SystemStructure,
+    fmus: dict[str, FmuInfo],
+    parameter_set: str | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """component → {variable: value}: what :func:`run_ssp` sets for ``parameter_set`` and
+    ``overrides`` (FMU start values not included); ``fmus`` from :func:`load_fmus`."""
+    return _parameters(system, fmus, parameter_set, dict(overrides or {}))
+
+
 def _set_values(s: _Slave, values: dict[str, Any]) -> None:
     by_type: dict[str, tuple[list[int], list[Any]]] = {}
     for name, value in values.items():
