@@ -62,6 +62,7 @@ class IntegratorSettings:
 
 _SAFETY, _FAC_MIN, _FAC_MAX = 0.9, 0.2, 5.0
 _EXPONENT = -1.0 / 3.0  # 1/(embedded order + 1)
+_JUMP_GROWTH = 1.25
 
 
 @dataclass
@@ -91,6 +92,11 @@ class Integrator:
         self._x_new, self._err = step.outputs
         self._check = check
         self.h_next: float | None = self.settings.h_init
+        # restart after a jump of u: the first substep accepted after the previous jump (the
+        # sampled τ jumps every interval and re-excites the same fast layer; starting where
+        # the last layer was resolved saves the rejections that would shrink h_next again)
+        self.h_jump: float | None = None
+        self.u_prev: np.ndarray | None = None
         self.stats = IntegratorStats()
 
     def set_parameters(self, p: np.ndarray) -> None:
@@ -102,9 +108,14 @@ class Integrator:
         if not H > 0:
             raise ParameterError(f"interval H must be > 0 s, got {H!r}")
         xk = np.array(x, dtype=float)
+        jumped = self.u_prev is not None and not np.array_equal(u, self.u_prev)
         self._u[:] = u
+        self.u_prev = self._u.copy()
         done = 0.0
         h = min(self.h_next or H, s.h_max or math.inf)
+        if jumped and self.h_jump is not None:
+            h = min(h, _JUMP_GROWTH * self.h_jump)  # may grow from one jump to the next
+        first_accepted: float | None = None
         n_sub = 0
         by_position = s.velocity_error == "position"
         nq = xk.size // 2
@@ -135,6 +146,8 @@ class Integrator:
                 xk = x_new.copy()
                 done = H if last else done + h_try
                 self.stats.accepted += 1
+                if first_accepted is None:
+                    first_accepted = h_try
                 if self._check is not None:
                     self._check(xk)
                 fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**_EXPONENT))
@@ -150,4 +163,6 @@ class Integrator:
                     )
             h = min(h, s.h_max or math.inf)
         self.h_next = h
+        if jumped:
+            self.h_jump = first_accepted
         return xk

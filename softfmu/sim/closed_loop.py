@@ -10,8 +10,10 @@ known: the plant's measured q, q̇ (noise sample k), the reference at t_k and th
   t_k.  The controller computes τ from the plant's output at t_k during its step, so its new
   τ is an output at t_{k+1}; the plant meanwhile uses the controller's output at t_k.  The
   loop therefore has one sample of computational delay (τ at t_0 is 0).
-* ``gauss-seidel`` (order reference, controller, plant): the plant uses the τ the controller
-  has just computed from the plant's output at t_k — no delay.
+* ``gauss-seidel``: the controller steps first, from the plant's and the reference's outputs
+  at t_k, and the plant then uses the τ it has just computed — no delay.  (In a master this is
+  the order controller, plant, reference: the reference's output at t_k is the one it produced
+  in the previous step, so it may step last.)
 
 Recorded rows are the outputs at t_k (co-simulation semantics: ``controller.tau`` at row k
 is the controller's output at t_k).  The controller sees the plant's first ``nq_c``

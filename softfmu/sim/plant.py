@@ -163,15 +163,18 @@ class Plant:
 
     # -- state save / restore (getFMUstate) -----------------------------------------------
     def get_state(self) -> PlantState:
-        st = self.integrator.stats
+        integ = self.integrator
+        st = integ.stats
+        u_prev = None if integ.u_prev is None else integ.u_prev.copy()
         return PlantState(
             self.t,
             self.x.copy(),
-            self.integrator.h_next,
+            integ.h_next,
             copy.deepcopy(dict(self._rng.bit_generator.state)),
             self.y.copy(),
             st.accepted,
             st.rejected,
+            {"h_jump": integ.h_jump, "u_prev": u_prev},
         )
 
     def set_state(self, s: PlantState) -> None:
@@ -179,5 +182,8 @@ class Plant:
             raise StateError(f"plant state has {s.x.size} entries, this plant {self.x.size}")
         self.t, self.x, self.y = float(s.t), s.x.copy(), s.y.copy()
         self.integrator.h_next = s.h_next
+        self.integrator.h_jump = s.extra.get("h_jump")
+        u_prev = s.extra.get("u_prev")
+        self.integrator.u_prev = None if u_prev is None else np.array(u_prev, dtype=float)
         self.integrator.stats.accepted, self.integrator.stats.rejected = s.accepted, s.rejected
         self._rng.bit_generator.state = copy.deepcopy(s.rng)
