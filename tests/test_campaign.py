@@ -174,9 +174,9 @@ def test_bad_campaign_files_are_refused_with_the_reason(data: dict[str, Any], ne
 def test_scenario_campaign_meets_its_acceptance_criteria(scenario: str, tmp_path: Path) -> None:
     """4 runs of the full scenario through the FMUs with parameter errors (±20 %, the pendulum
     ±10 %), other noise seeds and disturbances: no divergence, RMS error after the transient and
-    after the disturbance within 2× the nominal run's, π̂ within 10× of it."""
+    after the disturbance within 2× the nominal run's, max ‖π̂‖ within 10 ‖π(true plant)‖."""
     spec = load(CAMPAIGNS / f"smoke_{scenario}.toml")
-    assert {c.metric for c in spec.criteria} == {"diverged", "rms_e", "rms_e_dist", "pi_hat_max"}
+    assert {c.metric for c in spec.criteria} == {"diverged", "rms_e", "rms_e_dist", "pi_hat_rel"}
     out = run_campaign(spec, tmp_path, progress=None)
     s = summarize(spec, tmp_path)
     detail = [(c["name"], c["passed"], c["failing"]) for c in s["criteria"]]
@@ -371,10 +371,12 @@ def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None
 # -- the paper's claim (long) -----------------------------------------------------------------------
 # Found by these campaigns (README, "Batch validation"); strict: a fix makes them fail as XPASS
 _KNOWN = {
-    "robot3d": "4 of 50 runs diverge after δL → −L0, all with segments 1–3 at most 0.78 m long "
-    "(the controller's A(q) uses L0 = 1 m)",
-    "pendulum": "the k = 1 upright pendulum diverges in most runs once m L0 |g| / k exceeds ~12",
-    "pendulum_k4": "k = 4: a few runs diverge or end far from upright",
+    "robot3d": "4 of 50 runs diverge (δL → −L0), all with segments 1–3 at most 0.78 m long "
+    "against the controller's L0 = 1 m in A(q)",
+    "pendulum": "26 of 50 runs diverge: the upright k = 1 pendulum falls as m L0 |g| / k grows "
+    "past the nominal 9.8 (17 of 19 above 12)",
+    "pendulum_k4": "above m L0 |g| / k = 2.5 (the nominal is 2.45) 23 of 25 runs diverge or settle "
+    "away from upright",
 }
 
 
@@ -389,7 +391,7 @@ _KNOWN = {
 def test_paper_claim_tracking_under_50_percent_parameter_errors(name: str, tmp_path: Path) -> None:
     """campaigns/paper_<name>.toml: 50 runs, every mass, length, damping (and inertia,
     thickness) ±50 %, stiffness ×[0.5, 2], other noise seeds: no divergence, RMS errors after the
-    transient and after the disturbance within 2× the nominal run's, π̂ within 10× of it."""
+    transient and after the disturbance within 2× the nominal run's, max ‖π̂‖ within 10 ‖π(true plant)‖."""
     spec = load(CAMPAIGNS / f"paper_{name}.toml")
     out = run_campaign(spec, tmp_path, progress=None)
     s = summarize(spec, tmp_path)

@@ -114,6 +114,8 @@ def run_campaign(
             store.forget(("error", "crashed"))
         stored = store.done()
         todo = deque(i for i in range(NOMINAL, spec.n_runs) if i not in stored)
+        for i in (NOMINAL, 0):
+            plan.task(i)  # a definition error shows now, not with a pool running
         fmu_dir = None
         if todo and spec.target.backend == "fmu":
             fmu_dir = str(_build_fmus(plan, folder / "fmus").resolve())
@@ -176,6 +178,9 @@ def run_campaign(
             interrupted = True
             if ex is not None:
                 ex.cancel(list(inflight))
+        except BaseException:
+            interrupted = True  # stop the workers at once, then let the error through
+            raise
         finally:
             prog.close()
             if ex is not None and executor is None:

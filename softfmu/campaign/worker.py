@@ -54,8 +54,35 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         if not _is_user_error(exc):
             out["message"] += "\n" + traceback.format_exc(limit=8)
         out.setdefault("timings", {})
+    if out.get("metrics") and task.get("scenario"):
+        out["metrics"].update(_pi_metrics(task, out["metrics"]))
     out["timings"]["wall_s"] = time.perf_counter() - t0
     return {**base, **out}
+
+
+def _pi_metrics(task: dict[str, Any], m: dict[str, Any]) -> dict[str, float]:
+    """``pi_norm``: ‖π‖ of the run's true plant, as the controller's regressor counts its
+    parameters (the controller's model class and regressor variant at the plant's values);
+    ``pi_hat_rel`` = ``pi_hat_max`` / ``pi_norm``: how far π̂ strays, relative to the size of
+    what it estimates (dimensionless, comparable across scenarios)."""
+    try:
+        import numpy as np
+
+        from ..scenarios import load
+        from ..scenarios.scenario import _params
+
+        sc = load(task["scenario"], task["variants"], task["overrides"])
+        cls = sc.model_class("controller")
+        plant = sc.data["plant"].get("params", {})
+        names = {f.name for f in cls.Params.FIELDS}
+        n = int(sc.data["controller"].get("n", sc.data["plant"].get("n", 1)))
+        params = _params(cls.Params, n, {k: v for k, v in plant.items() if k in names}, "the true plant")
+        pi = cls(params).pi(variant=sc.data["controller"].get("variant", "auto"))
+        norm = float(np.linalg.norm(pi))
+    except Exception:  # a plant without such a model (or bad values): no relative metric
+        return {}
+    rel = float(m["pi_hat_max"]) / norm if norm > 0 and m.get("pi_hat_max") is not None else math.nan
+    return {"pi_norm": norm, "pi_hat_rel": rel}
 
 
 def _is_user_error(exc: Exception) -> bool:
