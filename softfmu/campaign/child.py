@@ -3,8 +3,9 @@
 It dies with its parent (``PR_SET_PDEATHSIG``: a killed worker leaves no orphan FMU host),
 runs the job, writes the series file, prints one JSON line and ends with ``os._exit`` after
 flushing (pythonfmu's intermittent exit-time heap corruption, fmi.md).  Timings: ``spawn_s``
-(interpreter start until here), ``import_s``, ``load_s`` (FMU extract, instantiate,
-initialize), ``sim_s`` (the stepping loop), ``post_s`` (metrics, series).
+(interpreter start until here), ``import_s``, ``load_s`` (reading the SSP, FMU extract,
+instantiate, initialize: until the master's first progress report), ``sim_s`` (the stepping
+loop), ``post_s`` (metrics, series).
 """
 
 from __future__ import annotations
@@ -40,20 +41,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     from .store import pack_series
 
     timings: dict[str, float] = {}
-    if job["kind"] == "fmus":
-        from .fmurun import run_fmus
-
-        timings["import_s"] = time.perf_counter() - t0
-        res = run_fmus(
-            job["fmus"],
-            job["params"],
-            [tuple(c) for c in job["connections"]],
-            job["h"],
-            job["n_steps"],
-            timings=timings,
-            unzipped=job.get("unzipped"),
-        )
-    elif job["kind"] == "ssp":
+    if job["kind"] == "ssp":
         from .ssp import run_ssp_job
 
         timings["import_s"] = time.perf_counter() - t0

@@ -116,9 +116,7 @@ def run_campaign(
         todo = deque(i for i in range(NOMINAL, spec.n_runs) if i not in stored)
         for i in (NOMINAL, 0):
             plan.task(i)  # a definition error shows now, not with a pool running
-        fmu_dir = None
-        if todo and spec.target.backend == "fmu":
-            fmu_dir = str(_build_fmus(plan, folder / "fmus").resolve())
+        system = plan.prepare(folder) if todo else None
         prog = Progress(spec.name, spec.n_runs + 1, spec.n_runs + 1 - len(todo), progress)
         ran = 0
         interrupted = False
@@ -136,7 +134,7 @@ def run_campaign(
                     while todo and len(inflight) < window:
                         i = todo.popleft()
                         task = plan.task(i)
-                        task["fmu_dir"] = fmu_dir
+                        task["system"] = system
                         inflight[ex.submit(task)] = i
                     for fut in ex.wait(list(inflight), timeout=1.0):
                         i = inflight.pop(fut)
@@ -214,15 +212,3 @@ class CampaignInterrupted(KeyboardInterrupt):
     def __init__(self, outcome: CampaignOutcome) -> None:
         super().__init__(f"interrupted: {sum(outcome.counts.values())} of {outcome.total} runs stored")
         self.outcome = outcome
-
-
-def _build_fmus(plan: Any, folder: Path) -> Path:
-    """The base scenario's FMUs, built once per campaign folder (a resumed campaign keeps
-    running the FMUs it started with)."""
-    from ..fmu.build import build_fmu
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for spec in plan.fmu_specs().values():
-        if not (folder / f"{spec.identifier}.fmu").exists():
-            build_fmu(spec, folder)
-    return folder

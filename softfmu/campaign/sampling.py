@@ -7,6 +7,7 @@ A run's values depend only on the campaign seed, the run index and the key
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -130,11 +131,17 @@ class ScenarioPlan:
             "signals": list(self.spec.signals) if self.spec.signals is not None else None,
         }
 
-    def fmu_specs(self) -> dict[str, Any]:
-        """The FMUs of the base scenario (the coordinator builds them once)."""
-        from .fmurun import scenario_setup
+    def prepare(self, folder: Path) -> str | None:
+        """The FMU back-end's system (the base scenario's FMUs), written once per campaign
+        folder: a resumed campaign keeps running the FMUs it started with."""
+        if self.spec.target.backend != "fmu":
+            return None
+        from .system import FMUS_JSON, write_system
 
-        return scenario_setup(self.base).specs
+        system = folder / "system"
+        if not (system / FMUS_JSON).is_file():
+            write_system(self.scenario_name, self.variants, system)
+        return str(system.resolve())
 
 
 def _plain(v: Any) -> Any:

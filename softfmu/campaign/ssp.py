@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,12 +50,12 @@ class SspPlan:
     def _nominal_values(self) -> dict[str, Any]:
         """``component.variable`` → the value a run without overrides starts from."""
         _cosim()
-        from ..cosim.master import _parameters, load_fmus
+        from ..cosim.master import applied_parameters, load_fmus
         from ..cosim.ssp import open_ssp, settable
 
         with open_ssp(self.path) as system:
             fmus = load_fmus(system)
-            chosen = _parameters(system, fmus, self.spec.target.parameter_set, {})
+            chosen = applied_parameters(system, fmus, self.spec.target.parameter_set)
             out: dict[str, Any] = {}
             for comp, info in fmus.items():
                 for v in info.variables.values():
@@ -136,8 +137,8 @@ class SspPlan:
             "signals": list(self.spec.signals) if self.spec.signals is not None else None,
         }
 
-    def fmu_specs(self) -> dict[str, Any]:
-        return {}
+    def prepare(self, folder: Path) -> str | None:
+        return None  # the SSP is the system
 
 
 def run_ssp_job(job: dict[str, Any], timings: dict[str, float]) -> Any:
@@ -146,6 +147,12 @@ def run_ssp_job(job: dict[str, Any], timings: dict[str, float]) -> Any:
 
     cosim = _cosim()
     t0 = time.perf_counter()
+    first: list[tuple[float, float]] = []
+
+    def progress(frac: float) -> None:  # the first report marks the end of loading
+        if not first:
+            first.append((time.perf_counter(), frac))
+
     res = cosim.run_ssp(
         job["ssp"],
         job.get("parameter_set"),
@@ -153,7 +160,15 @@ def run_ssp_job(job: dict[str, Any], timings: dict[str, float]) -> Any:
         step_size=job.get("step_size"),
         algorithm=job.get("algorithm") or "jacobi",
         overrides=job.get("overrides") or {},
+        progress=progress,
         log=None,
     )
-    timings["sim_s"] = time.perf_counter() - t0  # includes loading the FMUs
+    t1 = time.perf_counter()
+    if first:  # the steps before the first report (≤ 0.5 % of the run) are counted as stepping
+        t_first, frac = first[0]
+        stepping = (t1 - t_first) / max(1e-9, 1.0 - frac)
+        timings["load_s"] = max(0.0, (t1 - t0) - stepping)
+        timings["sim_s"] = stepping
+    else:
+        timings["sim_s"] = t1 - t0
     return ClosedLoopResult(res.t, dict(res.signals), res.status, res.message, dict(res.info))

@@ -2,11 +2,11 @@
 
 ``execute(task) -> result`` is the only function an executor calls.  Back-ends:
 
-* ``fmu``: the scenario's plant, controller and reference FMUs in a process of their own
-  (``python -m softfmu.campaign.child``, fmi.md: pythonfmu can break the process that hosts
-  it), run by the Jacobi master of :mod:`.fmurun`;
-* ``ssp``: an SSP through the co-simulation master of :mod:`softfmu.cosim` (``run_ssp``), in a
-  process of its own as well;
+* ``fmu``: the scenario's plant, controller and reference FMUs (the campaign's system,
+  :mod:`.system`) under the co-simulation master :func:`softfmu.cosim.run_ssp`, in a process
+  of its own (``python -m softfmu.campaign.child``; fmi.md: pythonfmu can break the process
+  that hosts it);
+* ``ssp``: an SSP through the same master, in a process of its own as well;
 * ``monolithic``: the library's closed loop (:mod:`softfmu.sim.closed_loop`) in this process.
 
 Whatever happens in the run, ``execute`` returns a result (``status`` ok, diverged, error or
@@ -129,56 +129,25 @@ def _signals(task: dict[str, Any]) -> tuple[str, ...] | None:
 
 
 def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
-    """The child's job: FMU paths (built here if the coordinator's are not visible, e.g. on a
-    cluster without a shared file system), every parameter value, connections, windows."""
+    """The child's job: the campaign's system (or this machine's copy of it, on a cluster
+    without a shared file system) with every parameter of the run as an override."""
     from ..scenarios import load
-    from .fmurun import connections, scenario_setup, unzipped_copy
+    from .system import ensure_system, run_overrides
 
     sc = load(task["scenario"], task["variants"], task["overrides"])
-    setup = scenario_setup(sc)
-    fmus = ensure_fmus(setup.specs, task.get("fmu_dir"))
+    system = ensure_system(task["scenario"], task["variants"], task.get("system"))
     return {
-        "kind": "fmus",
-        "fmus": fmus,
-        "unzipped": {role: unzipped_copy(path) for role, path in fmus.items()},
-        "params": setup.params,
-        "connections": connections(setup),
-        "h": setup.h,
-        "n_steps": setup.n_steps,
+        "kind": "ssp",
+        "ssp": system,
+        "parameter_set": None,
+        "stop_time": sc.t_end,
+        "step_size": sc.h,
+        "algorithm": sc.experiment.get("scheme", "jacobi"),
+        "overrides": run_overrides(sc, system),
         "windows": _windows(sc),
         "max_samples": task["max_samples"],
         "signals": task.get("signals"),
     }
-
-
-def ensure_fmus(specs: dict[str, Any], folder: str | None) -> dict[str, str]:
-    """role → FMU path: ``folder/<identifier>.fmu`` when there, else built once per machine
-    into the softfmu cache (under a file lock, so concurrent workers build it once)."""
-    import fcntl
-
-    out = {}
-    missing = {}
-    for role, spec in specs.items():
-        p = Path(folder) / f"{spec.identifier}.fmu" if folder else None
-        if p is not None and p.exists():
-            out[role] = str(p.resolve())
-        else:
-            missing[role] = spec
-    if missing:
-        from ..runtime.cache import cache_root, source_hash
-
-        local = cache_root() / "campaign-fmus" / source_hash()
-        local.mkdir(parents=True, exist_ok=True)
-        with open(local / ".lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            from ..fmu.build import build_fmu
-
-            for role, spec in missing.items():
-                p = local / f"{spec.identifier}.fmu"
-                if not p.exists():
-                    build_fmu(spec, local)
-                out[role] = str(p)
-    return out
 
 
 def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
