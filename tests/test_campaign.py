@@ -402,14 +402,10 @@ def test_paper_claim_tracking_under_50_percent_parameter_errors(name: str, tmp_p
 # -- an SSP target (the co-simulation master of softfmu.cosim) -----------------------------------
 def test_ssp_campaign_through_the_master(tmp_path: Path) -> None:
     """A campaign on an SSP's FMU variables (``plant.m[*]``: every segment's mass) runs through
-    ``softfmu.cosim.run_ssp`` and gives the FMU back-end's results for the same scenario."""
-    ssp = ROOT / "ssp" / "planar.ssp"
-    try:
-        from softfmu.cosim import run_ssp  # noqa: F401
-    except ImportError:
-        pytest.skip("softfmu.cosim (the co-simulation master) is not installed")
-    if not ssp.exists():
-        pytest.skip("ssp/planar.ssp is not built (softfmu build)")
+    ``softfmu.cosim.run_ssp``; its nominal run is the scenario's nominal run through the FMUs."""
+    from softfmu.campaign.system import write_system
+
+    ssp = write_system("planar", [], tmp_path / "planar_ssp")  # an SSP folder: .ssd + resources/
     p = tmp_path / "ssp.toml"
     p.write_text(
         f"""
@@ -429,4 +425,11 @@ t_transient = 5.0
     assert out.counts == {"ok": 2}
     with Store(tmp_path / "ssp") as st:
         recs = {r.idx: r for r in st.records()}
-    assert len(recs[0].params["plant.m[*]"]) == 4 and recs[0].metrics["rms_e"] > 0
+    m = np.array(recs[0].params["plant.m[*]"])
+    assert m.shape == (4,) and np.all((m >= 0.007) & (m <= 0.013)) and recs[0].metrics["rms_e"] > 0
+    scen = run_campaign(load(short_spec(tmp_path)).with_runs(1), tmp_path / "scenario", progress=None)
+    assert scen.counts == {"ok": 1}
+    with Store(tmp_path / "scenario") as st:
+        nominal = [r for r in st.records() if r.idx == -1][0].metrics
+    for k in ("rms_e", "pi_hat_max", "tau_peak"):
+        assert recs[-1].metrics[k] == pytest.approx(nominal[k], rel=1e-12), k
