@@ -58,7 +58,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cliutil import read_toml
 from ..errors import ParameterError
 
 BACKENDS = ("fmu", "monolithic", "ssp")
@@ -455,10 +455,4 @@ def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None)
 def load(path: str | Path) -> CampaignSpec:
     """Read and check a campaign file."""
     p = Path(path)
-    if not p.is_file():
-        raise ParameterError(f"campaign file {str(p)!r} does not exist")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"campaign file {str(p)!r} is not valid TOML: {exc}") from exc
-    return parse(data, p.stem, str(p.resolve()))
+    return parse(read_toml(p, "campaign file"), p.stem, str(p.resolve()))

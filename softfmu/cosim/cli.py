@@ -10,12 +10,12 @@ import argparse
 import json
 import os
 import sys
-import tomllib
 import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..cliutil import parse_assignments
 from ..errors import SoftFMUError
 from .ssp import SSPError
 
@@ -42,16 +42,8 @@ def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namesp
 
 
 def _overrides(pairs: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise SSPError(f"--set needs component.variable=VALUE, got {pair!r}")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = value.strip()  # a string (or a bad number: the master says so)
-    return out
+    # a value that is not TOML stays a string (or a bad number: the master says so)
+    return parse_assignments(pairs, "component.variable=VALUE", strings=True)
 
 
 # -- build ------------------------------------------------------------------------------------

@@ -4,24 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError
+from ..cliutil import parse_assignments
 
 
 def _overrides(pairs: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ParameterError(f"--set needs KEY=VALUE (TOML value), got {pair!r}")
-        try:
-            out[key] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"--set {key}: {value!r} is not a TOML value ({exc})") from exc
-    return out
+    return parse_assignments(pairs, "KEY=VALUE (TOML value)")
 
 
 def _list(args: argparse.Namespace) -> int:

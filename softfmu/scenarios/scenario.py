@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cliutil import read_toml
 from ..control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
 from ..control.slotine_li import Controller
 from ..errors import ParameterError
@@ -52,12 +52,7 @@ def load(
         path = DATA / f"{name}.toml"
         if not path.exists():
             raise ParameterError(f"unknown scenario {str(name)!r}; available: {available()}")
-    if not path.exists():
-        raise ParameterError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from exc
+    data = read_toml(path, "scenario file")
     known = data.get("variants", {})
     for v in variants:
         if v not in known:
