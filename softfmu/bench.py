@@ -151,7 +151,7 @@ def bench_fmus(repeat: int, out_dir: str | None = None) -> dict[str, float]:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from .fmu.build import build_fmu
+    from .fmu.build import SpecDefaults, build_fmu
     from .fmu.slave import make_controller, make_plant
     from .fmu.spec import controller_spec, plant_spec
 
@@ -191,7 +191,7 @@ def bench_fmus(repeat: int, out_dir: str | None = None) -> dict[str, float]:
 
         plant_step()  # the first interval resolves the initial layer
         out["plant_fmu_us"] = _median_restored(plant, plant_step, 200, repeat)
-        lib = make_plant(specs["plant"].to_json(), _SpecValues(specs["plant"]), 0.0, _library_model)
+        lib = make_plant(specs["plant"].to_json(), SpecDefaults(specs["plant"]), 0.0, _library_model)
         lib.step(h)
         s1 = lib.get_state()
 
@@ -219,7 +219,7 @@ def bench_fmus(repeat: int, out_dir: str | None = None) -> dict[str, float]:
         out["controller_fmu_us"] = _median_restored(ctrl, ctrl_step(tau_out), 200, repeat)
         out["controller_fmu_all_outputs_us"] = _median_restored(ctrl, ctrl_step(all_out), 200, repeat)
         out["controller_doStep_only_us"] = _median_us(lambda: ctrl.doStep(0.0, h), 300, repeat)
-        c = make_controller(specs["controller"].to_json(), _SpecValues(specs["controller"]), _library_model)
+        c = make_controller(specs["controller"].to_json(), SpecDefaults(specs["controller"]), _library_model)
         x = [np.array(vals[i * 12 : (i + 1) * 12]) for i in range(5)]
         q, qd, q_d, qd_d, qdd_d = x
         out["controller_library_us"] = _median_us(lambda: c.step(q, qd, q_d, qd_d, qdd_d, h), 300, repeat)
@@ -243,20 +243,6 @@ def _median_restored(fmu: Any, fn: Callable[[], None], number: int, repeat: int)
         times.append((time.perf_counter() - t0) / number)
     fmu.freeFMUstate(state)
     return statistics.median(times) * 1e6
-
-
-class _SpecValues:
-    def __init__(self, spec: object) -> None:
-        self._g = {g.name: g for g in spec.groups}  # type: ignore[attr-defined]
-
-    def vec(self, name: str) -> np.ndarray:
-        return np.array(self._g[name].start, dtype=float)
-
-    def scalar(self, name: str) -> float:
-        return float(self._g[name].start[0])
-
-    def integer(self, name: str) -> int:
-        return int(self._g[name].start[0])
 
 
 def _library_model(kind: str, n: int, params: Any) -> Model:

@@ -63,7 +63,7 @@ _SLAVE_CLASS = {"plant": "PlantSlave", "controller": "ControllerSlave", "referen
 HOST_PACKAGES = ("numpy", "scipy")
 
 
-class _Defaults:
+class SpecDefaults:
     """The spec's default parameter values (what the slave reads from its variables)."""
 
     def __init__(self, spec: FmuSpec) -> None:
@@ -96,7 +96,7 @@ def needed_kernels(spec: FmuSpec) -> list[str]:
         sets.append(model.kernels)
         return model
 
-    sp, get = spec.to_json(), _Defaults(spec)
+    sp, get = spec.to_json(), SpecDefaults(spec)
     if spec.role == "plant":
         make_plant(sp, get, 0.0, factory).step(1e-3)
     else:
