@@ -159,19 +159,22 @@ class ModelParams:
     def replace(self: P, **changes: Any) -> P:
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
+    @classmethod
+    def from_values(cls: type[P], n_segments: int, values: dict[str, Any]) -> P:
+        """n segments, each field given as one number (every element) or as its full vector."""
+        if not isinstance(n_segments, int | np.integer) or n_segments < 1:
+            raise ParameterError(f"n_segments must be an integer >= 1, got {n_segments!r}")
+        kwargs = {}
+        for f in cls.FIELDS:
+            v = np.array(values[f.name], dtype=float).reshape(-1)
+            size = cls.field_size(f, int(n_segments))
+            kwargs[f.name] = np.full(size, v[0]) if v.size == 1 and size > 1 else v
+        return cls(**kwargs)
+
     def as_dict(self) -> dict[str, list[float]]:
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in self.FIELDS}
 
 
-def _uniform(cls: type[P], n_segments: int, values: dict[str, Any]) -> P:
-    if not isinstance(n_segments, int | np.integer) or n_segments < 1:
-        raise ParameterError(f"n_segments must be an integer >= 1, got {n_segments!r}")
-    kwargs = {}
-    for f in cls.FIELDS:
-        v = np.array(values[f.name], dtype=float).reshape(-1)
-        size = cls.field_size(f, int(n_segments))
-        kwargs[f.name] = np.full(size, v[0]) if v.size == 1 and size > 1 else v
-    return cls(**kwargs)
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,7 +227,7 @@ class Robot3DParams(ModelParams):
         g: tuple[float, float, float] = (0.0, 0.0, -9.81),
     ) -> Robot3DParams:
         """n identical segments (the paper's scenario-3 values by default, point masses)."""
-        return _uniform(cls, n_segments, dict(m=m, L0=L0, k=k, beta=beta, inertia=inertia, g=g))
+        return cls.from_values(n_segments, dict(m=m, L0=L0, k=k, beta=beta, inertia=inertia, g=g))
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,7 +269,7 @@ class PlanarParams(ModelParams):
         g: tuple[float, float] = (0.0, -9.81),
     ) -> PlanarParams:
         """n identical segments (the paper's scenario-1 values by default, hanging)."""
-        return _uniform(cls, n_segments, dict(m=m, L0=L0, k=k, beta=beta, g=g))
+        return cls.from_values(n_segments, dict(m=m, L0=L0, k=k, beta=beta, g=g))
 
 
 @dataclass(frozen=True, eq=False)
@@ -320,7 +323,7 @@ class _PendulumFields(ModelParams):
         """The paper's scenario-2 values by default (k = 1; the stiffer case is k = 4)."""
         if n_segments != 1:
             raise ParameterError(f"the soft pendulum has one segment, got n_segments={n_segments!r}")
-        return _uniform(cls, 1, dict(m=m, L0=L0, k=k, beta=beta, D=D, g=g))
+        return cls.from_values(1, dict(m=m, L0=L0, k=k, beta=beta, D=D, g=g))
 
     def convert(self, cls: type[P]) -> P:
         """The same physical values as the other pendulum's parameter class."""

@@ -9,7 +9,6 @@ A job is ``{"task": name, ...}``, see the ``task_*`` functions.  Ends with ``os.
 from __future__ import annotations
 
 import contextlib
-import glob
 import io
 import json
 import os
@@ -18,6 +17,9 @@ import traceback
 from typing import Any
 
 import numpy as np
+
+# run as a script from tests/: the ECOS loader of the FMU host serves both
+from fmu_host import _ecospy  # noqa: E402
 
 
 def _jsonable(x: Any) -> Any:
@@ -102,17 +104,6 @@ def task_libcosim(job: dict[str, Any]) -> dict[str, Any]:
         times.append(ex.status().current_time)
     np.savez(job["npz"], rows=np.array(rows), t_ns=np.array(times))
     return {}
-
-
-def _ecospy() -> Any:
-    import ctypes
-
-    for p in glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so.12*")):
-        ctypes.CDLL(p, mode=ctypes.RTLD_GLOBAL)  # libecosc.so needs libtbb.so.12 (PyPI 'tbb' wheel)
-        break
-    import ecospy
-
-    return ecospy
 
 
 def task_ecos(job: dict[str, Any]) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from softfmu.models.base import regressor_rank
 from softfmu.params import AffinePendulumParams, ModelParams, PendulumParams, PlanarParams, Robot3DParams
 
 from .conftest import random_params, robot
+from .test_planar import random_params as planar_random_params
 
 _MODELS: dict[tuple[str, int], Model] = {}
 
@@ -46,19 +47,9 @@ def _pendulum_params(cls: type[ModelParams]) -> Callable[[int, np.random.Generat
     return make
 
 
-def _planar_params(n: int, rng: np.random.Generator) -> ModelParams:
-    return PlanarParams(
-        m=rng.uniform(0.005, 0.02, n),
-        L0=rng.uniform(0.05, 0.15, n),
-        k=rng.uniform(0.5, 2.0, n),
-        beta=rng.uniform(0.05, 0.2, n),
-        g=rng.normal(size=2) * 5,
-    )
-
-
 RANDOM_PARAMS: dict[str, Callable[[int, np.random.Generator], ModelParams]] = {
     "robot3d": random_params,
-    "planar": _planar_params,
+    "planar": planar_random_params,
     "pendulum_pcc": _pendulum_params(PendulumParams),
     "pendulum_affine": _pendulum_params(AffinePendulumParams),
 }

@@ -140,7 +140,6 @@ class SlotineLi(Controller):
         n = self.nq
         self.variant = variant
         suffix = model._regressor_suffix(variant)
-        self._Y_kernel = model.kernels["Y" + suffix]
         self._law = model.kernels["law" + suffix].clone()
         self.Lambda = _diag(Lambda, n, "Lambda")
         self.Kd = _diag(Kd, n, "Kd")
@@ -159,9 +158,6 @@ class SlotineLi(Controller):
 
     def _columns(self) -> list[str]:
         return self.model.regressor_names(self.variant)
-
-    def _Y(self, q: np.ndarray, qd: np.ndarray, qdr: np.ndarray, qddr: np.ndarray) -> np.ndarray:
-        return self._Y_kernel(q, qd, qdr, qddr, self._g_dir)[0].reshape(self.nq, -1)
 
     @property
     def n_pi(self) -> int:

@@ -72,13 +72,7 @@ def _params(cls: type[ModelParams], n: int, values: dict[str, Any], where: str) 
     missing = sorted(names - set(values))
     if missing:
         raise ParameterError(f"{where}: missing parameter(s) {missing}")
-    return cls(
-        **{
-            k: np.broadcast_to(np.asarray(v, float), (cls.field_size(f, n),)).copy()
-            for f in cls.FIELDS
-            for k, v in [(f.name, values[f.name])]
-        }
-    )
+    return cls.from_values(n, values)
 
 
 def _vector(value: Any, size: int, where: str) -> np.ndarray:
