@@ -151,10 +151,13 @@ def test_interval_lands_exactly_and_keeps_substep() -> None:
     assert np.abs(x1 - x2).max() < 1e-6
 
 
-def test_collapse_is_reported_with_segment() -> None:
-    """A large compressive tip force drives δL below −L0: StateError names segment and value."""
-    r = robot(1, "casadi", Robot3DParams.uniform(1, g=(0, 0, 0)))
+@pytest.mark.parametrize("backend", ["casadi", "c"])
+def test_collapse_is_reported_with_segment(backend: str) -> None:
+    """A large compressive tip force drives δL below −L0: StateError names segment and value
+    (the Python loop and the compiled one)."""
+    r = robot(1, backend, Robot3DParams.uniform(1, g=(0, 0, 0)))
     integ = r.integrator()
+    assert integ.native == (backend == "c")
     x = np.zeros(6)
     with pytest.raises(StateError, match=r"segment 1: δL must be > −L0"):
         for _ in range(2000):
@@ -167,8 +170,72 @@ def test_bad_settings_rejected(kw: dict[str, float]) -> None:
         IntegratorSettings(**kw)  # type: ignore[arg-type]
 
 
-def test_too_many_substeps_is_a_state_error() -> None:
-    r = robot(1, "casadi", Robot3DParams.uniform(1))
+@pytest.mark.parametrize("backend", ["casadi", "c"])
+def test_too_many_substeps_is_a_state_error(backend: str) -> None:
+    r = robot(1, backend, Robot3DParams.uniform(1))
     integ = r.integrator(IntegratorSettings(rtol=1e-12, atol=1e-14, max_substeps=3))
     with pytest.raises(StateError, match="more than 3 substeps"):
         integ.advance(np.r_[0.5, 0.2, 0.0, 1.0, 1.0, 0.0], np.zeros(6), 0.1)
+    assert integ.stats.accepted + integ.stats.rejected == 3
+
+
+@pytest.mark.parametrize("backend", ["casadi", "c"])
+def test_substep_below_h_min_is_a_state_error(backend: str) -> None:
+    r = robot(1, backend, Robot3DParams.uniform(1))
+    integ = r.integrator(IntegratorSettings(rtol=1e-12, atol=1e-14, h_min=1e-3))
+    with pytest.raises(StateError, match=r"substep fell below h_min = 0.001 s \(error norm"):
+        integ.advance(np.r_[0.5, 0.2, 0.0, 1.0, 1.0, 0.0], np.zeros(6), 0.1)
+
+
+def _interval_sequence(integ, x: np.ndarray, us: list[np.ndarray], H: float) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
+    out = []
+    for u in us:
+        x = integ.advance(x, u, H)
+        out.append(x)
+    return out
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        IntegratorSettings(),
+        IntegratorSettings(rtol=1e-8, atol=1e-10, velocity_error="position"),
+        IntegratorSettings(rtol=1e-5, atol=1e-7, h_max=2e-4, h_init=1e-6),
+    ],
+    ids=["default", "position", "h_max"],
+)
+def test_compiled_loop_equals_python_loop(settings: IntegratorSettings) -> None:
+    """The C substep loop (advance.c) is the Python loop: same accepted and rejected substeps,
+    the same proposed next substep and jump restart, states equal to rounding, over intervals
+    with a jumping input (the sampled τ) and a moving, bent 3D robot."""
+    r = robot(3, "c", Robot3DParams.uniform(3, inertia=1 / 12, g=(0, 0, 9.81)))
+    rng = np.random.default_rng(5)
+    us = [np.r_[rng.normal(size=9) * 0.5, np.zeros(9)] for _ in range(12)]
+    x0 = np.r_[0.3, -0.2, 0.02, -0.3, 0.1, 0.0, 0.2, 0.4, -0.03, np.zeros(9)]
+    fast = r.integrator(settings)
+    slow = r.integrator(settings)
+    slow._native = None
+    assert fast.native and not slow.native
+    xs_fast = _interval_sequence(fast, x0, us, 5e-3)
+    xs_slow = _interval_sequence(slow, x0, us, 5e-3)
+    assert fast.stats == slow.stats and fast.stats.accepted > 2 * len(us)
+    assert fast.h_next == pytest.approx(slow.h_next, rel=1e-9)
+    assert fast.h_jump == pytest.approx(slow.h_jump, rel=1e-9)
+    assert np.abs(np.array(xs_fast) - np.array(xs_slow)).max() < 1e-11
+
+
+def test_domain_bounds_are_the_domain_check() -> None:
+    """The compiled loop tests x > domain_lower(); check_domain raises exactly then."""
+    r = robot(2, "casadi", Robot3DParams.uniform(2, L0=[0.5, 0.8]))
+    lower = r.domain_lower()
+    assert lower[2] == -0.5 and lower[5] == -0.8 and np.isinf(np.delete(lower, [2, 5])).all()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x = rng.normal(size=12) * 0.6
+        inside = bool((x > lower).all())
+        try:
+            r.check_domain(x)
+            raised = False
+        except StateError:
+            raised = True
+        assert raised != inside

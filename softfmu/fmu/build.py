@@ -46,6 +46,7 @@ RUNTIME_FILES = (
     "runtime/kernel.py",
     "runtime/cache.py",
     "runtime/integrator.py",
+    "runtime/driver.py",
     "runtime/bundle.py",
     "sim/__init__.py",
     "sim/plant.py",

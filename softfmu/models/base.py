@@ -187,7 +187,14 @@ class Model:
         """A fresh integrator over this model's ``step`` kernel (own buffers)."""
         # the integrator only accepts finite states (a non-finite one fails its error test),
         # so each accepted substep needs the domain check alone
-        return Integrator(self.kernels["step"].clone(), self.p, settings, self.check_domain)
+        return Integrator(
+            self.kernels["step"].clone(),
+            self.p,
+            settings,
+            self.check_domain,
+            self.domain_lower(),
+            self.kernels.driver(),
+        )
 
     def simulate(
         self,
@@ -223,7 +230,19 @@ class Model:
         self.check_domain(x)
 
     def check_domain(self, x: np.ndarray) -> None:
-        """Raise StateError if a finite x leaves the model's domain (none by default)."""
+        """Raise StateError if a finite x leaves the model's domain: x_i > lower_i for the
+        bounds of :meth:`domain_lower` (the compiled substep loop tests the same bounds)."""
+        lower = self.domain_lower()
+        if lower is not None and not (x > lower).all():
+            i = int(np.flatnonzero(~(x > lower))[0])
+            raise StateError(self._domain_message(i, x))
+
+    def domain_lower(self) -> np.ndarray | None:
+        """Lower bounds on x = (q, q̇) (−inf where none); None: no domain (the default)."""
+        return None
+
+    def _domain_message(self, i: int, x: np.ndarray) -> str:
+        return f"state entry {i + 1} must be > {self.domain_lower()[i]:g}, got {x[i]:g}"  # type: ignore[index]
 
 
 def regressor_rank(

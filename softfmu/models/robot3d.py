@@ -6,7 +6,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import StateError
 from ..params import Robot3DParams
 from .base import Model
 
@@ -24,15 +23,18 @@ class SoftRobot3D(Model):
 
     params: Robot3DParams
 
-    def check_domain(self, x: np.ndarray) -> None:
-        q = x[: self.nq]
-        L = q[2::3] + self.params.L0
-        if L.min() <= 0:
-            i = int(np.flatnonzero(L <= 0)[0])
-            raise StateError(
-                f"segment {i + 1}: δL must be > −L0 = {-self.params.L0[i]:g} m "
-                f"(segment length L0 + δL > 0), got δL = {q[3 * i + 2]:g} m"
-            )
+    def domain_lower(self) -> np.ndarray:
+        """Segment lengths L0 + δL > 0."""
+        lower = np.full(2 * self.nq, -np.inf)
+        lower[2 : self.nq : 3] = -np.asarray(self.params.L0, dtype=float)
+        return lower
+
+    def _domain_message(self, i: int, x: np.ndarray) -> str:
+        seg = i // 3
+        return (
+            f"segment {seg + 1}: δL must be > −L0 = {-self.params.L0[seg]:g} m "
+            f"(segment length L0 + δL > 0), got δL = {x[i]:g} m"
+        )
 
     # -- kinematics --------------------------------------------------------------------
     def forward_kinematics(self, q: Any) -> dict[str, np.ndarray]:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BuildError
+from . import driver
 from .cache import BACKENDS, Backend, KernelSet
 from .kernel import CasadiFunction, CFunction, Function
 
@@ -52,6 +53,11 @@ def write_bundle(ks: KernelSet, keys: Iterable[str], dest: Path, casadi: bool = 
         out.append(Path(shutil.copyfile(src, dest / f"{key}.so")))
         if casadi:
             out.append(Path(shutil.copyfile(ks.dir / f"{key}.casadi", dest / f"{key}.casadi")))
+    if "step" in shipped:  # the integrator's compiled substep loop goes with its kernel
+        loop = ks.driver_library()
+        if loop is None:
+            raise BuildError("no C compiler found: the substep loop cannot be compiled for the bundle")
+        out.append(Path(shutil.copyfile(loop, dest / driver.LIBRARY)))
     bundled = dict(meta, bundled=shipped)
     (dest / META).write_text(json.dumps(bundled, indent=1))
     out.append(dest / META)
@@ -97,6 +103,10 @@ class BundledKernelSet(KernelSet):
         if not so.exists():
             raise BuildError(f"{self.kind} n={self.n}: function {key!r} is not in the bundle {self.dir}")
         return so
+
+    def driver_library(self) -> Path | None:
+        so = self.dir / driver.LIBRARY
+        return so if so.exists() else None
 
     def build_all(self) -> None:
         """Load every bundled function now (nothing is ever compiled from a bundle)."""

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ..errors import BuildError
+from . import driver
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
 Backend = Literal["auto", "c", "casadi"]
@@ -197,6 +198,25 @@ class KernelSet:
                 raise BuildError(f"compiling {key} failed:\n{proc.stderr[-2000:]}")
             os.replace(Path(tmp) / f"{key}.c", c_file)
             os.replace(tmp_so, so)
+
+    def driver(self) -> ctypes.CDLL | None:
+        """The compiled substep loop (:mod:`.driver`), compiled into the cache on first use;
+        None on the VM back-end or without a compiler (the integrator then loops in Python)."""
+        if self.backend_for("step") != "c":
+            return None
+        path = self.driver_library()
+        return None if path is None else driver.load(path)
+
+    def driver_library(self) -> Path | None:
+        so = self.dir.parent / f"driver-{driver.source_hash()}" / driver.LIBRARY
+        if not so.exists():
+            cc = compiler()
+            if cc is None:
+                return None
+            with _locked(so.parent):
+                if not so.exists():
+                    driver.compile_library(so, cc)
+        return so
 
     def function(self, key: str) -> Function:
         """The loaded function ``key`` on this set's back-end (a fresh buffer set each call

@@ -4,10 +4,15 @@ Substeps are ROS34PW2 steps (the compiled ``step`` kernel: L-stable, order 3, em
 2), with the standard step-size controller on the scaled RMS error norm.  The last substep
 lands exactly on t + H; the proposed next substep is kept between calls (and is part of the
 state an FMU must save).  Inputs u are held constant over the interval.
+
+The substep loop runs in C (:mod:`.driver`, ``advance.c``) when the kernel is generated C and
+the driver library is there; otherwise in Python.  Both are the same algorithm and agree to
+rounding (the order of one sum in the error norm differs).
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -15,7 +20,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import ParameterError, StateError
-from .kernel import Function
+from . import driver as native
+from .kernel import CFunction, Function
 
 
 @dataclass(frozen=True)
@@ -76,6 +82,11 @@ class Integrator:
 
     step : the model's compiled ``step(x, u, p, h) -> (x_new, err)`` kernel
     check : called with each accepted state, raises :class:`StateError` when it is invalid
+    lower : the domain as lower bounds on x (−inf: none), None for no domain; ``check`` must
+        raise exactly when some x_i ≤ lower_i (the C loop tests the bounds, then lets
+        ``check`` word the error)
+    driver : the compiled substep loop (:func:`softfmu.runtime.driver.load`), or None for the
+        Python loop; only used with a C kernel
     """
 
     def __init__(
@@ -84,6 +95,8 @@ class Integrator:
         p: np.ndarray,
         settings: IntegratorSettings | None = None,
         check: Callable[[np.ndarray], None] | None = None,
+        lower: np.ndarray | None = None,
+        driver: ctypes.CDLL | None = None,
     ) -> None:
         self.settings = settings or IntegratorSettings()
         self._step = step
@@ -98,6 +111,14 @@ class Integrator:
         self.h_jump: float | None = None
         self.u_prev: np.ndarray | None = None
         self.stats = IntegratorStats()
+        self._native: _NativeLoop | None = None
+        if driver is not None and isinstance(step, CFunction):
+            self._native = _NativeLoop(driver, step, self.settings, lower)
+
+    @property
+    def native(self) -> bool:
+        """Whether the substeps run in the compiled loop."""
+        return self._native is not None
 
     def set_parameters(self, p: np.ndarray) -> None:
         self._p[:] = p
@@ -115,6 +136,11 @@ class Integrator:
         h = min(self.h_next or H, s.h_max or math.inf)
         if jumped and self.h_jump is not None:
             h = min(h, _JUMP_GROWTH * self.h_jump)  # may grow from one jump to the next
+        if self._native is not None:
+            xk, first = self._native.run(xk, h, H, self)
+            if jumped:
+                self.h_jump = first
+            return xk
         first_accepted: float | None = None
         n_sub = 0
         by_position = s.velocity_error == "position"
@@ -166,3 +192,60 @@ class Integrator:
         if jumped:
             self.h_jump = first_accepted
         return xk
+
+
+class _NativeLoop:
+    """The call of ``softfmu_advance`` with everything but x, the first substep and H bound."""
+
+    def __init__(self, lib: ctypes.CDLL, step: CFunction, s: IntegratorSettings, lower: np.ndarray | None):
+        self._fn = lib.softfmu_advance
+        self._step = step  # keeps the buffers the pointers refer to alive
+        nx = step.sig.in_shapes[0][0]
+        self._settings = native.Settings(
+            s.rtol,
+            s.atol,
+            math.inf if s.h_max is None else s.h_max,
+            s.h_min,
+            s.max_substeps,
+            int(s.velocity_error == "position"),
+            nx,
+            int(lower is not None),
+        )
+        self._lower = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
+        if self._lower.shape != (nx,):
+            raise ParameterError(f"integrator: lower must have {nx} entries, got {self._lower.shape}")
+        self._x = np.zeros(nx)
+        self._io = np.zeros(5)
+        self._stats = np.zeros(2, dtype=np.int64)
+        fn, arg, res, iw, w = step.pointers
+        self._head = (fn, arg, res, iw, w, ctypes.addressof(self._settings), self._lower.ctypes.data)
+        self._tail = (self._x.ctypes.data, self._io.ctypes.data, self._stats.ctypes.data)
+
+    def run(self, x: np.ndarray, h: float, H: float, integ: Integrator) -> tuple[np.ndarray, float]:
+        """x at t + H and the first accepted substep; updates ``integ``'s h_next and stats."""
+        self._x[:] = x
+        io, st = self._io, self._stats
+        io[0] = h
+        st[:] = 0
+        status = self._fn(*self._head, H, *self._tail)
+        integ.stats.accepted += int(st[0])
+        integ.stats.rejected += int(st[1])
+        if status == native.OK:
+            integ.h_next = float(io[0])
+            return self._x.copy(), float(io[1])
+        s = integ.settings
+        if status == native.TOO_MANY:
+            raise StateError(
+                f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
+                f"(last substep {io[2]:.3g} s): the state diverges or the problem is too stiff"
+            )
+        if status == native.H_MIN:
+            raise StateError(f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {io[3]:.3g})")
+        if status == native.DOMAIN:
+            if integ._check is not None:
+                integ._check(self._x.copy())
+            i = int(io[4])
+            raise StateError(
+                f"state entry {i + 1} left the domain (x = {self._x[i]:g} <= {self._lower[i]:g})"
+            )
+        raise ArithmeticError(f"{self._step.sig.name} failed")

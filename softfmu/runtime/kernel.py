@@ -125,6 +125,14 @@ class CFunction(Function):
     def clone(self) -> CFunction:
         return CFunction(self._lib, self.sig)
 
+    @property
+    def pointers(self) -> tuple[int, ...]:
+        """(function, arg, res, iw, w) addresses, for C code that calls this kernel itself
+        (:mod:`softfmu.runtime.driver`); the buffers stay owned by this object."""
+        fn = ctypes.cast(self._fn, ctypes.c_void_p).value
+        assert fn is not None
+        return (fn, *self._args[:4])
+
     def eval(self) -> None:
         if self._fn(*self._args) != 0:
             raise ArithmeticError(f"{self.sig.name} failed")
