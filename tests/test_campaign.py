@@ -292,6 +292,28 @@ def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
     assert_same_results(folder, reference)
 
 
+def test_a_pool_broken_between_waits_is_replaced_at_submit() -> None:
+    """A worker dies after the engine's last wait: the next submit replaces the pool instead of
+    raising BrokenProcessPool (the race the killed-worker test can hit)."""
+    from softfmu.campaign.executors import LocalPool
+
+    pool = LocalPool(1)
+    try:
+        first = pool.submit({"index": 0, "backend": "nonexistent"})
+        assert first.result(timeout=120)["status"] == "error"  # the pool runs
+        for pid in pool.pids():
+            os.kill(pid, signal.SIGKILL)
+        deadline = time.time() + 60
+        while not pool._pool._broken and time.time() < deadline:  # type: ignore[attr-defined]
+            time.sleep(0.05)
+        assert pool._pool._broken  # type: ignore[attr-defined]
+        fut = pool.submit({"index": 1, "backend": "nonexistent"})
+        assert pool.generation == 1
+        assert fut.result(timeout=120)["status"] == "error"
+    finally:
+        pool.close(abort=True)
+
+
 def test_failing_and_diverging_runs_are_recorded_with_their_reason(tmp_path: Path) -> None:
     """A bad parameter (error), an unstable gain (diverged) and a run past its timeout (crashed,
     retried once) are stored with the reason; the other runs finish."""

@@ -71,11 +71,13 @@ def library(
     return load(name, variants, overrides).run(scheme)
 
 
-def max_rel_error(res: CosimResult, lib: ClosedLoopResult) -> float:
+def max_rel_error(res: CosimResult, lib: ClosedLoopResult, t_end: float = np.inf) -> float:
+    """Largest |FMU − library| over the rows up to t_end, relative to each signal's range + 1."""
+    rows = lib.t <= t_end
     err = 0.0
     for key, v in lib.signals.items():
         scale = np.abs(v).max() + 1.0
-        err = max(err, float(np.abs(res[key] - v).max() / scale))
+        err = max(err, float(np.abs(res[key][rows] - v[rows]).max() / scale))
     return err
 
 
@@ -299,7 +301,11 @@ def test_a_discarded_step_ends_the_run_like_the_library(ssps: Path, tmp_path: Pa
     res = CosimResult(z["t"], [str(n) for n in z["names"]], z["data"], bad["status"], bad["message"])
     assert res.status == "diverged" and "plant: Plant_robot3d_n4: step at t = " in res.message
     np.testing.assert_array_equal(res.t, lib.t)
-    assert max_rel_error(res, lib) < 1e-9
+    # the library's rows: to rounding until the blow-up, which amplifies the reference FMU's
+    # 1e-14 in q_d (see the scenario 3 equality test) tenfold every 5 ms: 1e-18 at 0.1 s,
+    # 1e-13 at 0.2 s, 3e-12 at 0.3 s, 1e-9 in the last row (0.325 s)
+    assert max_rel_error(res, lib, 0.3) < 1e-10
+    assert max_rel_error(res, lib) < 1e-7
     assert good["status"] == "ok"
 
 

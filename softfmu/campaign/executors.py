@@ -53,7 +53,11 @@ class LocalPool:
         )
 
     def submit(self, task: dict[str, Any]) -> Any:
-        fut = self._pool.submit(execute, task)
+        try:
+            fut = self._pool.submit(execute, task)
+        except BrokenProcessPool:  # broke after the last wait: replace it now (its futures,
+            self._replace()  # of the old generation, still fail as lost and are resubmitted)
+            fut = self._pool.submit(execute, task)
         fut.generation = self.generation  # type: ignore[attr-defined]
         return fut
 
@@ -64,10 +68,13 @@ class LocalPool:
     def lost(self, future: Any) -> None:
         """A future failed with a lost error: replace a broken pool (once per breakage)."""
         if getattr(future, "generation", self.generation) == self.generation:
-            self._kill()
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self.generation += 1
-            self._pool = self._new()
+            self._replace()
+
+    def _replace(self) -> None:
+        self._kill()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self.generation += 1
+        self._pool = self._new()
 
     def pids(self) -> list[int]:
         return [p.pid for p in (getattr(self._pool, "_processes", None) or {}).values() if p.pid]
