@@ -116,3 +116,27 @@ def test_adaptive_beats_the_baselines_with_50_percent_error_planar() -> None:
     assert adaptive["status"] == "ok"
     for r in rows.values():
         assert r["status"] != "ok" or r["rms_e"] > 5 * adaptive["rms_e"]
+
+
+@pytest.mark.parametrize(
+    "name, variants, bound",
+    [
+        ("planar", (), 1e-3),
+        ("planar", ("high",), 1e-3),
+        ("pendulum", (), 1e-3),
+        ("pendulum", ("k4",), 1e-3),
+        pytest.param("robot3d", (), 1e-4, marks=pytest.mark.slow),
+    ],
+)
+def test_scenario_tolerances_are_accurate(name: str, variants: tuple[str, ...], bound: float) -> None:
+    """The plant tolerances of the scenario data (chosen from an accuracy study, README
+    "Scenario choices") against a run at rtol 1e-9, atol 1e-11: the true state within
+    ``bound`` (rad or m; the noise is 0.032) over the whole run, every metric within 1 %."""
+    sc = load(name, list(variants))
+    tight = load(name, list(variants), {"plant.integrator.rtol": 1e-9, "plant.integrator.atol": 1e-11})
+    res, ref = sc.run(), tight.run()
+    assert res.status == ref.status == "ok"
+    assert np.abs(res["plant.q_true"] - ref["plant.q_true"]).max() < bound
+    m, m_ref = sc.metrics(res).as_dict(), tight.metrics(ref).as_dict()
+    for key, v in m_ref.items():
+        assert m[key] == pytest.approx(v, rel=1e-2), key

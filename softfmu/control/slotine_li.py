@@ -13,8 +13,7 @@ gravity; every other physical parameter is learnt in π̂.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -23,10 +22,10 @@ from ..models.base import Model
 from .actuation import ActuationInverse
 
 
-@dataclass(frozen=True)
-class ControllerOutput:
+class ControllerOutput(NamedTuple):
     """What one sampling instant produces: τ (nu,), e = q_d − q, σ, and whether A(q) was
-    treated as singular (damped inverse active)."""
+    treated as singular (damped inverse active).  (A named tuple: built once per sample, it
+    costs a fifth of a frozen dataclass.)"""
 
     tau: np.ndarray
     e: np.ndarray
@@ -155,6 +154,7 @@ class SlotineLi(Controller):
         self._g_dir = model.gravity_direction
         ins = self._law.inputs  # q, qd, q_d, qd_d, qdd_d, pi_hat, Lambda, Kd, gdir, p
         ins[6][:], ins[7][:], ins[8][:], ins[9][:] = self.Lambda, self.Kd, self._g_dir, model.p
+        self._signals = self._law.input_block[: 5 * n]
 
     def _columns(self) -> list[str]:
         return self.model.regressor_names(self.variant)
@@ -181,10 +181,9 @@ class SlotineLi(Controller):
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
         """τ from the compiled law kernel (v = Y π̂ + K_d σ, Yᵀσ, A, σ), then A τ = v."""
         law = self._law
-        ins = law.inputs
         X = self._inputs(q, qd, q_d, qd_d, qdd_d)
-        ins[0][:], ins[1][:], ins[2][:], ins[3][:], ins[4][:] = X
-        ins[5][:] = self._pi_hat
+        self._signals[:] = X.reshape(-1)  # q, qd, q_d, qd_d, qdd_d: the law's first inputs
+        law.inputs[5][:] = self._pi_hat
         law.eval()
         v, Ysig, A, sigma = law.outputs
         self._Y_sigma = Ysig.copy()

@@ -54,13 +54,30 @@ def _as_out(buf: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return buf.reshape((c, r)).T.copy()  # CasADi is column-major
 
 
+def _views(block: np.ndarray, shapes: Sequence[tuple[int, int]]) -> list[np.ndarray]:
+    out, at = [], 0
+    for r, c in shapes:
+        out.append(block[at : at + r * c])
+        at += r * c
+    return out
+
+
 class Function:
-    """A model function; call with arrays, get a tuple of arrays (vectors flat)."""
+    """A model function; call with arrays, get a tuple of arrays (vectors flat).
+
+    ``inputs`` are consecutive views of one array, ``input_block``: inputs that follow each
+    other can be written in one assignment."""
 
     sig: Signature
     backend: str
+    input_block: np.ndarray
     inputs: list[np.ndarray]
     outputs: list[np.ndarray]
+
+    def _buffers(self) -> None:
+        self.input_block = np.zeros(sum(r * c for r, c in self.sig.in_shapes))
+        self.inputs = _views(self.input_block, self.sig.in_shapes)
+        self.outputs = [np.zeros(r * c) for r, c in self.sig.out_shapes]
 
     def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
         """Copy the inputs in, evaluate, return copies of the outputs."""
@@ -108,8 +125,7 @@ class CFunction(Function):
         work(*[ctypes.byref(s) for s in sz])
         n_arg, n_res, n_iw, n_w = (max(int(s.value), 1) for s in sz)
         self._fn = fn
-        self.inputs = [np.zeros(r * c) for r, c in sig.in_shapes]
-        self.outputs = [np.zeros(r * c) for r, c in sig.out_shapes]
+        self._buffers()
         self._arg = (_dbl_p * n_arg)(*[b.ctypes.data_as(_dbl_p) for b in self.inputs])
         self._res = (_dbl_p * n_res)(*[b.ctypes.data_as(_dbl_p) for b in self.outputs])
         self._iw = (_int * n_iw)()
@@ -146,8 +162,7 @@ class CasadiFunction(Function):
     def __init__(self, fn: Any, sig: Signature) -> None:
         self.sig = sig
         self._fn = fn
-        self.inputs = [np.zeros(r * c) for r, c in sig.in_shapes]
-        self.outputs = [np.zeros(r * c) for r, c in sig.out_shapes]
+        self._buffers()
 
     def clone(self) -> CasadiFunction:
         return CasadiFunction(self._fn, self.sig)
