@@ -77,6 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--repeat", type=int, default=5)
     b.add_argument("--fmus-only", action="store_true", help="only the FMU step through fmpy")
     b.add_argument("--cosim-only", action="store_true", help="only the scenarios' SSPs through the master")
+    b.add_argument(
+        "--runs", type=int, default=3, help="co-simulation runs per system (fresh processes; best and median)"
+    )
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)

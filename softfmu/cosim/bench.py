@@ -2,9 +2,12 @@
 monolithic closed loop (``Scenario.run()``, the same sampling and results).
 
 Each co-simulation runs the whole experiment (every output recorded, as ``softfmu run``) in a
-fresh process; the real-time factor is simulated time / wall time of the stepping loop.  A
-second, instrumented run of up to 2000 steps splits a step into the FMUs' calls (doStep,
-getReal, setReal per component) and the master's own work (exchange, recording, loop).
+fresh process; the real-time factor is simulated time / wall time of the stepping loop.  Each
+is repeated ``runs`` times (fresh processes; the library's run as often, in this process) and
+the best is reported with the median beside it: on a shared machine the best is the cost of
+the work, the median what a user sees.  A second, instrumented run of up to 2000 steps splits
+a step into the FMUs' calls (doStep, getReal, setReal per component) and the master's own work
+(exchange, recording, loop).
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
 
 #: (system, parameter set) pairs measured by default
 RUNS = (
@@ -107,10 +114,10 @@ def run_child(ssp: Path, set_name: str) -> dict[str, Any]:
 
 
 def bench_cosim(
-    runs: tuple[tuple[str, str], ...] = RUNS, ssp_dir: str | Path | None = None
+    runs: tuple[tuple[str, str], ...] = RUNS, ssp_dir: str | Path | None = None, repeat: int = 3
 ) -> list[dict[str, Any]]:
-    """Measure ``runs``; builds the FMUs and SSPs into a temporary folder unless ``ssp_dir``
-    already holds the archives."""
+    """Measure ``runs``, each ``repeat`` times; builds the FMUs and SSPs into a temporary
+    folder unless ``ssp_dir`` already holds the archives."""
     from ..scenarios import load
     from .generate import build_ssps, parameter_sets, system
 
@@ -132,12 +139,22 @@ def bench_cosim(
         for name, set_name in runs:
             spec = system(name)
             variants = parameter_sets(spec)[set_name]
-            r = run_child(Path(ssp_dir) / f"{name}.ssp", set_name)
-            sc = load(spec.scenario, variants)
-            t0 = time.perf_counter()
-            lib = sc.run()
-            mono = time.perf_counter() - t0
-            r.update(system=name, set=set_name, mono_s=mono, mono_status=lib.status)
+            tries = [run_child(Path(ssp_dir) / f"{name}.ssp", set_name) for _ in range(repeat)]
+            r = min(tries, key=lambda t: float(t["loop_s"]))
+            monos = []
+            for _ in range(repeat):
+                sc = load(spec.scenario, variants)
+                t0 = time.perf_counter()
+                lib = sc.run()
+                monos.append(time.perf_counter() - t0)
+            r.update(
+                system=name,
+                set=set_name,
+                mono_s=min(monos),
+                mono_median_s=float(np.median(monos)),
+                loop_median_s=float(np.median([t["loop_s"] for t in tries])),
+                mono_status=lib.status,
+            )
             out.append(r)
             _print_row(r)
     finally:
@@ -148,8 +165,8 @@ def bench_cosim(
 
 def _header() -> None:
     print(
-        f"{'system':16s} {'set':8s} {'steps':>6s} {'h':>6s} | {'FMUs':>7s} {'µs/step':>8s} | "
-        f"{'library':>7s} {'µs/step':>8s} | {'ratio':>5s} | master µs/step, FMU calls µs/step"
+        f"{'system':16s} {'set':8s} {'steps':>6s} {'h':>6s} | {'FMUs (median)':>15s} {'µs/step':>8s} | "
+        f"{'library (median)':>16s} {'µs/step':>8s} | {'ratio':>5s} | master µs/step, FMU calls µs/step"
     )
 
 
@@ -165,18 +182,23 @@ def _print_row(r: dict[str, Any]) -> None:
         parts.append(f"{c} {calls.get(c + '.do_step', 0):.0f}+{io:.0f}")
     print(
         f"{r['system']:16s} {r['set']:8s} {n:6d} {r['h'] * 1e3:4g}ms | "
-        f"{r['t_end'] / r['loop_s']:6.1f}x {fmu_us:8.1f} | "
-        f"{r['t_end'] / r['mono_s']:6.1f}x {lib_us:8.1f} | {fmu_us / lib_us:5.2f} | "
+        f"{r['t_end'] / r['loop_s']:6.1f}x ({r['t_end'] / r['loop_median_s']:5.1f}x) {fmu_us:8.1f} | "
+        f"{r['t_end'] / r['mono_s']:7.1f}x ({r['t_end'] / r['mono_median_s']:5.1f}x) {lib_us:8.1f} | "
+        f"{fmu_us / lib_us:5.2f} | "
         f"{r['master_us']:.1f}; doStep+get/set: {', '.join(parts)}",
         flush=True,
     )
 
 
 def main_cosim(args: Any = None) -> None:
+    runs = int(getattr(args, "runs", 3))
+    if runs < 1:
+        raise ParameterError(f"bench: --runs must be >= 1, got {runs}")
     print("SSPs through the FMUs and the softfmu master (one fresh process per run, whole experiment)")
-    print("against the library's monolithic run of the same scenario (same sampling, same results)")
+    print("against the library's monolithic run of the same scenario (same sampling, same results);")
+    print(f"best of {runs} runs (median in brackets)")
     _header()
-    bench_cosim()
+    bench_cosim(repeat=runs)
 
 
 if __name__ == "__main__":
