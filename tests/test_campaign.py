@@ -292,6 +292,31 @@ def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
     assert_same_results(folder, reference)
 
 
+def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path) -> None:
+    """The folder's fingerprint covers the scenario data the target reads: after a change of
+    the scenario file (here the plant's tolerance), running into the same folder is refused
+    instead of mixing old and new runs; --restart starts over."""
+    scenario = tmp_path / "my_planar.toml"
+    scenario.write_text((ROOT / "softfmu" / "scenarios" / "data" / "planar.toml").read_text())
+    camp = tmp_path / "c.toml"
+    camp.write_text(
+        SHORT.replace('scenario = "planar"', f'scenario = "{scenario}"')
+        .replace("runs = 6", "runs = 1")
+        .replace('backend = "{backend}"', 'backend = "monolithic"')
+        .replace("stop_time = 10.0", "stop_time = 1.0")
+        .replace("{{", "{")
+        .replace("}}", "}")
+    )
+    out = tmp_path / "runs"
+    assert run_campaign(load(camp), out, workers=1, progress=None, report=False).counts == {"ok": 1}
+    text = scenario.read_text()
+    scenario.write_text(text.replace("rtol = 1e-6", "rtol = 1e-7", 1))
+    with pytest.raises(ParameterError, match="holds the runs of another campaign definition"):
+        run_campaign(load(camp), out, workers=1, progress=None, report=False)
+    again = run_campaign(load(camp), out, workers=1, progress=None, report=False, restart=True)
+    assert again.ran == 2
+
+
 def test_a_pool_broken_between_waits_is_replaced_at_submit() -> None:
     """A worker dies after the engine's last wait: the next submit replaces the pool instead of
     raising BrokenProcessPool (the race the killed-worker test can hit)."""

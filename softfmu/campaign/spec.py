@@ -351,7 +351,29 @@ class CampaignSpec:
             "windows": self.windows,
             "max_samples": self.max_samples,
             "signals": list(self.signals) if self.signals is not None else None,
+            "target_digest": self.target_digest(),
         }
+
+    def target_digest(self) -> str:
+        """Hash of what the target reads: the scenario's data with its variants applied, or the
+        SSP's files — so a folder of runs made before the scenario data (say, a tolerance) or
+        the system changed is not silently continued.  (A change of softfmu's code is not
+        detected: use ``--restart`` after upgrading.)"""
+        h = hashlib.sha256()
+        t = self.target
+        if t.scenario is not None:
+            from ..scenarios import load as load_scenario
+
+            data = load_scenario(t.scenario, list(t.variants)).data
+            h.update(json.dumps(data, sort_keys=True, default=str).encode())
+        elif t.ssp is not None:
+            path = Path(t.ssp)
+            files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+            for f in files:
+                if f.is_file():
+                    h.update(str(f.relative_to(path) if path.is_dir() else f.name).encode())
+                    h.update(f.read_bytes())
+        return h.hexdigest()[:16]
 
     def fingerprint(self) -> str:
         blob = json.dumps(self.definition(), sort_keys=True, default=str)
