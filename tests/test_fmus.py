@@ -150,6 +150,32 @@ def test_bundle_loader_c_and_fallback(tmp_path: Path, monkeypatch: pytest.Monkey
         BundledKernelSet(tmp_path / "bad")["step"]
 
 
+def test_bundle_ships_the_compiled_substep_loop(tmp_path: Path) -> None:
+    """A bundle with ``step`` carries advance.so and its integrator runs the C loop; a bundle
+    whose advance.so cannot be loaded (absent, or not a library) keeps the Python loop, with
+    the same result."""
+    ks = KernelSet("pendulum_pcc", 1, "c")
+    write_bundle(ks, ["step"], tmp_path / "b")
+    assert (tmp_path / "b" / "advance.so").is_file()
+    params = MODELS["pendulum_pcc"].Params.uniform()
+    x, u = np.array([0.3, -0.2]), np.array([0.1, 0.0, 0.0])
+    results = []
+    for damage in (None, "absent", "garbage"):
+        folder = tmp_path / f"b_{damage}"
+        write_bundle(ks, ["step"], folder)
+        if damage is not None:
+            (folder / "advance.so").unlink()
+        if damage == "garbage":
+            (folder / "advance.so").write_bytes(b"not a library")
+        model = MODELS["pendulum_pcc"](params)
+        model.kernels = BundledKernelSet(folder)
+        integ = model.integrator()
+        assert integ.native == (damage is None)
+        results.append(integ.advance(x, u, 0.02))
+    np.testing.assert_allclose(results[1], results[0], rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(results[2], results[1])
+
+
 def test_scipy_lqr_equals_python_control() -> None:
     for kind, n in (("robot3d", 4), ("planar", 4), ("pendulum_pcc", 1)):
         cls = MODELS[kind]
