@@ -138,3 +138,36 @@ def plot_shape_trace(model: Any, res: Any, path: Path, n_shapes: int = 9, title:
     if title:
         ax.set_title(title)
     return _save(fig, path)
+
+
+def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None) -> Path:
+    """Cost against accuracy of a tolerance study (:func:`softfmu.scenarios.accuracy.accuracy`):
+    max |q − q_ref| over the run against substeps per step, each point labelled rtol/atol."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    pts = [p for p in study["points"] if np.isfinite(p.state_error) and p.state_error > 0]
+    for p in pts:
+        ax.loglog(p.substeps_per_step, p.state_error, "o", color="C0")
+        ax.annotate(
+            f"{p.rtol:g}/{p.atol:g}",
+            (p.substeps_per_step, p.state_error),
+            fontsize=7,
+            xytext=(4, 3),
+            textcoords="offset points",
+        )
+    if noise:
+        ax.axhline(noise, color="C3", lw=0.8, ls="--", label=f"measurement noise {noise:g}")
+        ax.legend(fontsize=8)
+    from matplotlib.ticker import FormatStrFormatter
+
+    ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax.xaxis.set_minor_formatter(FormatStrFormatter("%g"))
+    ax.set_xlabel("substeps per communication step")
+    ax.set_ylabel("max |q_true − q_ref| over the run")
+    r = study["reference"]
+    ax.set_title(
+        f"{study['scenario']} {' '.join(study['variants'])}: rtol/atol against rtol {r['rtol']:g}, "
+        f"atol {r['atol']:g}",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from softfmu.cli import main as cli_main
 from softfmu.errors import ParameterError
 from softfmu.scenarios import available, load
+from softfmu.scenarios.accuracy import accuracy
 from softfmu.scenarios.cli import _overrides
 from softfmu.scenarios.compare import compare
 
@@ -132,11 +134,30 @@ def test_scenario_tolerances_are_accurate(name: str, variants: tuple[str, ...], 
     """The plant tolerances of the scenario data (chosen from an accuracy study, README
     "Scenario choices") against a run at rtol 1e-9, atol 1e-11: the true state within
     ``bound`` (rad or m; the noise is 0.032) over the whole run, every metric within 1 %."""
+    study = accuracy(name, variants)
+    assert study["reference"]["status"] == "ok"
+    (p,) = study["points"]
     sc = load(name, list(variants))
-    tight = load(name, list(variants), {"plant.integrator.rtol": 1e-9, "plant.integrator.atol": 1e-11})
-    res, ref = sc.run(), tight.run()
-    assert res.status == ref.status == "ok"
-    assert np.abs(res["plant.q_true"] - ref["plant.q_true"]).max() < bound
-    m, m_ref = sc.metrics(res).as_dict(), tight.metrics(ref).as_dict()
-    for key, v in m_ref.items():
-        assert m[key] == pytest.approx(v, rel=1e-2), key
+    integ = sc.data["plant"]["integrator"]
+    assert (p.rtol, p.atol) == (integ["rtol"], integ["atol"])
+    assert p.status == "ok" and p.state_error < bound and p.metric_change < 1e-2
+    assert p.state_error_late <= p.state_error and p.substeps_per_step >= 1
+
+
+def test_accuracy_study_measures_what_it_says(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The study's numbers from an independent computation (two explicit runs), a looser point
+    is less accurate and cheaper, the command writes its table, JSON and plot, and bad
+    tolerances are refused."""
+    over = {"experiment.stop": 3.0}
+    study = accuracy("planar", (), [(1e-6, 1e-6), (1e-4, 1e-4)], overrides=over)
+    tight = load("planar", [], {**over, "plant.integrator.rtol": 1e-9, "plant.integrator.atol": 1e-11}).run()
+    own = load("planar", [], {**over, "plant.integrator.rtol": 1e-6, "plant.integrator.atol": 1e-6}).run()
+    fine, coarse = study["points"]
+    assert fine.state_error == np.abs(own["plant.q_true"] - tight["plant.q_true"]).max()
+    assert coarse.state_error > fine.state_error and coarse.substeps_per_step < fine.substeps_per_step
+    cmd = ["scenario", "accuracy", "planar", "--set", "experiment.stop=1.0", "--out", str(tmp_path)]
+    assert cli_main(cmd) == 0
+    assert {f.name for f in tmp_path.iterdir()} == {f"planar_accuracy.{e}" for e in ("md", "json", "png")}
+    with pytest.raises(ParameterError, match="accuracy: rtol must be > 0, got -1"):
+        accuracy("planar", (), [(-1.0, 1e-6)], overrides=over)
+    assert cli_main(["scenario", "accuracy", "planar", "--point", "1e-6"]) == 1

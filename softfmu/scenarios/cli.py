@@ -72,6 +72,57 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _point(text: str) -> tuple[float, float]:
+    from ..errors import ParameterError
+
+    try:
+        rtol, atol = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ParameterError(f"--point needs RTOL,ATOL (e.g. 1e-6,1e-8), got {text!r}") from None
+    return rtol, atol
+
+
+def _accuracy(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..plotting import plot_accuracy
+    from .accuracy import accuracy, markdown_table
+    from .scenario import load
+
+    points = [_point(p) for p in args.point] or None
+    if args.grid:
+        integ = (
+            load(args.name, args.variant, _overrides(args.set)).data.get("plant", {}).get("integrator", {})
+        )
+        own = (float(integ.get("rtol", 1e-6)), float(integ.get("atol", 1e-8)))
+        grid = [*(points or [own]), *((t, t) for t in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3))]
+        points = list(dict.fromkeys(grid))  # each point once, the given ones first
+    study = accuracy(
+        args.name,
+        args.variant,
+        points,
+        overrides=_overrides(args.set),
+        progress=lambda s: print(f"  run: {s}", file=sys.stderr, flush=True),
+    )
+    table = markdown_table(study)
+    print(table)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tag = "_".join([Path(args.name).stem, *args.variant])
+    noise = load(args.name, args.variant, _overrides(args.set)).data.get("plant", {}).get("noise", {})
+    files = [
+        out / f"{tag}_accuracy.md",
+        out / f"{tag}_accuracy.json",
+        plot_accuracy(study, out / f"{tag}_accuracy.png", float(noise.get("q_std", 0.0)) or None),
+    ]
+    files[0].write_text(table + "\n")
+    study_json = dict(study, points=[p.as_dict() for p in study["points"]])
+    files[1].write_text(json.dumps(study_json, indent=1, default=float))
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
 #: the runs behind the README's scenario tables: (scenario, variants)
 PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("planar", ()),
@@ -182,6 +233,11 @@ def add_commands(sub: Any) -> None:
         ("run", _run, "run a scenario, write CSV, metrics and plots"),
         ("compare", _compare, "adaptive vs fixed-gain baselines with a wrong model"),
         ("stability", _stability, "sampled-loop spectral radius and largest stable step"),
+        (
+            "accuracy",
+            _accuracy,
+            "plant tolerances against a tight reference run (state error, metrics, cost)",
+        ),
     ):
         c = ss.add_parser(name, help=helptext)
         c.add_argument("name", help="scenario name (softfmu scenario list) or a TOML file")
@@ -197,6 +253,17 @@ def add_commands(sub: Any) -> None:
             c.add_argument("--out", default="out", help="output folder")
         if name == "run":
             c.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "accuracy":
+            c.add_argument(
+                "--point",
+                action="append",
+                default=[],
+                metavar="RTOL,ATOL",
+                help="tolerances to measure (repeatable; default: the scenario's own)",
+            )
+            c.add_argument(
+                "--grid", action="store_true", help="also rtol = atol = 1e-7, 1e-6, 1e-5, 1e-4, 1e-3"
+            )
         if name == "compare":
             c.add_argument(
                 "--error",
