@@ -66,6 +66,17 @@ class IntegratorSettings:
         return replace(self, **kw)  # type: ignore[arg-type]
 
 
+def _too_many(s: IntegratorSettings, H: float, h: float) -> StateError:
+    return StateError(
+        f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
+        f"(last substep {h:.3g} s): the state diverges or the problem is too stiff"
+    )
+
+
+def _below_h_min(s: IntegratorSettings, e: float) -> StateError:
+    return StateError(f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {e:.3g})")
+
+
 _SAFETY, _FAC_MIN, _FAC_MAX = 0.9, 0.2, 5.0
 _EXPONENT = -1.0 / 3.0  # 1/(embedded order + 1)
 _JUMP_GROWTH = 1.25
@@ -150,10 +161,7 @@ class Integrator:
         while done < H:
             n_sub += 1
             if n_sub > s.max_substeps:
-                raise StateError(
-                    f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
-                    f"(last substep {h:.3g} s): the state diverges or the problem is too stiff"
-                )
+                raise _too_many(s, H, h)
             last = h >= (H - done) * (1 - 1e-12)
             h_try = (H - done) if last else h
             self._x[:] = xk
@@ -186,9 +194,7 @@ class Integrator:
                 fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**_EXPONENT)
                 h = h_try * fac
                 if h < s.h_min:
-                    raise StateError(
-                        f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {e:.3g})"
-                    )
+                    raise _below_h_min(s, e)
             h = min(h, s.h_max or math.inf)
         self.h_next = h
         if jumped:
@@ -237,12 +243,9 @@ class _NativeLoop:
             return self._x.copy(), float(io[1])
         s = integ.settings
         if status == native.TOO_MANY:
-            raise StateError(
-                f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
-                f"(last substep {io[2]:.3g} s): the state diverges or the problem is too stiff"
-            )
+            raise _too_many(s, H, float(io[2]))
         if status == native.H_MIN:
-            raise StateError(f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {io[3]:.3g})")
+            raise _below_h_min(s, float(io[3]))
         if status == native.DOMAIN:
             if integ._check is not None:
                 integ._check(self._x.copy())
