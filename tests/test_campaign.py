@@ -315,6 +315,24 @@ def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path
         run_campaign(load(camp), out, workers=1, progress=None, report=False)
     again = run_campaign(load(camp), out, workers=1, progress=None, report=False, restart=True)
     assert again.ran == 2
+    # --restart starts over also with the same definition
+    assert run_campaign(load(camp), out, workers=1, progress=None, report=False, restart=True).ran == 2
+    assert run_campaign(load(camp), out, workers=1, progress=None, report=False).ran == 0
+
+
+def test_restart_rebuilds_the_fmus_a_resume_keeps(tmp_path: Path) -> None:
+    """The fmu back-end writes its system once: a resumed campaign keeps running those FMUs,
+    --restart discards them with the runs (after an upgrade they are rebuilt from the new code)."""
+    camp = short_spec(tmp_path, "fmu")
+    spec = load(camp).with_runs(1)
+    out = tmp_path / "runs"
+    run_campaign(spec, out, workers=1, progress=None, report=False)
+    marker = out / "system" / "stale"
+    marker.write_text("")
+    assert run_campaign(spec.with_runs(2), out, workers=1, progress=None, report=False).ran == 1
+    assert marker.exists()  # resumed: the same system
+    assert run_campaign(spec, out, workers=1, progress=None, report=False, restart=True).ran == 2
+    assert not marker.exists() and (out / "system" / "fmus.json").is_file()
 
 
 def test_a_pool_broken_between_waits_is_replaced_at_submit() -> None:

@@ -25,7 +25,11 @@ def add_commands(sub: Any) -> None:
     c.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask.distributed scheduler instead")
     c.add_argument("--backend", choices=("fmu", "monolithic", "ssp"), help="override the file's back-end")
     c.add_argument("--runs", type=int, help="override the file's number of runs (per grid point)")
-    c.add_argument("--restart", action="store_true", help="discard the folder's runs of another definition")
+    c.add_argument(
+        "--restart",
+        action="store_true",
+        help="start over: discard the folder's stored runs and the FMUs they ran on",
+    )
     c.add_argument("--retry-failed", action="store_true", help="run errored and crashed runs again")
     c.add_argument("--report-only", action="store_true", help="only rewrite the report from the stored runs")
     c.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -20,6 +20,7 @@ import io
 import json
 import math
 import os
+import shutil
 import sqlite3
 import time
 from collections.abc import Iterator
@@ -143,17 +144,19 @@ class Store:
 
     def bind(self, fingerprint: str, definition: dict[str, Any], force: bool = False) -> None:
         """Tie the folder to one campaign definition; a different one is refused (its runs
-        would mix with these) unless ``force``, which deletes the stored runs."""
+        would mix with these).  ``force`` starts over: it deletes the stored runs, their
+        series and the FMUs they ran on (``system/``), whatever the definition."""
         old = self.meta("fingerprint")
-        if old is not None and old != fingerprint:
-            if not force:
-                raise ParameterError(
-                    f"{self.folder} holds the runs of another campaign definition (fingerprint {old}, "
-                    f"this one {fingerprint}): use another --out folder, or --restart to discard them"
-                )
+        if old is not None and old != fingerprint and not force:
+            raise ParameterError(
+                f"{self.folder} holds the runs of another campaign definition (fingerprint {old}, "
+                f"this one {fingerprint}): use another --out folder, or --restart to discard them"
+            )
+        if force:
             self.db.execute("DELETE FROM runs")
             for f in (self.folder / "series").glob("*.npz"):
                 f.unlink()
+            shutil.rmtree(self.folder / "system", ignore_errors=True)
         self.db.execute("BEGIN IMMEDIATE")
         self.db.execute("INSERT OR REPLACE INTO meta VALUES ('fingerprint', ?)", (fingerprint,))
         self.db.execute("INSERT OR REPLACE INTO meta VALUES ('definition', ?)", (_json(definition),))
