@@ -166,6 +166,14 @@ class SoftSlave(Fmi2Slave):
     def has(self, name: str) -> bool:
         return name in self._slot
 
+    def span(self, *names: str) -> slice:
+        """The value references of consecutive variable groups (one read or write per step
+        instead of one per group); the spec orders them so (checked here)."""
+        slots = [self._slot[n] for n in names]
+        if any(a.stop != b.start for a, b in zip(slots, slots[1:], strict=False)):
+            raise RuntimeError(f"{self.modelName}: variable groups {names} are not consecutive")
+        return slice(slots[0].start, slots[-1].stop)
+
     def publish(self, name: str, values: Any) -> None:
         self._v[self._slot[name]] = np.asarray(values, dtype=float).reshape(-1).tolist()
 
@@ -413,14 +421,12 @@ class PlantSlave(SoftSlave):
         self.plant = make_plant(spec(), self, self._t0)
         self.plant.model.kernels.build_all()
         self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
+        self._out = self.span("q", "qd", "q_true", "qd_true")
         self._outputs()
 
     def _outputs(self) -> None:
-        p = self.plant
-        self.publish("q", p.q)
-        self.publish("qd", p.qd)
-        self.publish("q_true", p.q_true)
-        self.publish("qd_true", p.qd_true)
+        p = self.plant  # (q, qd) measured = p.y, (q_true, qd_true) = p.x
+        self._v[self._out] = np.concatenate((p.y, p.x)).tolist()
 
     def _step(self, t: float, h: float) -> None:
         self.plant.t = t
@@ -463,6 +469,8 @@ class ControllerSlave(SoftSlave):
         self.controller = c = make_controller(spec(), self)
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
+        self._in = self.span("q", "qd", "q_d", "qd_d", "qdd_d")
+        self._out = self.span("tau", "e")
         c.model.kernels.build_all()
         self.log(f"{self.modelName}: kernels {getattr(c.model.kernels, 'backends', {})}")
 
@@ -472,9 +480,9 @@ class ControllerSlave(SoftSlave):
         if design_h is not None and abs(design_h - h) > 1e-9 * design_h and not self._warned:
             self.log(f"LQR designed for h = {design_h:g} s, stepped with h = {h:g} s", Fmi2Status.warning)
             self._warned = True
-        out = c.step(self.vec("q"), self.vec("qd"), self.vec("q_d"), self.vec("qd_d"), self.vec("qdd_d"), h)
-        self.publish("tau", out.tau)
-        self.publish("e", out.e)
+        X = np.array(self._v[self._in], dtype=float).reshape(5, -1)  # q, qd, q_d, qd_d, qdd_d
+        out = c.step(X[0], X[1], X[2], X[3], X[4], h)
+        self._v[self._out] = np.concatenate((out.tau, out.e)).tolist()
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
 

@@ -112,6 +112,8 @@ class Plant:
         model.check_state(self.x)
         self._f_dist = self.disturbance.force(model.DIM, model.n_tips)
         self._rng = np.random.Generator(np.random.PCG64(int(self.noise.seed)))
+        n = model.nq
+        self._noise_scale = np.r_[np.full(n, self.noise.q_std), np.full(n, self.noise.qd_std)]
         self.y = self._measure()
 
     @property
@@ -137,15 +139,9 @@ class Plant:
         return self.y[self.nq :]
 
     def _measure(self) -> np.ndarray:
-        n = self.nq
-        y = self.x.copy()
         # always draw both blocks so the stream does not depend on which std is zero
-        w = self._rng.standard_normal(2 * n)
-        if self.noise.q_std:
-            y[:n] += self.noise.q_std * w[:n]
-        if self.noise.qd_std:
-            y[n:] += self.noise.qd_std * w[n:]
-        return y
+        w = self._rng.standard_normal(2 * self.nq)
+        return self.x + self._noise_scale * w
 
     def step(self, h: float, tau: Any = None, f_ext: Any = None) -> None:
         """Advance over [t, t + h] with τ and f_ext held; raises StateError on divergence."""
