@@ -335,6 +335,20 @@ def test_restart_rebuilds_the_fmus_a_resume_keeps(tmp_path: Path) -> None:
     assert not marker.exists() and (out / "system" / "fmus.json").is_file()
 
 
+def test_resuming_on_other_code_warns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The folder records the code its runs were made by; resuming on other code says so."""
+    spec = load(short_spec(tmp_path, "monolithic")).with_runs(1)
+    out = tmp_path / "runs"
+    run_campaign(spec, out, workers=1, progress=None, report=False)
+    run_campaign(spec.with_runs(2), out, workers=1, progress=None, report=False)
+    assert "other softfmu code" not in capsys.readouterr().err
+    with Store(out) as st:
+        st.set_meta("code", "0123456789abcdef")  # as if made by another version
+    assert run_campaign(spec.with_runs(3), out, workers=1, progress=None, report=False).ran == 1
+    err = capsys.readouterr().err
+    assert "its 3 stored runs were made by other softfmu code (0123456789abcdef" in err and "--restart" in err
+
+
 def test_a_pool_broken_between_waits_is_replaced_at_submit() -> None:
     """A worker dies after the engine's last wait: the next submit replaces the pool instead of
     raising BrokenProcessPool (the race the killed-worker test can hit)."""

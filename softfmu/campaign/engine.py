@@ -11,6 +11,8 @@ the executor (a killed worker) is given to the executor again, up to ``max_lost`
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import sys
 import time
 from collections import deque
@@ -92,6 +94,34 @@ class CampaignOutcome:
     executor: str = ""
 
 
+@functools.cache
+def code_digest() -> str:
+    """Hash of the softfmu code that runs, computes metrics and builds FMUs (every .py and
+    .c file of the package)."""
+    h = hashlib.sha256()
+    pkg = Path(__file__).resolve().parent.parent
+    for f in sorted(p for ext in ("*.py", "*.c") for p in pkg.rglob(ext) if "__pycache__" not in p.parts):
+        h.update(str(f.relative_to(pkg)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _check_code(store: Store, folder: Path, backend: str, n_stored: int) -> None:
+    """Warn when the runs still to do would run on other code than the stored ones (the
+    fingerprint covers the definition and the data, not softfmu itself)."""
+    old, new = store.meta("code"), code_digest()
+    if old is not None and old != new and n_stored:
+        keep = " (the fmu back-end keeps the FMUs it started with)" if backend == "fmu" else ""
+        print(
+            f"warning: {folder}: its {n_stored} stored runs were made by other softfmu code "
+            f"({old}, this is {new}); the remaining runs use this code{keep}. "
+            "Use --restart to start over.",
+            file=sys.stderr,
+            flush=True,
+        )
+    store.set_meta("code", new)
+
+
 def run_campaign(
     spec: CampaignSpec,
     out: str | Path,
@@ -116,6 +146,8 @@ def run_campaign(
         todo = deque(i for i in range(NOMINAL, spec.n_runs) if i not in stored)
         for i in (NOMINAL, 0):
             plan.task(i)  # a definition error shows now, not with a pool running
+        if todo:
+            _check_code(store, folder, spec.target.backend, len(stored))
         system = plan.prepare(folder) if todo else None
         prog = Progress(spec.name, spec.n_runs + 1, spec.n_runs + 1 - len(todo), progress)
         ran = 0

@@ -357,8 +357,9 @@ class CampaignSpec:
     def target_digest(self) -> str:
         """Hash of what the target reads: the scenario's data with its variants applied, or the
         SSP's files — so a folder of runs made before the scenario data (say, a tolerance) or
-        the system changed is not silently continued.  (A change of softfmu's code is not
-        detected: use ``--restart`` after upgrading.)"""
+        the system changed is not silently continued.  (A change of softfmu's code is not part
+        of it: the engine warns when runs are resumed on other code, ``--restart`` starts
+        over.)"""
         h = hashlib.sha256()
         t = self.target
         if t.scenario is not None:

@@ -142,6 +142,11 @@ class Store:
         row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else str(row[0])
 
+    def set_meta(self, key: str, value: str) -> None:
+        self.db.execute("BEGIN IMMEDIATE")
+        self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
+        self.db.execute("COMMIT")
+
     def bind(self, fingerprint: str, definition: dict[str, Any], force: bool = False) -> None:
         """Tie the folder to one campaign definition; a different one is refused (its runs
         would mix with these).  ``force`` starts over: it deletes the stored runs, their
