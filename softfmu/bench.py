@@ -54,7 +54,12 @@ def bench_model(model: Model, x: np.ndarray, repeat: int) -> dict[str, float]:
     number = 500 if fast else 10
     step_us = _median_us(one_step, number, repeat)
     substeps = (integ.stats.accepted + integ.stats.rejected) / (number * repeat)
-    return {"f_us": f_us, "step_us": step_us, "substeps": substeps, "first_us": first_us}
+    out = {"f_us": f_us, "step_us": step_us, "substeps": substeps, "first_us": first_us}
+    if integ.native:  # the same interval with the substep loop in Python
+        slow = model.integrator(native=False)
+        slow.advance(slow.advance(x, u, 1e-3), u, 1e-3)
+        out["step_python_loop_us"] = _median_us(lambda: slow.advance(x1, u, 1e-3), number, repeat)
+    return out
 
 
 def bench_robot3d(n: int, backend: str, repeat: int) -> dict[str, float]:
@@ -96,14 +101,15 @@ def bench_pendulum(kind: str, backend: str, repeat: int) -> dict[str, float]:
 def _header() -> None:
     print(
         f"{'model':>16} {'backend':>8} {'µs per f':>10} {'µs per 1 ms step':>17} {'substeps/step':>14}"
-        f" {'µs first step':>14}"
+        f" {'µs first step':>14} {'µs step, Python loop':>21}"
     )
 
 
 def _row(label: str, backend: str, r: dict[str, float]) -> None:
+    py = f"{r['step_python_loop_us']:.1f}" if "step_python_loop_us" in r else "–"
     print(
         f"{label:>16} {backend:>8} {r['f_us']:>10.1f} {r['step_us']:>17.1f} {r['substeps']:>14.2f}"
-        f" {r['first_us']:>14.0f}",
+        f" {r['first_us']:>14.0f} {py:>21}",
         flush=True,
     )
 

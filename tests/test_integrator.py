@@ -213,8 +213,7 @@ def test_compiled_loop_equals_python_loop(settings: IntegratorSettings) -> None:
     us = [np.r_[rng.normal(size=9) * 0.5, np.zeros(9)] for _ in range(12)]
     x0 = np.r_[0.3, -0.2, 0.02, -0.3, 0.1, 0.0, 0.2, 0.4, -0.03, np.zeros(9)]
     fast = r.integrator(settings)
-    slow = r.integrator(settings)
-    slow._native = None
+    slow = r.integrator(settings, native=False)
     assert fast.native and not slow.native
     xs_fast = _interval_sequence(fast, x0, us, 5e-3)
     xs_slow = _interval_sequence(slow, x0, us, 5e-3)

@@ -183,8 +183,9 @@ class Model:
         return self.kernels[key](p)[0]
 
     # -- integration -------------------------------------------------------------------
-    def integrator(self, settings: IntegratorSettings | None = None) -> Integrator:
-        """A fresh integrator over this model's ``step`` kernel (own buffers)."""
+    def integrator(self, settings: IntegratorSettings | None = None, native: bool = True) -> Integrator:
+        """A fresh integrator over this model's ``step`` kernel (own buffers); ``native``: its
+        substep loop in C where available (False: the Python loop, e.g. to compare)."""
         # the integrator only accepts finite states (a non-finite one fails its error test),
         # so each accepted substep needs the domain check alone
         return Integrator(
@@ -193,7 +194,7 @@ class Model:
             settings,
             self.check_domain,
             self.domain_lower(),
-            self.kernels.driver(),
+            self.kernels.driver() if native else None,
         )
 
     def simulate(
