@@ -80,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument(
         "--runs", type=int, default=3, help="co-simulation runs per system (fresh processes; best and median)"
     )
+    b.add_argument(
+        "--system",
+        action="append",
+        default=[],
+        metavar="NAME[:SET]",
+        help="co-simulation: only this system (and parameter set; repeatable), e.g. planar:high",
+    )
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)

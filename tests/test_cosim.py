@@ -530,3 +530,20 @@ def test_generated_content_follows_the_scenario_data() -> None:
     start = load("robot3d").plant().disturbance.start
     assert f'<ssv:Parameter name="dist_start">\n      <ssv:Real value="{start!r}" unit="s"/>' in text
     assert gen.files[SSD_NAME].count(b"<ssd:Connection ") == 12 + 12 + 2 * 12 + 3 * 12
+
+
+def test_benchmark_selection_and_bad_options() -> None:
+    from softfmu.cli import main as cli_main
+    from softfmu.cosim.bench import RUNS, select_runs
+    from softfmu.errors import ParameterError
+
+    assert select_runs([]) == RUNS
+    assert select_runs(["planar:high", "robot3d", "planar"]) == (
+        ("planar", "high"),
+        ("robot3d", "nominal"),
+        ("planar", "nominal"),
+    )
+    with pytest.raises(ParameterError, match="--system 'planar:low' is none of the measured runs"):
+        select_runs(["planar:low"])
+    assert cli_main(["bench", "--cosim-only", "--runs", "0"]) == 1
+    assert cli_main(["bench", "--cosim-only", "--system", "nope"]) == 1

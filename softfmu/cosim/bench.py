@@ -38,6 +38,21 @@ RUNS = (
 )
 
 
+def select_runs(names: list[str]) -> tuple[tuple[str, str], ...]:
+    """The (system, set) pairs of ``RUNS`` named ``system`` or ``system:set``; all if none."""
+    if not names:
+        return RUNS
+    out: list[tuple[str, str]] = []
+    for item in names:
+        name, _, set_name = item.partition(":")
+        hits = [r for r in RUNS if r[0] == name and (not set_name or r[1] == set_name)]
+        if not hits:
+            known = ", ".join(f"{s}:{p}" for s, p in RUNS)
+            raise ParameterError(f"bench: --system {item!r} is none of the measured runs ({known})")
+        out.extend(h for h in hits if h not in out)
+    return tuple(out)
+
+
 def _child(job: dict[str, Any]) -> dict[str, Any]:
     """In a fresh process: the full run, then an instrumented short one."""
     from . import master as M
@@ -194,11 +209,12 @@ def main_cosim(args: Any = None) -> None:
     runs = int(getattr(args, "runs", 3))
     if runs < 1:
         raise ParameterError(f"bench: --runs must be >= 1, got {runs}")
+    selected = select_runs(getattr(args, "system", None) or [])
     print("SSPs through the FMUs and the softfmu master (one fresh process per run, whole experiment)")
     print("against the library's monolithic run of the same scenario (same sampling, same results);")
     print(f"best of {runs} runs (median in brackets)")
     _header()
-    bench_cosim(repeat=runs)
+    bench_cosim(selected, repeat=runs)
 
 
 if __name__ == "__main__":
