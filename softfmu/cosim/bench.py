@@ -212,7 +212,7 @@ def main_cosim(args: Any = None) -> None:
     selected = select_runs(getattr(args, "system", None) or [])
     print("SSPs through the FMUs and the softfmu master (one fresh process per run, whole experiment)")
     print("against the library's monolithic run of the same scenario (same sampling, same results);")
-    print(f"best of {runs} runs (median in brackets)")
+    print(f"best of {runs} run{'s' if runs > 1 else ''} (median in brackets)")
     _header()
     bench_cosim(selected, repeat=runs)
 
