@@ -1,11 +1,17 @@
 from __future__ import annotations
 
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from softfmu.fmu.build import build_all
+from softfmu.fmu.env import host_env
 from softfmu.fmu.spec import FmuSpec, default_specs, plant_spec
 from softfmu.models import SoftRobot3D
 from softfmu.params import Robot3DParams
@@ -52,3 +58,25 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) ->
     out = tmp_path_factory.mktemp("fmus")
     paths = build_all(out, specs.values(), log=False)
     return {p.stem: p for p in paths}
+
+
+# -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
+def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips
+    when ecospy is not installed); asserts it exits 0."""
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or spec.origin is None:
+        pytest.skip("ecospy not installed")
+    bindir = tmp_path / "ecosbin"
+    bindir.mkdir(exist_ok=True)
+    for exe in ("ecos", "proxyfmu"):
+        shutil.copy(Path(spec.origin).parent / "binaries" / exe, bindir / exe)
+        (bindir / exe).chmod(0o755)  # the wheel ships them without the executable bit
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    env.update(host_env())
+    env["LD_LIBRARY_PATH"] = os.path.join(sys.prefix, "lib")  # ECOS's libtbb.so.12 (PyPI 'tbb' wheel)
+    proc = subprocess.run(
+        [str(bindir / "ecos"), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return proc

@@ -31,6 +31,8 @@ from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, open_ssp, schema
 from softfmu.scenarios import load
 from softfmu.sim.closed_loop import ClosedLoopResult
 
+from .conftest import run_ecos_cli
+
 HOST = Path(__file__).with_name("cosim_host.py")
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -366,45 +368,10 @@ def test_same_ssp_in_libcosim_and_ecos(ssps: Path, tmp_path: Path) -> None:
 def test_ecos_command_line_runs_the_ssp_folder(ssps: Path, tmp_path: Path) -> None:
     """ECOS's C++ command line with the lines of `softfmu env` and `--parameterSet nominal`:
     the same q_true as the master (to the CSV's 6 decimals)."""
-    import importlib.util
-    import os
-
-    from softfmu.fmu.env import host_env
-
-    spec = importlib.util.find_spec("ecospy")
-    if spec is None or spec.origin is None:
-        pytest.skip("ecospy not installed")
-    bindir = tmp_path / "ecosbin"
-    bindir.mkdir()
-    for exe in ("ecos", "proxyfmu"):
-        shutil.copy(Path(spec.origin).parent / "binaries" / exe, bindir / exe)
-        (bindir / exe).chmod(0o755)  # the wheel ships them without the executable bit
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    env.update(host_env())
-    env["LD_LIBRARY_PATH"] = os.path.join(sys.prefix, "lib")  # libtbb.so.12 (PyPI 'tbb' wheel)
     run_dir = tmp_path / "run"
     run_dir.mkdir()
-    proc = subprocess.run(
-        [
-            str(bindir / "ecos"),
-            "simulate",
-            "--path",
-            str(ssps / "robot3d"),
-            "--stepSize",
-            "0.005",
-            "--stopTime",
-            "1.0025",
-            "--parameterSet",
-            "nominal",
-            "--noParallel",
-        ],
-        cwd=run_dir,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    args = ["simulate", "--path", str(ssps / "robot3d"), "--stepSize", "0.005", "--stopTime", "1.0025"]
+    run_ecos_cli([*args, "--parameterSet", "nominal", "--noParallel"], tmp_path, run_dir)
     rows = [[c.strip() for c in ln.split(",")] for ln in (run_dir / "robot3d.csv").read_text().splitlines()]
     col = rows[0].index("plant::q_true[1][REAL]")
     res, _ = master(tmp_path, ssps / "robot3d", stop_time=1.0)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -33,6 +32,8 @@ from softfmu.runtime.cache import KernelSet
 from softfmu.runtime.integrator import IntegratorSettings
 from softfmu.sim.closed_loop import simulate
 from softfmu.sim.plant import Disturbance, Noise, Plant
+
+from .conftest import run_ecos_cli
 
 HOST = Path(__file__).with_name("fmu_host.py")
 ROOT = Path(__file__).resolve().parent.parent
@@ -619,37 +620,9 @@ def test_env_lines_name_an_existing_libpython() -> None:
 
 
 def test_ecos_command_line_runs_an_fmu_with_the_env_lines(fmus: dict[str, Path], tmp_path: Path) -> None:
-    import importlib.util
-
-    spec = importlib.util.find_spec("ecospy")
-    if spec is None or spec.origin is None:
-        pytest.skip("ecospy not installed")
-    exe = tmp_path / "ecos"
-    shutil.copy(Path(spec.origin).parent / "binaries" / "ecos", exe)
-    exe.chmod(0o755)  # the wheel ships it without the executable bit
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    env.update(host_env())
-    env["LD_LIBRARY_PATH"] = os.path.join(sys.prefix, "lib")  # ECOS's own libtbb (PyPI 'tbb' wheel)
     fmu = fmus["Plant_robot3d_n4"]  # starts away from equilibrium
-    proc = subprocess.run(
-        [
-            str(exe),
-            "simulate",
-            "--path",
-            str(fmu),
-            "--stopTime",
-            "0.05",
-            "--stepSize",
-            "0.001",
-            "--noParallel",
-        ],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    args = ["simulate", "--path", str(fmu), "--stopTime", "0.05", "--stepSize", "0.001", "--noParallel"]
+    proc = run_ecos_cli(args, tmp_path, tmp_path)
     csvs = list(tmp_path.rglob("*.csv"))
     assert csvs, proc.stdout
     rows = [ln.split(",") for ln in csvs[0].read_text().splitlines() if ln.strip()]
