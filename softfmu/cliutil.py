@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import os
+import sys
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -35,3 +38,27 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{what} {str(path)!r} is not valid TOML: {exc}") from exc
+
+
+# -- the result of a worker process: one JSON line on stdout, then os._exit ---------------------
+def emit_result(result: dict[str, Any]) -> None:
+    """Print ``result`` as the process's last JSON line and end the process at once: FMU
+    libraries (pythonfmu) can crash in their teardown at interpreter exit, after the work is
+    done, so the process skips it (see :func:`parse_result` for the other side)."""
+    sys.stdout.write("\n" + json.dumps(result, default=float) + "\n")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def parse_result(stdout: str) -> dict[str, Any] | None:
+    """The last JSON line a process printed with :func:`emit_result`; None if there is none
+    (the process died before) or it is not valid JSON."""
+    lines = [ln for ln in stdout.splitlines() if ln.startswith("{")]
+    if not lines:
+        return None
+    try:
+        out = json.loads(lines[-1])
+    except json.JSONDecodeError:
+        return None
+    return out if isinstance(out, dict) else None

@@ -24,6 +24,8 @@ import traceback  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
+from ..cliutil import emit_result  # noqa: E402
+
 
 def _die_with_parent(parent: int | None) -> None:
     try:
@@ -84,10 +86,7 @@ def main() -> None:
             msg += "\n" + traceback.format_exc(limit=8)
         out = {"status": "error", "message": msg, "metrics": None, "series": False, "timings": {}}
     out["timings"]["spawn_s"] = _T_MAIN - spawned
-    sys.stdout.write("\n" + json.dumps(out, default=float) + "\n")
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    emit_result(out)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from ..cliutil import parse_result
 from .store import pack_series
 
 CHILD = "softfmu.campaign.child"
@@ -175,13 +176,7 @@ def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
                 "metrics": None,
                 "timings": {},
             }
-        lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-        result = None
-        if lines:
-            try:
-                result = json.loads(lines[-1])
-            except json.JSONDecodeError:
-                result = None
+        result = parse_result(proc.stdout)
         series_path = Path(job["series_path"])
         if result is None or (result.get("series") and not series_path.exists()):
             how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit status {proc.returncode}"

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cliutil import emit_result, parse_result
 from ..errors import ParameterError
 
 #: (system, parameter set) pairs measured by default
@@ -122,10 +123,10 @@ def run_child(ssp: Path, set_name: str) -> dict[str, Any]:
         )
     finally:
         os.unlink(fh.name)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    if proc.returncode != 0 or not lines:
+    result = parse_result(proc.stdout)
+    if proc.returncode != 0 or result is None:
         raise RuntimeError(f"benchmark run of {ssp} failed: {proc.stderr[-2000:]}")
-    return dict(json.loads(lines[-1]))
+    return result
 
 
 def bench_cosim(
@@ -218,7 +219,4 @@ def main_cosim(args: Any = None) -> None:
 
 
 if __name__ == "__main__":
-    result = _child(json.loads(Path(sys.argv[1]).read_text()))
-    sys.stdout.write("\n" + json.dumps(result) + "\n")
-    sys.stdout.flush()
-    os._exit(0)
+    emit_result(_child(json.loads(Path(sys.argv[1]).read_text())))
