@@ -1,15 +1,18 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from softfmu.cliutil import parse_result
 from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
 from softfmu.fmu.spec import FmuSpec, default_specs, plant_spec
@@ -31,6 +34,11 @@ def random_params(n: int, rng: np.random.Generator, inertia: bool = True) -> Rob
         inertia=rng.uniform(0.02, 0.2, n) if inertia else np.zeros(n),
         g=rng.normal(size=3) * 5,
     )
+
+
+def Bdot(model: Any, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """dB/dt along q̇ by central differences (the passivity and Lyapunov tests)."""
+    return np.asarray((model.B(q + eps * qd) - model.B(q - eps * qd)) / (2 * eps))
 
 
 _MODELS: dict[tuple[int, str], SoftRobot3D] = {}
@@ -80,3 +88,20 @@ def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.Compl
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return proc
+
+
+# -- the subprocess hosts (tests/fmu_host.py, tests/cosim_host.py) -------------------------------
+def run_host(
+    script: Path, job: dict[str, Any], tmp_path: Path, timeout: float, env: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """Run a job of a host script in a fresh Python process; its JSON result (asserted ok)."""
+    path = tmp_path / f"job_{job['task']}_{len(list(tmp_path.glob('job_*')))}.json"
+    path.write_text(json.dumps(job))
+    proc = subprocess.run(
+        [sys.executable, str(script), str(path)], capture_output=True, text=True, timeout=timeout, env=env
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = parse_result(proc.stdout)
+    assert res is not None, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert res["ok"], res.get("error")
+    return res

@@ -12,7 +12,7 @@ from softfmu.errors import ParameterError, StateError
 from softfmu.models import PCCPendulum, PlanarPCC
 from softfmu.params import PendulumParams, PlanarParams, Robot3DParams
 
-from .conftest import random_params, robot
+from .conftest import Bdot, random_params, robot
 
 
 def _signals(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
@@ -143,12 +143,11 @@ def test_lyapunov_derivative_is_negative_semidefinite(n: int) -> None:
         qddr = qdd_d + Lam * (qd_d - qd)
         qdd = m.forward_dynamics(q, qd, out.tau)
         sigma_dot = qddr - qdd
-        d = 1e-6
-        Bdot = (m.B(q + d * qd) - m.B(q - d * qd)) / (2 * d)
+        B_dot = Bdot(m, q, qd)
         Y = m.regressor(q, qd, qd_d + Lam * (q_d - q), qddr)
         pi_dot = K_pi * (Y.T @ sigma)
         pi_tilde = pi_hat - m.pi()
-        V_dot = sigma @ m.B(q) @ sigma_dot + 0.5 * sigma @ Bdot @ sigma + pi_tilde @ (pi_dot / K_pi)
+        V_dot = sigma @ m.B(q) @ sigma_dot + 0.5 * sigma @ B_dot @ sigma + pi_tilde @ (pi_dot / K_pi)
         expected = -sigma @ (Kd * sigma + m.D @ sigma)
         assert V_dot == pytest.approx(expected, rel=1e-6, abs=1e-8)
         assert expected < 0

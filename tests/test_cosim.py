@@ -31,7 +31,7 @@ from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, open_ssp, schema
 from softfmu.scenarios import load
 from softfmu.sim.closed_loop import ClosedLoopResult
 
-from .conftest import run_ecos_cli
+from .conftest import run_ecos_cli, run_host
 
 HOST = Path(__file__).with_name("cosim_host.py")
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,15 +46,8 @@ def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Pat
 
 
 def host(job: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
-    path = tmp_path / f"job_{job['task']}_{len(list(tmp_path.glob('job_*')))}.json"
-    path.write_text(json.dumps(job))
-    proc = subprocess.run([sys.executable, str(HOST), str(path)], capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    assert lines, proc.stdout[-2000:] + proc.stderr[-2000:]
-    res = json.loads(lines[-1])
-    assert res["ok"], res.get("error")
-    return res
+    """Run a job of tests/cosim_host.py in a fresh Python process; its JSON result."""
+    return run_host(HOST, job, tmp_path, 900)
 
 
 def master(tmp_path: Path, ssp: Path, **kw: Any) -> tuple[CosimResult, dict[str, Any]]:

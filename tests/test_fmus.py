@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -33,7 +32,7 @@ from softfmu.runtime.integrator import IntegratorSettings
 from softfmu.sim.closed_loop import simulate
 from softfmu.sim.plant import Disturbance, Noise, Plant
 
-from .conftest import run_ecos_cli
+from .conftest import run_ecos_cli, run_host
 
 HOST = Path(__file__).with_name("fmu_host.py")
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,17 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def host(job: dict[str, Any], tmp_path: Path, env: dict[str, str] | None = None) -> dict[str, Any]:
     """Run a job of tests/fmu_host.py in a fresh Python process; its JSON result."""
-    path = tmp_path / f"job_{job['task']}_{len(list(tmp_path.glob('job_*')))}.json"
-    path.write_text(json.dumps(job))
-    proc = subprocess.run(
-        [sys.executable, str(HOST), str(path)], capture_output=True, text=True, timeout=600, env=env
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    assert lines, proc.stdout[-2000:] + proc.stderr[-2000:]
-    res = json.loads(lines[-1])
-    assert res["ok"], res.get("error")
-    return res
+    return run_host(HOST, job, tmp_path, 600, env)
 
 
 def values(spec: FmuSpec, name: str) -> np.ndarray:

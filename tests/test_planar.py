@@ -12,6 +12,8 @@ from softfmu.models import PlanarPCC
 from softfmu.params import PlanarParams
 from softfmu.runtime.integrator import IntegratorSettings
 
+from .conftest import Bdot
+
 NS = [1, 2, 4]
 _MODELS: dict[tuple[int, str], PlanarPCC] = {}
 
@@ -103,11 +105,10 @@ def test_Bdot_minus_2C_is_skew_for_any_sigma(n: int) -> None:
     r = planar(n, params=random_params(n, rng))
     for _ in range(3):
         q, qd = random_state(n, rng)
-        eps = 1e-6
-        Bdot = (r.B(q + eps * qd) - r.B(q - eps * qd)) / (2 * eps)
+        B_dot = Bdot(r, q, qd)
         for C in (r.C(q, qd), r.chain_terms(q, qd)["C"]):
-            S = Bdot - 2 * C
-            scale = np.abs(Bdot).max()  # (S = 0 for n = 1)
+            S = B_dot - 2 * C
+            scale = np.abs(B_dot).max()  # (S = 0 for n = 1)
             assert np.abs(S + S.T).max() < 1e-7 * scale
             for _ in range(5):
                 sigma = rng.normal(size=n)

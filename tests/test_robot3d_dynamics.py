@@ -8,7 +8,7 @@ import pytest
 from softfmu.errors import ParameterError, StateError
 from softfmu.params import Robot3DParams
 
-from .conftest import random_params, robot
+from .conftest import Bdot, random_params, robot
 
 NS = [1, 2, 4]
 
@@ -36,10 +36,7 @@ def test_Bdot_minus_2C_is_skew_for_any_sigma(n: int) -> None:
     r = robot(n, params=random_params(n, rng))
     for _ in range(3):
         q, qd = random_state(n, rng)
-        eps = 1e-6
-        Bdot = (r.B(q + eps * qd) - r.B(q - eps * qd)) / (2 * eps)
-        C = r.C(q, qd)
-        S = Bdot - 2 * C
+        S = Bdot(r, q, qd) - 2 * r.C(q, qd)
         assert np.abs(S + S.T).max() < 1e-7 * max(1.0, np.abs(S).max())
         for _ in range(5):
             sigma = rng.normal(size=3 * n)
