@@ -66,8 +66,10 @@ def compile_library(dest: Path, cc: str) -> None:
         os.replace(out, dest)
 
 
+@functools.cache
 def load(path: Path) -> ctypes.CDLL | None:
-    """The library at ``path`` with its entry point typed, or None when it cannot be loaded."""
+    """The library at ``path`` with its entry point typed, or None when it cannot be loaded
+    (once per path and process: every integrator of a model shares it)."""
     try:
         lib = ctypes.CDLL(str(path))
     except OSError:

@@ -139,7 +139,6 @@ class Integrator:
         s = self.settings
         if not H > 0:
             raise ParameterError(f"interval H must be > 0 s, got {H!r}")
-        xk = np.array(x, dtype=float)
         self._u[:] = u
         # bitwise comparison (a sign change of a zero counts as a jump: harmless, and 5x
         # cheaper than np.array_equal at these sizes)
@@ -150,10 +149,11 @@ class Integrator:
         if jumped and self.h_jump is not None:
             h = min(h, _JUMP_GROWTH * self.h_jump)  # may grow from one jump to the next
         if self._native is not None:
-            xk, first = self._native.run(xk, h, H, self)
+            xk, first = self._native.run(x, h, H, self)
             if jumped:
                 self.h_jump = first
             return xk
+        xk = np.array(x, dtype=float)
         first_accepted: float | None = None
         n_sub = 0
         by_position = s.velocity_error == "position"
