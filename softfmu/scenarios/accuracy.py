@@ -91,8 +91,8 @@ def accuracy(
     the scenario's own tolerances)."""
     overrides = dict(overrides or {})
     if points is None:
-        integ = load(name, list(variants), overrides).data.get("plant", {}).get("integrator", {})
-        points = [(float(integ.get("rtol", 1e-6)), float(integ.get("atol", 1e-8)))]
+        own = load(name, list(variants), overrides).integrator_settings()
+        points = [(own.rtol, own.atol)]
     say = progress or (lambda s: None)
     say(f"reference rtol {reference[0]:g}, atol {reference[1]:g}")
     ref, m_ref, sub_ref, wall_ref = _run(name, variants, *reference, overrides)

@@ -89,13 +89,11 @@ def _accuracy(args: argparse.Namespace) -> int:
     from .accuracy import accuracy, markdown_table
     from .scenario import load
 
+    sc = load(args.name, args.variant, _overrides(args.set))
     points = [_point(p) for p in args.point] or None
     if args.grid:
-        integ = (
-            load(args.name, args.variant, _overrides(args.set)).data.get("plant", {}).get("integrator", {})
-        )
-        own = (float(integ.get("rtol", 1e-6)), float(integ.get("atol", 1e-8)))
-        grid = [*(points or [own]), *((t, t) for t in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3))]
+        own = sc.integrator_settings()
+        grid = [*(points or [(own.rtol, own.atol)]), *((t, t) for t in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3))]
         points = list(dict.fromkeys(grid))  # each point once, the given ones first
     study = accuracy(
         args.name,
@@ -109,11 +107,10 @@ def _accuracy(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tag = "_".join([Path(args.name).stem, *args.variant])
-    noise = load(args.name, args.variant, _overrides(args.set)).data.get("plant", {}).get("noise", {})
     files = [
         out / f"{tag}_accuracy.md",
         out / f"{tag}_accuracy.json",
-        plot_accuracy(study, out / f"{tag}_accuracy.png", float(noise.get("q_std", 0.0)) or None),
+        plot_accuracy(study, out / f"{tag}_accuracy.png", sc.noise().q_std or None),
     ]
     files[0].write_text(table + "\n")
     study_json = dict(study, points=[p.as_dict() for p in study["points"]])

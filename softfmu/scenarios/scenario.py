@@ -175,6 +175,13 @@ class Scenario:
         q0[: ref.n] += ref.sample(0.0)[0] - e0
         return q0, _vector(init.get("qd0", 0.0), model.nq, "plant.initial.qd0")
 
+    def integrator_settings(self) -> IntegratorSettings:
+        """The plant's integrator settings ([plant.integrator], defaults for the rest)."""
+        return IntegratorSettings(**self._section("plant").get("integrator", {}))
+
+    def noise(self) -> Noise:
+        return Noise(**self._section("plant").get("noise", {}))
+
     def plant(self, model: Model | None = None) -> Plant:
         sec = self._section("plant")
         model = model or self.plant_model()
@@ -186,9 +193,9 @@ class Scenario:
             model,
             q0,
             qd0,
-            Noise(**sec.get("noise", {})),
+            self.noise(),
             Disturbance(**dist),
-            IntegratorSettings(**sec.get("integrator", {})),
+            self.integrator_settings(),
         )
 
     # -- controller ----------------------------------------------------------------------
