@@ -55,6 +55,7 @@ factorial; there are ``runs`` samples per grid point, run i being grid point i m
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -351,15 +352,17 @@ class CampaignSpec:
             "windows": self.windows,
             "max_samples": self.max_samples,
             "signals": list(self.signals) if self.signals is not None else None,
-            "target_digest": self.target_digest(),
+            "target_digest": self.target_digest,
         }
 
+    @functools.cached_property
     def target_digest(self) -> str:
         """Hash of what the target reads: the scenario's data with its variants applied, or the
         SSP's files — so a folder of runs made before the scenario data (say, a tolerance) or
         the system changed is not silently continued.  (A change of softfmu's code is not part
         of it: the engine warns when runs are resumed on other code, ``--restart`` starts
-        over.)"""
+        over.)  Computed once per spec: the fingerprint, the stored definition and the report
+        read it."""
         h = hashlib.sha256()
         t = self.target
         if t.scenario is not None:
