@@ -87,7 +87,7 @@ def test_plant_rejects_bad_input(planar: PlanarPCC) -> None:
         plant.step(0.01, [0.0, 0.0], [0, 0, math.inf, 0])
     with pytest.raises(ParameterError, match="noise: q_std must be >= 0"):
         Noise(q_std=-1.0)
-    with pytest.raises(ParameterError, match="noise: seed must be a non-negative integer"):
+    with pytest.raises(ParameterError, match=r"noise: seed must be an integer in \[0, 2\^64\)"):
         Noise(seed=1.5)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="direction must be a finite non-zero vector"):
         Disturbance(1.0, (0.0, 0.0), 0.0)

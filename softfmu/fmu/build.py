@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
+from ..errors import BuildError
 from ..models.base import Model
+from ..runtime import driver
 from ..runtime.bundle import write_bundle
 from ..runtime.cache import KernelSet
 from .spec import FmuSpec, default_specs, readme
@@ -47,6 +49,7 @@ RUNTIME_FILES = (
     "runtime/cache.py",
     "runtime/integrator.py",
     "runtime/driver.py",
+    "runtime/noise.py",
     "runtime/bundle.py",
     "sim/__init__.py",
     "sim/plant.py",
@@ -113,6 +116,11 @@ def _stage_package(spec: FmuSpec, root: Path) -> Path:
         dst = pkg / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(_PKG / rel, dst)
+    # the runtime C library (noise, damped inverse, LQR gain) for every FMU, next to driver.py
+    lib = driver.cached_library()
+    if lib is None:
+        raise BuildError("no C compiler found: the runtime library cannot be compiled for the FMU")
+    shutil.copyfile(lib, pkg / "runtime" / driver.LIBRARY)
     kernels = needed_kernels(spec)
     meta = dict(spec.to_json(), kernels=kernels)
     (pkg / "fmu.json").write_text(json.dumps(meta, indent=1, ensure_ascii=False))

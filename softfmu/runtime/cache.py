@@ -208,15 +208,7 @@ class KernelSet:
         return None if path is None else driver.load(path)
 
     def driver_library(self) -> Path | None:
-        so = self.dir.parent / f"driver-{driver.source_hash()}" / driver.LIBRARY
-        if not so.exists():
-            cc = compiler()
-            if cc is None:
-                return None
-            with _locked(so.parent):
-                if not so.exists():
-                    driver.compile_library(so, cc)
-        return so
+        return driver.cached_library()
 
     def function(self, key: str) -> Function:
         """The loaded function ``key`` on this set's back-end (a fresh buffer set each call

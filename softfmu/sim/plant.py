@@ -5,8 +5,10 @@ Time is an integer communication-step counter k with t_k = t0 + k h chosen by th
 :meth:`Plant.step` advances over [t, t + h] with the inputs held.  Conventions:
 
 * **noise**: one Gaussian sample per communication point, drawn when the point is reached
-  (``q = q_true + N(0, noise_q_std²)``, likewise q̇), from a seeded PCG64 generator; the
-  sample at t0 is drawn at construction.
+  (``q = q_true + N(0, noise_q_std²)``, likewise q̇), from the seeded generator of
+  :mod:`softfmu.runtime.noise` (xoshiro256**, the same numbers in C and Python): 2 nq normals
+  per point, the q block then the q̇ block, both drawn even when a std is 0; the sample at t0 is
+  drawn at construction.
 * **disturbance**: a world-frame force ``magnitude · direction/|direction|`` on *every*
   segment tip, added to ``f_ext``, active on each interval whose start t satisfies
   t ≥ start − 1e-9 h (a sampled step: the same in the library and in co-simulation).
@@ -14,7 +16,6 @@ Time is an integer communication-step counter k with t_k = t0 + k h chosen by th
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +25,7 @@ import numpy as np
 from ..errors import ParameterError, StateError
 from ..models.base import Model
 from ..runtime.integrator import IntegratorSettings
+from ..runtime.noise import NormalGenerator
 
 
 @dataclass(frozen=True)
@@ -39,8 +41,8 @@ class Noise:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"noise: {name} must be >= 0, got {v!r}")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise ParameterError(f"noise: seed must be a non-negative integer, got {self.seed!r}")
+        if int(self.seed) != self.seed or not 0 <= self.seed < 2**64:
+            raise ParameterError(f"noise: seed must be an integer in [0, 2^64), got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ class PlantState:
     t: float
     x: np.ndarray
     h_next: float | None
-    rng: dict[str, Any]
+    rng: list[int]  # the noise generator's 4 state words
     y: np.ndarray  # the measured outputs at t (q, q̇ with noise)
     accepted: int = 0
     rejected: int = 0
@@ -111,7 +113,7 @@ class Plant:
         self.x = model._x(q0, qd0)
         model.check_state(self.x)
         self._f_dist = self.disturbance.force(model.DIM, model.n_tips)
-        self._rng = np.random.Generator(np.random.PCG64(int(self.noise.seed)))
+        self._rng = NormalGenerator(int(self.noise.seed))
         n = model.nq
         self._noise_scale = np.r_[np.full(n, self.noise.q_std), np.full(n, self.noise.qd_std)]
         self.y = self._measure()
@@ -140,7 +142,7 @@ class Plant:
 
     def _measure(self) -> np.ndarray:
         # always draw both blocks so the stream does not depend on which std is zero
-        w = self._rng.standard_normal(2 * self.nq)
+        w = self._rng.normals(2 * self.nq)
         return self.x + self._noise_scale * w
 
     def step(self, h: float, tau: Any = None, f_ext: Any = None) -> None:
@@ -166,7 +168,7 @@ class Plant:
             self.t,
             self.x.copy(),
             integ.h_next,
-            copy.deepcopy(dict(self._rng.bit_generator.state)),
+            self._rng.state,
             self.y.copy(),
             st.accepted,
             st.rejected,
@@ -182,4 +184,4 @@ class Plant:
         u_prev = s.extra.get("u_prev")
         self.integrator.u_prev = None if u_prev is None else np.array(u_prev, dtype=float)
         self.integrator.stats.accepted, self.integrator.stats.rejected = s.accepted, s.rejected
-        self._rng.bit_generator.state = copy.deepcopy(s.rng)
+        self._rng.state = s.rng
