@@ -12,16 +12,24 @@ inverse), so τ is continuous in q, finite at the singularity (the singular dire
 effort) and bounded near it: with the default μ_max = ε a direction's gain is s_i/ε², rising
 linearly from 0 at the singularity to the exact 1/s_i at s_i = ε.  ``singular`` reports
 that the damping was active.
+
+The algorithm is one C source, ``softfmu/runtime/actuation.c`` (``sf_actuation_solve``), shared
+with the native FMUs; :meth:`ActuationInverse.solve` calls it through the runtime library
+(:func:`softfmu.runtime.driver.shared`) when that loads, and otherwise runs
+:meth:`ActuationInverse.solve_numpy`, the same algorithm on LAPACK (the reference of the tests:
+the two agree to ~1e-13 relative, tests/test_actuation.py).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.linalg.lapack import dgesv
 
-from ..errors import ParameterError
+from ..errors import ParameterError, StateError
+from ..runtime import driver
 
 
 class ActuationInverse:
@@ -35,9 +43,39 @@ class ActuationInverse:
         if not (np.isfinite(mu_max) and mu_max > 0):
             raise ParameterError(f"actuation inverse: mu_max must be > 0, got {mu_max!r}")
         self.eps, self.mu_max = float(eps), float(mu_max)
+        lib = driver.shared()
+        self._c = lib.sf_actuation_solve if lib is not None and hasattr(lib, "sf_actuation_solve") else None
+        self._work = lib.sf_actuation_work if self._c is not None else None
+        self._buffers: dict[int, tuple[Any, ...]] = {}
+
+    @property
+    def native(self) -> bool:
+        """True when :meth:`solve` runs the C code."""
+        return self._c is not None
 
     def solve(self, A: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, bool]:
-        """(τ, singular) with A τ = v where A is well conditioned."""
+        """(τ, singular) with A τ = v where A is well conditioned; StateError for a non-finite
+        entry of A or v."""
+        if self._c is None:
+            return self.solve_numpy(A, v)
+        n = A.shape[0]
+        bufs = self._buffers.get(n)
+        if bufs is None:
+            arrays = (np.empty((n, n)), np.empty(n), np.empty(n), np.empty(self._work(n)))
+            bufs = self._buffers[n] = (*arrays, *(x.ctypes.data for x in arrays))
+        a, b, tau, _, pa, pb, ptau, pwork = bufs
+        a[...] = A
+        b[...] = v
+        rc = self._c(n, pa, pb, self.eps, self.mu_max, ptau, pwork)
+        if rc < 0:
+            raise _non_finite(A, v)
+        return tau.copy(), rc == 1
+
+    def solve_numpy(self, A: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, bool]:
+        """:meth:`solve` in numpy/LAPACK (the fallback without the C library, and the tests'
+        reference)."""
+        if not (np.isfinite(A).all() and np.isfinite(v).all()):
+            raise _non_finite(A, v)
         if A.shape[0] == 1:
             a = float(A[0, 0])
             if abs(a) >= self.eps:
@@ -58,3 +96,8 @@ class ActuationInverse:
             return Vt.T @ ((U.T @ v) / s), False
         damping = self.mu_max**2 * np.clip(1 - (s / self.eps) ** 2, 0.0, None)
         return Vt.T @ ((U.T @ v) * s / (s * s + damping)), True
+
+
+def _non_finite(A: np.ndarray, v: np.ndarray) -> StateError:
+    what = "A" if not np.isfinite(A).all() else "v"
+    return StateError(f"actuation inverse: {what} has a non-finite entry")
