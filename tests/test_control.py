@@ -262,4 +262,26 @@ def test_vectorized_reference_equals_its_channels() -> None:
     for t in np.linspace(-1.0, 3.0, 57):
         got = np.array(ref.sample(float(t)))
         want = np.array([ch(float(t)) for ch in chans]).T
-        assert np.allclose(got, want, rtol=1e-14, atol=1e-15)
+        assert np.array_equal(got, want)  # bit for bit: both are the libm evaluation
+
+
+def test_reference_is_the_libm_evaluation_a_c_twin_makes() -> None:
+    """q_d = c + a·sin(ω t + φ), q̇_d = (a ω)·cos(·), q̈_d = (−a ω ω)·sin(·) with libm's sin and cos
+    (called here through ctypes, as C code would), bit for bit over 20 000 samples."""
+    import ctypes
+    import ctypes.util
+
+    libm = ctypes.CDLL(ctypes.util.find_library("m"))
+    libm.sin.restype = libm.cos.restype = ctypes.c_double
+    libm.sin.argtypes = libm.cos.argtypes = [ctypes.c_double]
+    chans = [
+        ReferenceChannel("sine", amplitude=0.2, omega=0.5 + 0.1 * i, phase=0.7854 * i) for i in range(12)
+    ]
+    ref = Reference(chans)
+    for t in np.arange(0.0, 100.0, 0.005):
+        q, qd, qdd = ref.sample(float(t))
+        for i, ch in enumerate(chans):
+            arg = ch.omega * float(t) + ch.phase
+            a, w = ch.amplitude, ch.omega
+            s, c = libm.sin(arg), libm.cos(arg)
+            assert (q[i], qd[i], qdd[i]) == (ch.offset + a * s, a * w * c, -(a * w) * w * s)

@@ -3,6 +3,9 @@
 Kinds: ``constant`` (offset), ``sine`` (offset + amplitude·sin(omega·t + phase)) and
 ``smooth_step`` (offset + amplitude·s((t − start)/duration), s the quintic 10τ³ − 15τ⁴ + 6τ⁵,
 so q̇_d and q̈_d are continuous).
+
+Reproducible in C bit for bit: sin and cos are libm's (``math``), powers are written as products
+and every expression is evaluated in the order written here (docs/numerics.md gives the C).
 """
 
 from __future__ import annotations
@@ -50,9 +53,9 @@ class ReferenceChannel:
         T = self.duration
         s = min(max((t - self.start) / T, 0.0), 1.0)
         return (
-            c + a * s**3 * (10 - 15 * s + 6 * s * s),
-            a * 30 * s * s * (1 - s) ** 2 / T,
-            a * 60 * s * (1 - s) * (1 - 2 * s) / T**2,
+            c + a * (s * s * s) * (10 - 15 * s + 6 * s * s),
+            a * 30 * s * s * ((1 - s) * (1 - s)) / T,
+            a * 60 * s * (1 - s) * (1 - 2 * s) / (T * T),
         )
 
 
@@ -88,15 +91,17 @@ class Reference:
         return cls([ReferenceChannel("constant", offset=float(v)) for v in values])
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        arg = self._w * t + self._phi
-        sin = np.sin(arg)
+        # sin and cos from libm (math), not numpy's: numpy may use its own SIMD versions, which
+        # need not round as libm's sin/cos do, and a C twin calls libm (docs/numerics.md)
+        arg = (self._w * t + self._phi).tolist()
+        sin = np.array([math.sin(x) for x in arg])
         q = self._c + self._a_sine * sin
-        qd = self._aw_sine * np.cos(arg)
+        qd = self._aw_sine * np.array([math.cos(x) for x in arg])
         qdd = self._aww_sine * sin
         if self._any_step:
             a, T = self._a, self._T
             s = np.clip((t - self._t0) / T, 0.0, 1.0)
-            q = np.where(self._step, self._c + a * s**3 * (10 - 15 * s + 6 * s * s), q)
-            qd = np.where(self._step, a * 30 * s * s * (1 - s) ** 2 / T, qd)
-            qdd = np.where(self._step, a * 60 * s * (1 - s) * (1 - 2 * s) / T**2, qdd)
+            q = np.where(self._step, self._c + a * (s * s * s) * (10 - 15 * s + 6 * s * s), q)
+            qd = np.where(self._step, a * 30 * s * s * ((1 - s) * (1 - s)) / T, qd)
+            qdd = np.where(self._step, a * 60 * s * (1 - s) * (1 - 2 * s) / (T * T), qdd)
         return q, qd, qdd
