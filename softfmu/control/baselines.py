@@ -50,12 +50,16 @@ class ComputedTorque(Controller):
 def linearize(model: Model, q_star: Any, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(F, G, u*): ẋ ≈ F (x − x*) + G (τ − u*) at x* = (q*, 0), u* the static input holding q*.
 
-    Central differences of the forward dynamics (step eps·max(1, |·|))."""
+    Central differences of the forward dynamics (step eps·max(1, |·|)).  u* is the least-squares
+    solution of A(q*) u* = G(q*) + K q*, computed so that a C twin evaluating the same kernels
+    gets the same F, G, u* bit for bit (docs/numerics.md): sums in index order, then the damped
+    inverse (sf_actuation_solve, ε = μ_max = 1e-12, exact for s_min ≥ 1e-12) of A, or of the
+    normal equations AᵀA u = Aᵀv when A has fewer columns than rows (the affine pendulum)."""
     n, nu = model.nq, model.nu
     q_star = model._vec(q_star, n, "q_star")
     zero = np.zeros(n)
     t = model.terms(q_star, zero)
-    u_star = np.linalg.lstsq(t["A"], t["G"] + t["K"] @ q_star, rcond=None)[0]
+    u_star = static_input(np.asarray(t["A"], dtype=float), t["G"], t["K"], q_star)
     x0 = np.concatenate([q_star, zero])
 
     def f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -76,6 +80,28 @@ def linearize(model: Model, q_star: Any, eps: float = 1e-6) -> tuple[np.ndarray,
         um[j] -= d
         G[:, j] = (f(x0, up) - f(x0, um)) / (2 * d)
     return F, G, u_star
+
+
+_U_STAR_SOLVE = ActuationInverse(eps=1e-12, mu_max=1e-12)
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    s = 0.0
+    for x, y in zip(a, b, strict=True):
+        s += x * y
+    return s
+
+
+def static_input(A: np.ndarray, G: np.ndarray, K: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """u* with A u* = G + K q (least squares when A is tall), every sum in index order."""
+    Kl, ql = np.asarray(K, dtype=float).tolist(), np.asarray(q, dtype=float).tolist()
+    v = [g + _dot(row, ql) for g, row in zip(np.asarray(G, dtype=float).tolist(), Kl, strict=True)]
+    rows, cols = A.shape
+    if rows == cols:
+        return _U_STAR_SOLVE.solve(A, np.array(v))[0]
+    At = A.T.tolist()
+    N = np.array([[_dot(ak, al) for al in At] for ak in At])
+    return _U_STAR_SOLVE.solve(N, np.array([_dot(ak, v) for ak in At]))[0]
 
 
 class LQR(Controller):
