@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -29,6 +30,7 @@ from softfmu.models import MODELS, Model
 from softfmu.runtime.bundle import BundledKernelSet, write_bundle
 from softfmu.runtime.cache import KernelSet
 from softfmu.runtime.integrator import IntegratorSettings
+from softfmu.runtime.noise import NormalGenerator
 from softfmu.sim.closed_loop import simulate
 from softfmu.sim.plant import Disturbance, Noise, Plant
 
@@ -88,6 +90,40 @@ def test_unique_module_and_package_names(fmus: dict[str, Path]) -> None:
         assert len(pkgs) == 1 and module not in seen and not (pkgs & seen)
         seen |= {module, *pkgs}
         assert meta["identifier"] == path.stem
+
+
+def test_every_fmu_ships_the_runtime_library(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """Each FMU's package holds the runtime library (noise, damped inverse, LQR gain) next to
+    driver.py; with it the bundled NormalGenerator runs C, without it the Python mirror, and
+    both draw the library's numbers bit for bit (the mirror fallback of docs/numerics.md)."""
+    import ctypes
+
+    ref_pkg = ""
+    for name, path in fmus.items():
+        with zipfile.ZipFile(path) as z:
+            pkg = next(n.split("/")[1] for n in z.namelist() if n.startswith("resources/softfmu_"))
+            assert f"resources/{pkg}/runtime/advance.so" in z.namelist(), name
+            if not ref_pkg and name.startswith("Reference_"):
+                z.extractall(tmp_path / "fmu")
+                ref_pkg = pkg
+    res = tmp_path / "fmu" / "resources"
+    lib = ctypes.CDLL(str(res / ref_pkg / "runtime" / "advance.so"))
+    for fn in ("sf_rng_normals", "sf_actuation_solve", "sf_dlqr_gain", "softfmu_advance"):
+        assert hasattr(lib, fn), fn
+    want = NormalGenerator(11).normals(9).tolist()
+    code = (
+        f"import json; from {ref_pkg}.runtime.noise import NormalGenerator as N; g = N(11); "
+        "print(json.dumps([g.native, g.normals(9).tolist()]))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "SOFTFMU_BACKEND"}
+    for present in (True, False):
+        if not present:
+            (res / ref_pkg / "runtime" / "advance.so").unlink()
+        out = subprocess.run(
+            [sys.executable, "-c", code], cwd=res, env=env, capture_output=True, text=True, check=True
+        )
+        native, got = json.loads(out.stdout.strip().splitlines()[-1])
+        assert native is present and got == want
 
 
 def test_readmes_list_every_fmu(fmus: dict[str, Path], specs: dict[str, FmuSpec]) -> None:

@@ -44,8 +44,8 @@ class ActuationInverse:
             raise ParameterError(f"actuation inverse: mu_max must be > 0, got {mu_max!r}")
         self.eps, self.mu_max = float(eps), float(mu_max)
         lib = driver.shared()
-        self._c = lib.sf_actuation_solve if lib is not None and hasattr(lib, "sf_actuation_solve") else None
-        self._work = lib.sf_actuation_work if self._c is not None else None
+        self._lib: Any = lib if lib is not None and hasattr(lib, "sf_actuation_solve") else None
+        self._c: Any = None if self._lib is None else self._lib.sf_actuation_solve
         self._buffers: dict[int, tuple[Any, ...]] = {}
 
     @property
@@ -61,7 +61,7 @@ class ActuationInverse:
         n = A.shape[0]
         bufs = self._buffers.get(n)
         if bufs is None:
-            arrays = (np.empty((n, n)), np.empty(n), np.empty(n), np.empty(self._work(n)))
+            arrays = (np.empty((n, n)), np.empty(n), np.empty(n), np.empty(self._lib.sf_actuation_work(n)))
             bufs = self._buffers[n] = (*arrays, *(x.ctypes.data for x in arrays))
         a, b, tau, _, pa, pb, ptau, pwork = bufs
         a[...] = A
