@@ -12,6 +12,7 @@ All three use a *nominal* model (its parameters are the designer's belief, e.g. 
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -82,7 +83,9 @@ def linearize(model: Model, q_star: Any, eps: float = 1e-6) -> tuple[np.ndarray,
     return F, G, u_star
 
 
-_U_STAR_SOLVE = ActuationInverse(eps=1e-12, mu_max=1e-12)
+@functools.cache
+def _u_star_solver() -> ActuationInverse:
+    return ActuationInverse(eps=1e-12, mu_max=1e-12)
 
 
 def _dot(a: list[float], b: list[float]) -> float:
@@ -98,10 +101,10 @@ def static_input(A: np.ndarray, G: np.ndarray, K: np.ndarray, q: np.ndarray) -> 
     v = [g + _dot(row, ql) for g, row in zip(np.asarray(G, dtype=float).tolist(), Kl, strict=True)]
     rows, cols = A.shape
     if rows == cols:
-        return _U_STAR_SOLVE.solve(A, np.array(v))[0]
+        return _u_star_solver().solve(A, np.array(v))[0]
     At = A.T.tolist()
     N = np.array([[_dot(ak, al) for al in At] for ak in At])
-    return _U_STAR_SOLVE.solve(N, np.array([_dot(ak, v) for ak in At]))[0]
+    return _u_star_solver().solve(N, np.array([_dot(ak, v) for ak in At]))[0]
 
 
 class LQR(Controller):
