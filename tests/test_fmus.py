@@ -306,7 +306,9 @@ def _library_controller(s: FmuSpec) -> Any:
         return PDPlus(model, values(s, "Lambda"), values(s, "Kd"), act)
     if s.controller == "computed_torque":
         return ComputedTorque(model, values(s, "Kp"), values(s, "Kv"), act)
-    return LQR(model, 1e-3, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
+    # the FMU's design is ScipyLQR's (lqr.c); its agreement with python-control's LQR, to the
+    # Riccati equation's conditioning, is tests/test_lqr.py's and test_scipy_lqr_equals_python_control's
+    return ScipyLQR(model, 1e-3, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
 
 
 def test_controller_fmus_equal_library_controllers(
