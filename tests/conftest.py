@@ -68,6 +68,16 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) ->
     return {p.stem: p for p in paths}
 
 
+@pytest.fixture(scope="session")
+def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
+    """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
+    from softfmu.cosim.generate import build_ssps
+
+    out = tmp_path_factory.mktemp("ssp")
+    build_ssps(out, next(iter(fmus.values())).parent, log=None)
+    return out
+
+
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
 def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips
@@ -96,7 +106,7 @@ def run_host(
 ) -> dict[str, Any]:
     """Run a job of a host script in a fresh Python process; its JSON result (asserted ok)."""
     path = tmp_path / f"job_{job['task']}_{len(list(tmp_path.glob('job_*')))}.json"
-    path.write_text(json.dumps(job))
+    path.write_text(json.dumps(job), encoding="utf-8")
     proc = subprocess.run(
         [sys.executable, str(script), str(path)], capture_output=True, text=True, timeout=timeout, env=env
     )

@@ -14,6 +14,7 @@ import json
 import os
 import sys
 import traceback
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,31 @@ def task_master(job: dict[str, Any]) -> dict[str, Any]:
         "info": _jsonable({k: v for k, v in res.info.items() if k != "components"}),
         "parameters": _jsonable(res.parameters),
         "messages": [[m.instance, m.status, m.message] for m in res.messages],
+    }
+
+
+def task_fmpy_example(job: dict[str, Any]) -> dict[str, Any]:
+    """examples/fmpy_master.py with its PLANT line set to job["plant"], against run_ssp of the
+    same system: the largest difference of any output and whether the times are equal."""
+    import types
+
+    from softfmu.cosim import run_ssp
+
+    src = Path(job["example"]).read_text(encoding="utf-8")
+    line = 'PLANT = "pendulum_pcc"'
+    assert src.count(line) == 1, "the example's PLANT line changed"
+    mod = types.ModuleType("fmpy_master")
+    mod.__file__ = job["example"]
+    exec(compile(src.replace(line, f'PLANT = "{job["plant"]}"'), job["example"], "exec"), mod.__dict__)
+    t, y = mod.run(job["stop_time"])
+    res = run_ssp(job["ssp"], stop_time=job["stop_time"], log=None)
+    common = [n for n in res.names if n in y]
+    return {
+        "same_t": bool(np.array_equal(t, res.t)),
+        "n_common": len(common),
+        "n_master": len(res.names),
+        "max_diff": max(float(np.abs(y[n] - res[n]).max()) for n in common),
+        "plant_fmu": str(mod.FMUS["plant"]),
     }
 
 
@@ -155,7 +181,7 @@ def task_cli(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def main() -> None:
-    job = json.loads(open(sys.argv[1]).read())
+    job = json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))
     try:
         result = globals()["task_" + job["task"]](job)
         result["ok"] = True

@@ -15,6 +15,7 @@ import sys
 import time
 import traceback
 from ctypes import byref
+from pathlib import Path
 from typing import Any
 
 LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -279,8 +280,25 @@ def task_ecos(job: dict[str, Any]) -> dict[str, Any]:
     return {"values": out}
 
 
+def task_simulate_twice(job: dict[str, Any]) -> dict[str, Any]:
+    """fmpy's simulate_fmu twice on each FMU, all in this process (each call unpacks the FMU
+    to a new folder and deletes it afterwards); both results per FMU."""
+    import fmpy
+
+    out, names = {}, {}
+    for path in job["fmus"]:
+        h = job["h"][path]
+        runs = []
+        for _ in range(2):
+            r = fmpy.simulate_fmu(path, stop_time=job["steps"] * h, output_interval=h, step_size=h)
+            runs.append([[float(x) for x in row] for row in r])
+            names[path] = list(r.dtype.names)
+        out[path] = runs
+    return {"runs": out, "names": names}
+
+
 def main() -> None:
-    job = json.loads(open(sys.argv[1]).read())
+    job = json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))
     if job.get("block"):  # the FMU must run without these (host needs numpy/scipy only)
         import importlib.abc
 

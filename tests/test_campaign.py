@@ -57,7 +57,7 @@ max_vs_nominal = 3.0
 
 def short_spec(tmp: Path, backend: str = "fmu", extra: str = "") -> Path:
     p = tmp / f"short_{backend}.toml"
-    p.write_text(SHORT.format(backend=backend) + extra)
+    p.write_text(SHORT.format(backend=backend) + extra, encoding="utf-8")
     return p
 
 
@@ -185,7 +185,7 @@ def test_scenario_campaign_meets_its_acceptance_criteria(scenario: str, tmp_path
     nominal = s["nominal"]["metrics"]
     assert s["nominal"]["status"] == "ok" and np.isfinite(nominal["rms_e_dist"])
     # the report: criteria, distributions, worst runs, figures embedded in one page
-    page = (tmp_path / "report.html").read_text()
+    page = (tmp_path / "report.html").read_text(encoding="utf-8")
     for text in ("Acceptance criteria", "Metric distributions", "Worst runs", "data:image/png;base64,"):
         assert text in page
     assert "src='http" not in page and 'src="http' not in page
@@ -297,7 +297,8 @@ def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path
     the scenario file (here the plant's tolerance), running into the same folder is refused
     instead of mixing old and new runs; --restart starts over."""
     scenario = tmp_path / "my_planar.toml"
-    scenario.write_text((ROOT / "softfmu" / "scenarios" / "data" / "planar.toml").read_text())
+    planar = ROOT / "softfmu" / "scenarios" / "data" / "planar.toml"
+    scenario.write_text(planar.read_text(encoding="utf-8"), encoding="utf-8")
     camp = tmp_path / "c.toml"
     camp.write_text(
         SHORT.replace('scenario = "planar"', f'scenario = "{scenario}"')
@@ -305,12 +306,13 @@ def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path
         .replace('backend = "{backend}"', 'backend = "monolithic"')
         .replace("stop_time = 10.0", "stop_time = 1.0")
         .replace("{{", "{")
-        .replace("}}", "}")
+        .replace("}}", "}"),
+        encoding="utf-8",
     )
     out = tmp_path / "runs"
     assert run_campaign(load(camp), out, workers=1, progress=None, report=False).counts == {"ok": 1}
-    text = scenario.read_text()
-    scenario.write_text(text.replace("rtol = 1e-6", "rtol = 1e-7", 1))
+    text = scenario.read_text(encoding="utf-8")
+    scenario.write_text(text.replace("rtol = 1e-6", "rtol = 1e-7", 1), encoding="utf-8")
     with pytest.raises(ParameterError, match="holds the runs of another campaign definition"):
         run_campaign(load(camp), out, workers=1, progress=None, report=False)
     again = run_campaign(load(camp), out, workers=1, progress=None, report=False, restart=True)
@@ -328,7 +330,7 @@ def test_restart_rebuilds_the_fmus_a_resume_keeps(tmp_path: Path) -> None:
     out = tmp_path / "runs"
     run_campaign(spec, out, workers=1, progress=None, report=False)
     marker = out / "system" / "stale"
-    marker.write_text("")
+    marker.write_text("", encoding="utf-8")
     assert run_campaign(spec.with_runs(2), out, workers=1, progress=None, report=False).ran == 1
     assert marker.exists()  # resumed: the same system
     assert run_campaign(spec, out, workers=1, progress=None, report=False, restart=True).ran == 2
@@ -387,7 +389,8 @@ stop_time = 10.0
 [[criteria]]
 metric = "diverged"
 equals = false
-"""
+""",
+        encoding="utf-8",
     )
     out = run_campaign(load(p), tmp_path / "run", progress=None)
     assert out.counts == {"ok": 1, "error": 2, "diverged": 1}
@@ -400,7 +403,8 @@ equals = false
 
     slow = tmp_path / "timeout.toml"
     slow.write_text(
-        SHORT.format(backend="fmu").replace("stop_time = 10.0", "stop_time = 10.0\ntimeout = 0.05")
+        SHORT.format(backend="fmu").replace("stop_time = 10.0", "stop_time = 10.0\ntimeout = 0.05"),
+        encoding="utf-8",
     )
     out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None)
     assert out.counts == {"crashed": 1}
@@ -412,7 +416,7 @@ equals = false
 def test_a_changed_campaign_does_not_mix_with_stored_runs(tmp_path: Path) -> None:
     p = short_spec(tmp_path, "monolithic")
     run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None, report=False)
-    p.write_text(p.read_text().replace("seed = 5", "seed = 6"))
+    p.write_text(p.read_text(encoding="utf-8").replace("seed = 5", "seed = 6"), encoding="utf-8")
     with pytest.raises(ParameterError, match="another campaign definition"):
         run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None)
     out = run_campaign(load(p).with_runs(1), tmp_path / "run", progress=None, restart=True, report=False)
@@ -441,7 +445,7 @@ def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None
     assert "eta" in r.stderr  # the progress bar
     assert rows(tmp_path / "c")[0][0] == "ok"
     bad = tmp_path / "bad.toml"
-    bad.write_text('[target]\nscenario = "nowhere"\n')
+    bad.write_text('[target]\nscenario = "nowhere"\n', encoding="utf-8")
     r = subprocess.run([*cmd[:4], str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert r.returncode == 1 and "softfmu: error:" in r.stderr and "unknown scenario" in r.stderr
     assert "Traceback" not in r.stderr
@@ -498,7 +502,8 @@ t_transient = 5.0
 [parameters]
 "plant.m[*]" = {{ dist = "uniform", rel = 0.3 }}
 "plant.noise_seed" = {{ dist = "index", offset = 40 }}
-"""
+""",
+        encoding="utf-8",
     )
     out = run_campaign(load(p), tmp_path / "ssp", progress=None)
     assert out.counts == {"ok": 2}

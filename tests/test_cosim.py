@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from softfmu.cosim.generate import SYSTEMS, build_ssps, generate, parameter_sets, stale_sources
+from softfmu.cosim.generate import SYSTEMS, generate, parameter_sets, stale_sources
 from softfmu.cosim.master import CosimResult
 from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, open_ssp, schema
 from softfmu.scenarios import load
@@ -37,12 +37,7 @@ HOST = Path(__file__).with_name("cosim_host.py")
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="session")
-def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
-    """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
-    out = tmp_path_factory.mktemp("ssp")
-    build_ssps(out, next(iter(fmus.values())).parent, log=None)
-    return out
+# the session fixture ``ssps`` (every system built once) is in conftest.py
 
 
 def host(job: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
@@ -158,7 +153,7 @@ def test_pendulum_systems_differ_only_in_the_plant(ssps: Path) -> None:
     }
     for role in ("controller", "reference"):
         assert etree.tostring(comps["a"][role]) == etree.tostring(comps["b"][role])
-        for f in (ssps / "pendulum_affine" / "resources").glob(f"{role}_*.ssv"):
+        for f in (ssps / "pendulum_affine" / "resources").glob(f"{role}[._]*.ssv"):
             assert f.read_bytes() == (ssps / "pendulum_pcc" / "resources" / f.name).read_bytes()
     assert comps["a"]["plant"].get("source") == "resources/Plant_pendulum_affine.fmu"
     assert comps["b"]["plant"].get("source") == "resources/Plant_pendulum_pcc.fmu"
@@ -181,7 +176,7 @@ def test_robot3d_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> 
     np.testing.assert_array_equal(res.t, lib.t)
     assert max_rel_error(res, lib) < 1e-9
     # the CSV has the library's column names (and the plant's FMU-only columns are the same ones)
-    header = csv.read_text().split("\n", 1)[0].split(",")
+    header = csv.read_text(encoding="utf-8").split("\n", 1)[0].split(",")
     assert header == ["time", *res.names] and set(lib.columns()) <= set(header)
     back = CosimResult.from_csv(csv)
     np.testing.assert_array_equal(back.data, res.data)
@@ -251,7 +246,7 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
     folder = tmp_path / "planar_sys"
     shutil.copytree(ssps / "planar", folder)
     ssd = folder / SSD_NAME
-    text = ssd.read_text()
+    text = ssd.read_text(encoding="utf-8")
     inline = (
         '<ssd:ParameterBindings><ssd:ParameterBinding prefix="plant."><ssd:ParameterValues>'
         '<ssv:ParameterSet version="1.0" name="high"><ssv:Parameters>'
@@ -260,7 +255,8 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
         "</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
         "</ssd:ParameterBindings>"
     )
-    ssd.write_text(text.replace("    <ssd:Elements>\n", inline + "\n    <ssd:Elements>\n", 1))
+    text = text.replace("    <ssd:Elements>\n", inline + "\n    <ssd:Elements>\n", 1)
+    ssd.write_text(text, encoding="utf-8")
     res, out = master(tmp_path, folder, parameter_set="high", stop_time=0.2, overrides={"plant.m[2]": 0.03})
     p = out["parameters"]["plant"]
     assert (
@@ -316,14 +312,14 @@ def test_same_ssp_in_libcosim_and_ecos(ssps: Path, tmp_path: Path) -> None:
     lt = tmp_path / "robot3d_lt"
     shutil.copytree(ssps / "robot3d", lt)
     ssd = lt / SSD_NAME
-    text = ssd.read_text()
+    text = ssd.read_text(encoding="utf-8")
     for end, tr in (("f_ext[3]", 'factor="1.0" offset="0.7"'), ("tau[2]", 'factor="0.9" offset="0.0"')):
         old = f'endElement="plant" endConnector="{end}"/>'
         assert old in text
         text = text.replace(
             old, f'endElement="plant" endConnector="{end}"><ssc:LinearTransformation {tr}/></ssd:Connection>'
         )
-    ssd.write_text(text)
+    ssd.write_text(text, encoding="utf-8")
     for path, steps in ((ssps / "robot3d", 2000), (lt, 400)):
         h = 0.005
         res, _ = master(tmp_path, path, stop_time=steps * h)
@@ -365,7 +361,8 @@ def test_ecos_command_line_runs_the_ssp_folder(ssps: Path, tmp_path: Path) -> No
     run_dir.mkdir()
     args = ["simulate", "--path", str(ssps / "robot3d"), "--stepSize", "0.005", "--stopTime", "1.0025"]
     run_ecos_cli([*args, "--parameterSet", "nominal", "--noParallel"], tmp_path, run_dir)
-    rows = [[c.strip() for c in ln.split(",")] for ln in (run_dir / "robot3d.csv").read_text().splitlines()]
+    lines = (run_dir / "robot3d.csv").read_text(encoding="utf-8").splitlines()
+    rows = [[c.strip() for c in ln.split(",")] for ln in lines]
     col = rows[0].index("plant::q_true[1][REAL]")
     res, _ = master(tmp_path, ssps / "robot3d", stop_time=1.0)
     assert len(rows) - 1 == len(res.t)  # 200 steps and the initial row
@@ -382,7 +379,7 @@ def _broken(ssps: Path, tmp_path: Path) -> dict[str, Path]:
         d = tmp_path / name
         shutil.copytree(ssps / "pendulum_pcc", d)
         p = d / SSD_NAME
-        p.write_text(edit(p.read_text()))
+        p.write_text(edit(p.read_text(encoding="utf-8")), encoding="utf-8")
         out[name] = d
 
     copy("invalid_xml", lambda t: t[: len(t) // 2])
@@ -471,7 +468,7 @@ def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path:
         "pendulum_pcc_k4_summary.json",
     ):
         assert (out_dir / f).is_file(), f
-    summary = json.loads((out_dir / "pendulum_pcc_k4_summary.json").read_text())
+    summary = json.loads((out_dir / "pendulum_pcc_k4_summary.json").read_text(encoding="utf-8"))
     assert summary["status"] == "ok" and summary["parameter_set"] == "k4" and "rms_e" in summary["metrics"]
     assert (
         info_ssp["rc"] == 0

@@ -91,14 +91,14 @@ def test_unique_module_and_package_names(fmus: dict[str, Path]) -> None:
 
 
 def test_readmes_list_every_fmu(fmus: dict[str, Path], specs: dict[str, FmuSpec]) -> None:
-    text = (next(iter(fmus.values())).parent / "README.md").read_text()
+    text = (next(iter(fmus.values())).parent / "README.md").read_text(encoding="utf-8")
     for s in specs.values():
         assert f"## {s.identifier}" in text
         for g in s.groups:
             assert f"`{g.names()[0] if g.scalar else g.name + '[1..' + str(g.size) + ']'}`" in text
     assert "numpy and scipy" in text
     # the top-level README's FMU table is the generated one
-    assert fmu_table(default_specs()) in (ROOT / "README.md").read_text()
+    assert fmu_table(default_specs()) in (ROOT / "README.md").read_text(encoding="utf-8")
 
 
 def test_model_description_rewrite_keeps_values_exact(
@@ -268,7 +268,8 @@ def _library_controller(s: FmuSpec) -> Any:
         return PDPlus(model, values(s, "Lambda"), values(s, "Kd"), act)
     if s.controller == "computed_torque":
         return ComputedTorque(model, values(s, "Kp"), values(s, "Kv"), act)
-    return LQR(model, 1e-3, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
+    h = float(values(s, "h")[0])
+    return LQR(model, h, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
 
 
 def test_controller_fmus_equal_library_controllers(
@@ -614,7 +615,7 @@ def test_ecos_command_line_runs_an_fmu_with_the_env_lines(fmus: dict[str, Path],
     proc = run_ecos_cli(args, tmp_path, tmp_path)
     csvs = list(tmp_path.rglob("*.csv"))
     assert csvs, proc.stdout
-    rows = [ln.split(",") for ln in csvs[0].read_text().splitlines() if ln.strip()]
+    rows = [ln.split(",") for ln in csvs[0].read_text(encoding="utf-8").splitlines() if ln.strip()]
     header = [c.strip() for c in rows[0]]
     col = next(i for i, c in enumerate(header) if "q_true[1]" in c)
     assert len(rows) >= 50 and abs(float(rows[-1][col]) - float(rows[1][col])) > 0

@@ -32,7 +32,7 @@ def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-
     with pytest.raises(ParameterError, match="'nosuch' is not a table"):
         load("planar", overrides={"nosuch.value": 1})
     bad = tmp_path / "bad.toml"
-    bad.write_text("[plant\nmodel = 1")
+    bad.write_text("[plant\nmodel = 1", encoding="utf-8")
     with pytest.raises(ParameterError, match="is not valid TOML"):
         load(bad)
     with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]"):

@@ -92,6 +92,6 @@ def main(spec: CampaignSpec, workers: int | None = None) -> int:
     print("\n".join(lines))
     out = Path("out")
     out.mkdir(exist_ok=True)
-    (out / "bench_campaign.json").write_text(json.dumps(r, indent=1, default=str))
+    (out / "bench_campaign.json").write_text(json.dumps(r, indent=1, default=str), encoding="utf-8")
     print(f"wrote {out / 'bench_campaign.json'}")
     return 0

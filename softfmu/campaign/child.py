@@ -73,7 +73,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def main() -> None:
-    job = json.loads(Path(sys.argv[1]).read_text())
+    job = json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))
     _die_with_parent(job.get("parent"))
     spawned = float(os.environ.get("SOFTFMU_SPAWNED", _T_MAIN))
     try:

@@ -40,7 +40,7 @@ def write_system(scenario: str, variants: Sequence[str], folder: str | Path) -> 
         p.write_bytes(data)
     for spec in g.fmus.values():
         build_fmu(spec, tmp / "resources")
-    (tmp / FMUS_JSON).write_text(json.dumps({r: s.identifier for r, s in g.fmus.items()}))
+    (tmp / FMUS_JSON).write_text(json.dumps({r: s.identifier for r, s in g.fmus.items()}), encoding="utf-8")
     if folder.exists():
         shutil.rmtree(folder)
     os.replace(tmp, folder)
@@ -63,7 +63,7 @@ def ensure_system(scenario: str, variants: Sequence[str], preferred: str | None 
     root.mkdir(parents=True, exist_ok=True)
     folder = root / key
     if not _ready(folder):
-        with open(root / f"{key}.lock", "w") as lock:
+        with open(root / f"{key}.lock", "w", encoding="utf-8") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not _ready(folder):
                 write_system(scenario, variants, folder)
@@ -76,7 +76,7 @@ def run_overrides(sc: Any, system: str) -> dict[str, Any]:
     from ..cosim.generate import component_specs, component_values
 
     specs = component_specs(sc)
-    have = json.loads((Path(system) / FMUS_JSON).read_text())
+    have = json.loads((Path(system) / FMUS_JSON).read_text(encoding="utf-8"))
     need = {r: s.identifier for r, s in specs.items()}
     if need != have:
         raise ParameterError(

@@ -156,7 +156,7 @@ def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="softfmu-run-") as tmp:
         job = {**job, "series_path": str(Path(tmp) / "series.npz"), "parent": os.getpid()}
         job_path = Path(tmp) / "job.json"
-        job_path.write_text(json.dumps(job))
+        job_path.write_text(json.dumps(job), encoding="utf-8")
         spawned = time.time()
         env = dict(os.environ, SOFTFMU_SPAWNED=repr(spawned))
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -165,7 +165,7 @@ def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
             proc = subprocess.run(
                 [sys.executable, "-m", CHILD, str(job_path)],
                 capture_output=True,
-                text=True,
+                encoding="utf-8",
                 timeout=float(task.get("timeout") or 3600.0),
                 env=env,
             )

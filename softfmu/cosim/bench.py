@@ -112,13 +112,13 @@ def _child(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_child(ssp: Path, set_name: str) -> dict[str, Any]:
-    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as fh:
+    with tempfile.NamedTemporaryFile("w", encoding="utf-8", suffix=".json", delete=False) as fh:
         json.dump({"ssp": str(ssp), "set": set_name}, fh)
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "softfmu.cosim.bench", fh.name],
             capture_output=True,
-            text=True,
+            encoding="utf-8",
             timeout=3600,
         )
     finally:
@@ -219,4 +219,4 @@ def main_cosim(args: Any = None) -> None:
 
 
 if __name__ == "__main__":
-    emit_result(_child(json.loads(Path(sys.argv[1]).read_text())))
+    emit_result(_child(json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))))

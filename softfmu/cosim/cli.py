@@ -80,7 +80,7 @@ def plant_model(unzipped: str | Path, params: dict[str, Any]) -> Any:
 
     metas = sorted(Path(unzipped).glob("resources/softfmu_*/fmu.json"))
     try:
-        meta = json.loads(metas[0].read_text()) if metas else {}
+        meta = json.loads(metas[0].read_text(encoding="utf-8")) if metas else {}
     except (OSError, ValueError):
         return None
     if meta.get("role") != "plant" or meta.get("model") not in MODELS:
@@ -135,7 +135,7 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
             files.append(plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title))
     summary["files"] = [str(f) for f in files]
     js = out / f"{tag}_summary.json"
-    js.write_text(json.dumps(summary, indent=2, default=_json))
+    js.write_text(json.dumps(summary, indent=2, default=_json), encoding="utf-8")
     files.append(js)
     return files
 

@@ -127,7 +127,7 @@ class CosimResult:
         """Write atomically; values as the shortest repr that reads back exactly."""
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
             fh.write(",".join(self.columns()) + "\n")
             rep = float.__repr__
             fh.writelines(",".join(map(rep, row)) + "\n" for row in self.table().tolist())
@@ -138,7 +138,7 @@ class CosimResult:
     def from_csv(cls, path: str | Path) -> CosimResult:
         """A result read back from :meth:`to_csv` (or ClosedLoopResult.to_csv) output."""
         path = Path(path)
-        with path.open(newline="") as fh:
+        with path.open(newline="", encoding="utf-8") as fh:
             header = next(csv.reader(fh))
         if not header or header[0] != "time":
             raise SSPError(f"{path}: not a results CSV (first column must be 'time')")

@@ -39,9 +39,12 @@ OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 #: namespace of the softfmu annotation (``ssc:Annotation type="org.softfmu"``)
 SOFTFMU_NS = "urn:softfmu:ssp:1"
 SOFTFMU_ANNOTATION = "org.softfmu"
+#: OMSimulator's annotation (``ssc:Annotation type="org.openmodelica"``, prefix ``oms`` matched literally)
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OMS_ANNOTATION = "org.openmodelica"
 #: the literal prefixes libcosim and ECOS require (they match prefixes, not namespaces)
 PREFIXES = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS}
-NS = {**PREFIXES, "ssm": SSM_NS, "osp": OSP_NS, "sf": SOFTFMU_NS}
+NS = {**PREFIXES, "ssm": SSM_NS, "osp": OSP_NS, "oms": OMS_NS, "sf": SOFTFMU_NS}
 TYPES = ("Real", "Integer", "Boolean", "String")
 SSD_NAME = "SystemStructure.ssd"
 FMU_MIME = "application/x-fmu-sharedlibrary"
@@ -401,7 +404,10 @@ def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
         step,
         warnings=warnings,
     )
-    sf = root.find(f"ssd:Annotations/ssc:Annotation[@type='{SOFTFMU_ANNOTATION}']/sf:Scenario", NS)
+    where = f"ssd:Annotations/ssc:Annotation[@type='{SOFTFMU_ANNOTATION}']/sf:Scenario"
+    sf = system.find(where, NS)  # the System's annotations (root-level in files before 2026-12)
+    if sf is None:
+        sf = root.find(where, NS)
     if sf is not None:
         out.scenario = sf.get("name", "")
         out.scenario_variants = tuple(sf.get("variants", "").split())

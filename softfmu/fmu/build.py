@@ -115,7 +115,7 @@ def _stage_package(spec: FmuSpec, root: Path) -> Path:
         shutil.copyfile(_PKG / rel, dst)
     kernels = needed_kernels(spec)
     meta = dict(spec.to_json(), kernels=kernels)
-    (pkg / "fmu.json").write_text(json.dumps(meta, indent=1, ensure_ascii=False))
+    (pkg / "fmu.json").write_text(json.dumps(meta, indent=1, ensure_ascii=False), encoding="utf-8")
     if kernels:
         ks = KernelSet(spec.model, spec.n, "c")
         write_bundle(ks, kernels, pkg / "kernels" / f"{spec.model}-n{spec.n}")
@@ -151,7 +151,8 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path) -> Path:
             f'is the bundled package {pkg_name}."""\n\n'
             f"from {pkg_name}.fmu.slave import {base}, hold\n\n"
             "hold(globals())  # pythonfmu 0.7.0 releases a reference to this dict per instantiation\n\n\n"
-            f"class {spec.identifier}({base}):\n    pass\n"
+            f"class {spec.identifier}({base}):\n    pass\n",
+            encoding="utf-8",
         )
         saved_path = list(sys.path)
         try:
@@ -182,14 +183,16 @@ def build_all(
         paths.append(build_fmu(s, out_dir))
         if log:
             print(f"built {paths[-1]} ({paths[-1].stat().st_size / 1e6:.1f} MB)", flush=True)
-    (out_dir / "README.md").write_text(readme(specs))
+    (out_dir / "README.md").write_text(readme(specs), encoding="utf-8")
     return paths
 
 
 # -- modelDescription.xml ------------------------------------------------------------------
 def model_description(xml: bytes, spec: FmuSpec) -> bytes:
     """pythonfmu's modelDescription.xml with units (UnitDefinitions and ``unit``), start
-    values at full precision and ``<InitialUnknowns>`` for every output (fmpy validate)."""
+    values at full precision and the ModelStructure of the spec: every output's dependencies
+    in ``<Outputs>`` (none: :meth:`FmuSpec.output_dependencies`) and ``<InitialUnknowns>``
+    (parameters only: :meth:`FmuSpec.initial_dependencies`)."""
     root = etree.fromstring(xml)
     svs = root.find("ModelVariables").findall("ScalarVariable")
     scalars = [(g, k) for g in spec.groups for k in range(g.size)]
@@ -197,11 +200,13 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
         raise RuntimeError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec")
     units: dict[str, None] = {}
     outputs = []
+    first: dict[str, int] = {}
     for index, (sv, (g, k)) in enumerate(zip(svs, scalars, strict=True), start=1):
         if sv.get("name") != g.names()[k]:
             raise RuntimeError(
                 f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}"
             )
+        first.setdefault(g.name, index)
         typ = sv[0]
         if g.type == "Real":
             if g.unit[k]:
@@ -210,21 +215,29 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
             if "start" in typ.attrib:
                 typ.set("start", repr(float(g.start[k])))
         if g.causality == "output":
-            outputs.append(index)
+            outputs.append((index, g.name))
     if units:
         ud = etree.Element("UnitDefinitions")
         for u in units:
             etree.SubElement(ud, "Unit", name=u)
         cs = root.find("CoSimulation")
         cs.addnext(ud)
+    sizes = {g.name: g.size for g in spec.groups}
+
+    def indices(groups: tuple[str, ...]) -> str:
+        return " ".join(str(first[n] + k) for n in groups for k in range(sizes[n]))
+
     ms = root.find("ModelStructure")
-    old = ms.find("InitialUnknowns")
-    if old is not None:
-        ms.remove(old)
+    for child in list(ms):
+        ms.remove(child)
     if outputs:
+        out_deps, init_deps = spec.output_dependencies(), spec.initial_dependencies()
+        ou = etree.SubElement(ms, "Outputs")
+        for i, name in outputs:
+            etree.SubElement(ou, "Unknown", index=str(i), dependencies=indices(out_deps[name]))
         iu = etree.SubElement(ms, "InitialUnknowns")
-        for i in outputs:
-            etree.SubElement(iu, "Unknown", index=str(i))
+        for i, name in outputs:
+            etree.SubElement(iu, "Unknown", index=str(i), dependencies=indices(init_deps[name]))
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
 

@@ -13,12 +13,23 @@ every value in one list indexed by value reference, and wraps
 
 No exception leaves a callback (pythonfmu turns one into fmi2Fatal and a broken process):
 errors are logged with status error and the next doStep returns False (fmi2Discard).
+
+Every file an instance reads (``fmu.json``, the kernels) is found from the ``resources``
+folder the host passed to *this* instantiation, not from the imported module's location: a
+Python host that unpacks the FMU again for a second run (fmpy's ``simulate_fmu`` does, then
+deletes the folder) keeps the first run's modules imported, and their folder is gone.
+
+:func:`finalize_python_at_exit` works around pythonfmu 0.7.0's exit-time heap corruption
+in C hosts (see its docstring).
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import os
+import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
@@ -42,8 +53,7 @@ from ..sim.plant import Disturbance, Noise, Plant, PlantState
 from .controllers import ScipyLQR
 
 _PKG = Path(__file__).resolve().parents[1]
-_SPEC_FILE = _PKG / "fmu.json"
-_SPEC: dict[str, Any] | None = None
+SPEC_FILE = "fmu.json"
 REFERENCE_KINDS = ("constant", "sine", "smooth_step")
 VELOCITY_ERRORS = ("absolute", "position")  # = spec.VELOCITY_ERRORS (this module is bundled alone)
 
@@ -74,18 +84,69 @@ class Values(Protocol):
     def integer(self, name: str) -> int: ...
 
 
-def spec() -> dict[str, Any]:
-    """This FMU's specification (fmu.json beside the bundled package's modules)."""
-    global _SPEC
-    if _SPEC is None:
-        _SPEC = json.loads(_SPEC_FILE.read_text())
-    return _SPEC
+def package_dir(resources: str | None) -> Path:
+    """The bundled package's folder in the ``resources`` folder of this instantiation (the
+    imported module's own folder when there is none: the builder instantiates the class
+    outside any FMU)."""
+    if resources:
+        here = Path(resources) / _PKG.name
+        if (here / SPEC_FILE).is_file():
+            return here
+    return _PKG
 
 
-def bundled_model(kind: str, n: int, params: Any) -> Model:
-    """The model ``kind`` with its kernels from this FMU's bundle (a kernel set of its own per
-    instance: no buffers shared between instances)."""
-    ks = BundledKernelSet(_PKG / "kernels" / f"{kind}-n{n}")
+def spec(pkg: Path = _PKG) -> dict[str, Any]:
+    """The FMU's specification (``fmu.json`` at the top of the bundled package)."""
+    out: dict[str, Any] = json.loads((pkg / SPEC_FILE).read_text(encoding="utf-8"))
+    return out
+
+
+_EXIT_HOOKED: set[str] = set()
+
+
+def finalize_python_at_exit(resources: str | None, identifier: str) -> bool:
+    """Make a C host's exit finalize Python before pythonfmu's binary destroys its state.
+
+    pythonfmu 0.7.0's binary keeps the embedded interpreter in a global ``shared_ptr`` and
+    also clears that pointer from an ELF destructor (``finalizePythonInterpreter``).  A host
+    that exits without unloading the FMU's library (fmuCheck, OMSimulator) runs the global's
+    C++ destructor first (``exit`` handlers) and the ELF destructor after it (``_dl_fini``),
+    which then releases the already freed control block: a double free, reported later by
+    glibc as ``free(): corrupted unsorted chunks`` (valgrind: "Invalid read ... in
+    finalizePythonInterpreter ... inside a block free'd by __run_exit_handlers").
+
+    Here, once per loaded copy of the binary: pin the library (``dlopen`` with
+    ``RTLD_NOLOAD`` of the very file the host loaded: it is not unloaded before exit) and
+    register its ``finalizePythonInterpreter`` as an exit handler.  Exit handlers run in the
+    reverse order of registration, so this one, registered after the library's globals, runs
+    first: it finalizes the interpreter while everything is intact and clears the pointer, and
+    the two later destructors find nothing to release.  In a Python host (the interpreter
+    belongs to the host) the call only joins pythonfmu's idle thread.  Returns whether the
+    handler was registered (False outside a C-loaded FMU, e.g. at build time)."""
+    if not resources or not sys.platform.startswith("linux"):
+        return False
+    so = Path(resources).parent / "binaries" / "linux64" / f"{identifier}.so"
+    key = str(so.resolve()) if so.exists() else ""
+    if not key or key in _EXIT_HOOKED:
+        return False
+    try:
+        lib = ctypes.CDLL(key, mode=os.RTLD_NOW | os.RTLD_NOLOAD)  # only the loaded copy; pins it
+        fin = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p)
+        cxa_atexit = ctypes.CDLL(None)["__cxa_atexit"]
+    except (OSError, AttributeError):
+        return False  # not loaded by a host (or not pythonfmu's binary): nothing to do
+    cxa_atexit.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    cxa_atexit.restype = ctypes.c_int
+    if cxa_atexit(fin, None, None) != 0:
+        return False
+    _EXIT_HOOKED.add(key)
+    return True
+
+
+def bundled_model(kind: str, n: int, params: Any, pkg: Path = _PKG) -> Model:
+    """The model ``kind`` with its kernels from the FMU's bundle in ``pkg`` (a kernel set of
+    its own per instance: no buffers shared between instances)."""
+    ks = BundledKernelSet(pkg / "kernels" / f"{kind}-n{n}")
     # Model.__init__ takes its kernels from the models' registry: this package's registry is
     # private to this FMU (the package name is unique), so the bundle is registered there
     _models_base._KERNEL_SETS[(kind, n, "auto")] = ks
@@ -105,7 +166,9 @@ class SoftSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        sp = spec()
+        self._pkg = package_dir(self.resources)
+        self._spec = sp = spec(self._pkg)
+        finalize_python_at_exit(self.resources, sp["identifier"])
         self.modelName = sp["identifier"]
         self.description = sp["description"]
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=sp["step_size"])
@@ -238,7 +301,7 @@ class SoftSlave(Fmi2Slave):
             self._error = f"{self.modelName}: initialization failed: {exc}"
             if not isinstance(exc, ValueError | ArithmeticError | RuntimeError):
                 self._error += "\n" + traceback.format_exc()
-            for g in spec()["groups"]:
+            for g in self._spec["groups"]:
                 if g["causality"] == "output" and g["type"] == "Real":
                     self.publish(g["name"], [math.nan] * len(g["names"]))
             self.log(self._error, Fmi2Status.error)
@@ -263,6 +326,9 @@ class SoftSlave(Fmi2Slave):
                 f"{self.modelName}: step at t = {current_time:.9g} s failed: {exc}{detail}", Fmi2Status.error
             )
             return False
+
+    def _factory(self, kind: str, n: int, params: Any) -> Model:
+        return bundled_model(kind, n, params, self._pkg)
 
     def _initialize(self) -> None:
         raise NotImplementedError
@@ -418,7 +484,7 @@ class PlantSlave(SoftSlave):
     plant: Plant
 
     def _initialize(self) -> None:
-        self.plant = make_plant(spec(), self, self._t0)
+        self.plant = make_plant(self._spec, self, self._t0, self._factory)
         self.plant.model.kernels.build_all()
         self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
         self._out = self.span("q", "qd", "q_true", "qd_true")
@@ -466,7 +532,7 @@ class ControllerSlave(SoftSlave):
     _warned = False
 
     def _initialize(self) -> None:
-        self.controller = c = make_controller(spec(), self)
+        self.controller = c = make_controller(self._spec, self, self._factory)
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
         self._in = self.span("q", "qd", "q_d", "qd_d", "qdd_d")

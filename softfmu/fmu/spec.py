@@ -112,6 +112,51 @@ class FmuSpec:
                 return g
         raise KeyError(f"{self.identifier} has no variable group {name!r}")
 
+    def initial_dependencies(self) -> dict[str, tuple[str, ...]]:
+        """Output group → the parameter groups its value at the end of initialization
+        depends on (``ModelStructure/InitialUnknowns``); no output depends on an input then.
+
+        * plant: the state outputs are the initial state (``q0``, ``qd0``), the measured ones
+          plus the first noise sample (its std and the seed);
+        * controller: τ and e keep their start value 0 until the first doStep; π̂ is π̂(0)
+          (Slotine–Li: ``pi_hat0``; PD+: π of its nominal model, every model parameter);
+        * reference: the channels at the start time (every channel parameter), f_ext =
+          ``f_ext_const``.
+
+        At a communication point (``ModelStructure/Outputs``) no output depends on an input
+        either (:meth:`output_dependencies`)."""
+        params = tuple(g.name for g in self.groups if g.causality == "parameter")
+        deps: dict[str, tuple[str, ...]] = {}
+        for g in self.groups:
+            if g.causality != "output":
+                continue
+            if self.role == "plant":
+                which = {"q": "q", "q_true": "q", "qd": "qd", "qd_true": "qd"}[g.name]
+                noise = (f"noise_{which}_std", "noise_seed") if g.name in ("q", "qd") else ()
+                deps[g.name] = (f"{which}0", *noise)
+            elif self.role == "controller":
+                if g.name != "pi_hat":
+                    deps[g.name] = ()
+                elif self.controller == "slotine_li":
+                    deps[g.name] = ("pi_hat0",)
+                else:
+                    deps[g.name] = tuple(f.name for f in MODELS[self.model].Params.FIELDS)
+            else:
+                deps[g.name] = ("f_ext_const",) if g.name == "f_ext" else tuple(
+                    p for p in params if p != "f_ext_const"
+                )
+        return deps
+
+    def output_dependencies(self) -> dict[str, tuple[str, ...]]:
+        """Output group → the input groups it depends on at a communication point
+        (``ModelStructure/Outputs``): none, for every FMU.  Plants output their state; the
+        reference has no inputs; a controller's τ (and e, π̂) after doStep(t, h) are computed
+        from its inputs at t, during that doStep, and a later setReal of the inputs does not
+        change them until the next doStep: no direct feed-through, so a plant–controller
+        loop is no algebraic loop (the exchange of :mod:`softfmu.cosim.master`, libcosim's
+        and ECOS's: outputs are read after the step, inputs set before the next)."""
+        return {g.name: () for g in self.groups if g.causality == "output"}
+
     def to_json(self) -> dict[str, Any]:
         return {
             "identifier": self.identifier,
@@ -227,6 +272,12 @@ def _scenario_for(kind: str, n: int, section: str) -> Any:
         if sec.get("model") == kind and int(sec.get("n", sc.data["plant"].get("n", 1))) == n:
             return sc
     return None
+
+
+def _step_size(kind: str, n: int, section: str) -> float:
+    """The communication step of the shipped scenario of this model (DefaultExperiment), else 1 ms."""
+    sc = _scenario_for(kind, n, section)
+    return float(sc.h) if sc is not None else 1e-3
 
 
 def _default_params(kind: str, n: int, section: str = "plant") -> ModelParams:
@@ -382,6 +433,7 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
         n,
         f"softfmu plant: {title} (stiff ROS34PW2 integrator, measurement noise, step disturbance)",
         tuple(groups),
+        step_size=_step_size(kind, n, "plant"),
     )
 
 
@@ -422,6 +474,7 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
         if getattr(c, "variant", None) == variant and hasattr(c, "K_pi"):
             gains.update(K_pi=c.K_pi, pi_hat0=c.pi_hat0)
     params = _default_params(kind, n, "controller")
+    step = _step_size(kind, n, "controller")
     groups = [
         *_io(kind, model, "input", ("q", "qd"), "measured "),
         *_io(kind, model, "input", ("q_d", "qd_d", "qdd_d"), ""),
@@ -489,7 +542,7 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
             _vec("Q_qd", "parameter", "LQR weight on qd - qd_d", 0.01, ("",) * nq, labels),
             _vec("R", "parameter", "LQR weight on tau", 1.0, ("",) * nu, _tau_labels(kind, model)),
             _vec("q_star", "parameter", "linearization point", 0.0, _coord_units(kind, nq, "q"), labels),
-            _scalar("h", "sampling step the design assumes (use the communication step)", 1e-3, "s"),
+            _scalar("h", "sampling step the design assumes (use the communication step)", step, "s"),
         ]
     what = "controller model: " if controller == "slotine_li" else "nominal model: "
     groups += _param_groups(kind, model, params, what)
@@ -511,6 +564,7 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
         tuple(groups),
         controller=controller,
         variant=variant,
+        step_size=step,
         notes=notes,
     )
 
@@ -575,6 +629,7 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
         f"softfmu reference generator: {nq} channels (constant, sine, quintic smooth step), {kind} model, "
         "and a constant external tip force for the plant",
         tuple(groups),
+        step_size=_step_size(kind, n, "controller"),
     )
 
 

@@ -59,7 +59,7 @@ def write_bundle(ks: KernelSet, keys: Iterable[str], dest: Path, casadi: bool = 
             raise BuildError("no C compiler found: the substep loop cannot be compiled for the bundle")
         out.append(Path(shutil.copyfile(loop, dest / driver.LIBRARY)))
     bundled = dict(meta, bundled=shipped)
-    (dest / META).write_text(json.dumps(bundled, indent=1))
+    (dest / META).write_text(json.dumps(bundled, indent=1), encoding="utf-8")
     out.append(dest / META)
     return out
 
@@ -79,7 +79,7 @@ class BundledKernelSet(KernelSet):
         meta_path = self.dir / META
         if not meta_path.exists():
             raise BuildError(f"kernel bundle {self.dir} has no {META}")
-        self._meta = json.loads(meta_path.read_text())
+        self._meta = json.loads(meta_path.read_text(encoding="utf-8"))
         self.kind, self.n = str(self._meta["kind"]), int(self._meta["n"])
         self.requested = backend
         self._loaded: dict[str, Function] = {}

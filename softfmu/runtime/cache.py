@@ -75,7 +75,7 @@ def compiler() -> str | None:
 @contextlib.contextmanager
 def _locked(path: Path) -> Iterator[None]:
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_suffix(".lock"), "w") as fh:
+    with open(path.with_suffix(".lock"), "w", encoding="utf-8") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
@@ -122,7 +122,7 @@ class KernelSet:
                 with _locked(self.dir):
                     if not meta_path.exists():
                         self._build_symbolic()
-            self._meta = json.loads(meta_path.read_text())
+            self._meta = json.loads(meta_path.read_text(encoding="utf-8"))
         return self._meta
 
     def _build_symbolic(self) -> None:
@@ -193,7 +193,7 @@ class KernelSet:
             tmp_so = Path(tmp) / f"{key}.so"
             cmd = [cc, *CFLAGS, "-o", str(tmp_so), str(Path(tmp) / f"{key}.c")]
             print(f"softfmu: compiling {self.kind} n={self.n} {key} ...", file=sys.stderr, flush=True)
-            proc = subprocess.run(cmd, capture_output=True, text=True)
+            proc = subprocess.run(cmd, capture_output=True, encoding="utf-8")
             if proc.returncode != 0:
                 raise BuildError(f"compiling {key} failed:\n{proc.stderr[-2000:]}")
             os.replace(Path(tmp) / f"{key}.c", c_file)

@@ -59,7 +59,7 @@ def compile_library(dest: Path, cc: str) -> None:
     with tempfile.TemporaryDirectory(dir=dest.parent) as tmp:
         out = Path(tmp) / LIBRARY
         proc = subprocess.run(
-            [cc, *CFLAGS, "-o", str(out), str(SOURCE), "-lm"], capture_output=True, text=True
+            [cc, *CFLAGS, "-o", str(out), str(SOURCE), "-lm"], capture_output=True, encoding="utf-8"
         )
         if proc.returncode != 0:
             raise BuildError(f"compiling {SOURCE.name} failed:\n{proc.stderr[-2000:]}")

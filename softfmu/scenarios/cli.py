@@ -49,8 +49,8 @@ def _compare(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tag = "_".join([args.name, *args.variant])
-    (out / f"{tag}_compare.md").write_text(table + "\n")
-    (out / f"{tag}_compare.json").write_text(json.dumps(rows, indent=2, default=float))
+    (out / f"{tag}_compare.md").write_text(table + "\n", encoding="utf-8")
+    (out / f"{tag}_compare.json").write_text(json.dumps(rows, indent=2, default=float), encoding="utf-8")
     return 0
 
 
@@ -112,9 +112,9 @@ def _accuracy(args: argparse.Namespace) -> int:
         out / f"{tag}_accuracy.json",
         plot_accuracy(study, out / f"{tag}_accuracy.png", sc.noise().q_std or None),
     ]
-    files[0].write_text(table + "\n")
+    files[0].write_text(table + "\n", encoding="utf-8")
     study_json = dict(study, points=[p.as_dict() for p in study["points"]])
-    files[1].write_text(json.dumps(study_json, indent=1, default=float))
+    files[1].write_text(json.dumps(study_json, indent=1, default=float), encoding="utf-8")
     for f in files:
         print(f"wrote {f}")
     return 0
@@ -178,7 +178,7 @@ def _paper(args: argparse.Namespace) -> int:
         ]
         print(lines[-2], flush=True)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    (out / "summary.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {out / 'summary.md'} and the plots next to it")
     return 0
 

@@ -67,6 +67,6 @@ def run_scenario(
     shape = plot_shape_trace(sc.plant_model(), res, out / f"{tag}_shape.png", title=sc.title)
     summary["files"] = [str(csv), str(fig), str(shape)]
     tmp = out / f"{tag}_metrics.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, default=float))
+    tmp.write_text(json.dumps(summary, indent=2, default=float), encoding="utf-8")
     tmp.replace(out / f"{tag}_metrics.json")
     return summary

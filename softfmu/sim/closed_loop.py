@@ -66,7 +66,7 @@ class ClosedLoopResult:
         """Write atomically (a temporary file renamed into place)."""
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(self.columns())
             w.writerows(self.table().tolist())
