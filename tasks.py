@@ -62,7 +62,7 @@ def main() -> int:
             print("validation: " + (f"FAILED {', '.join(failed)}" if failed else "every campaign passed"))
             return 1 if failed else 0
         else:
-            run(env_bin / "ruff", "check", "softfmu", "tests", "tasks.py")
+            run(env_bin / "ruff", "check", "softfmu", "tests", "examples", "tasks.py")
             run(env_bin / "mypy")
             run(PY, "-m", "pytest", "-q", *args)
     except subprocess.CalledProcessError as exc:
