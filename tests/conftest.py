@@ -78,6 +78,32 @@ def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Pat
     return out
 
 
+@pytest.fixture(scope="session")
+def fmu_folders(request: pytest.FixtureRequest, fmus: dict[str, Path]) -> list[Path]:
+    """Every folder of FMUs the build makes: the pythonfmu ones, and the native twins where
+    the project builds them (fixture ``native_fmus``)."""
+    out = [next(iter(fmus.values())).parent]
+    try:
+        native = request.getfixturevalue("native_fmus")
+    except pytest.FixtureLookupError:
+        return out
+    return out + [next(iter(native.values())).parent] if native else out
+
+
+@pytest.fixture(scope="session")
+def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folders: list[Path]) -> list[Path]:
+    """Every folder of SSP systems: the pythonfmu ones and, with native FMUs, the native ones."""
+    out = [ssps]
+    if len(fmu_folders) > 1:
+        import importlib
+
+        native_ssp = importlib.import_module("softfmu.native.ssp")
+        folder = tmp_path_factory.mktemp("native_ssp")
+        native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
+        out.append(folder)
+    return out
+
+
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
 def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips

@@ -34,11 +34,13 @@ def fmu_dir(fmus: dict[str, Path]) -> Path:
     return next(iter(fmus.values())).parent
 
 
-def test_compliance_checker_passes_every_fmu(fmus: dict[str, Path], tmp_path: Path) -> None:
+def test_compliance_checker_passes_every_fmu(
+    fmus: dict[str, Path], fmu_folders: list[Path], tmp_path: Path
+) -> None:
     """fmuCheck -k xml and -k cs (20 steps of the FMU's DefaultExperiment step, the C locale,
     pythonfmu FMUs with the `softfmu env` lines): exit 0 (no crash at teardown), no error and
     no warning from the checker or the FMU."""
-    paths = imp.all_fmus(fmu_dir(fmus))
+    paths = [p for d in fmu_folders for p in imp.all_fmus(d)]
     assert len(paths) >= len(fmus)
     bad = []
     for path in paths:
@@ -68,13 +70,13 @@ def _master(
     return z["t"], {str(n): z["data"][:, i] for i, n in enumerate(z["names"])}
 
 
-def test_omsimulator_runs_every_ssp_like_the_master(ssps: Path, tmp_path: Path) -> None:
+def test_omsimulator_runs_every_ssp_like_the_master(ssp_folders: list[Path], tmp_path: Path) -> None:
     """Every .ssp in OMSimulator (1 s, its step from the system's oms annotation): exit 0, no
     algebraic loop reported, every output equal to the softfmu master's run of the same system
     (nominal set, run in the C locale) within OMS_BOUND."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")} | imp.C_LOCALE
     report = {}
-    paths = imp.all_ssps(ssps)
+    paths = [p for d in ssp_folders for p in imp.all_ssps(d)]
     assert paths
     for ssp in paths:
         oms = imp.omsimulator(ssp, tmp_path, 1.0)
@@ -86,7 +88,7 @@ def test_omsimulator_runs_every_ssp_like_the_master(ssps: Path, tmp_path: Path) 
         assert np.isclose(oms.t[-1], t[-1]) and len(oms.t) == len(t), (ssp.name, oms.t[-3:], t[-3:])
         assert set(ref) <= set(oms.signals), sorted(set(ref) - set(oms.signals))
         diff, where = imp.max_rel_difference(oms.t, oms.signals, t, ref)
-        report[ssp.stem] = (diff, where)
+        report[str(ssp.relative_to(ssp.parents[1]))] = (diff, where)
     print(json.dumps(report))
     assert all(d <= OMS_BOUND for d, _ in report.values()), report
 
@@ -148,19 +150,14 @@ def test_fmu_and_command_line_in_the_c_locale(fmus: dict[str, Path], ssps: Path,
 
 
 def test_fmucontainer_combines_plant_controller_reference(
-    fmus: dict[str, Path], ssps: Path, tmp_path: Path
+    fmu_folders: list[Path], ssps: Path, tmp_path: Path
 ) -> None:
     """fmu-manipulation-toolbox's fmucontainer packs scenario 2's plant, controller and
     reference (every FMU folder of the build that holds them: pythonfmu, native) into one FMU;
     in fmpy, in the C locale, it equals the softfmu master's run of the same system (the
     container exchanges like the master: Jacobi, initial outputs passed before the first step)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")} | imp.C_LOCALE
-    base = fmu_dir(fmus)
-    folders = [
-        d
-        for d in [base, *sorted(p for p in base.rglob("*") if p.is_dir())]
-        if (d / "Plant_pendulum_pcc.fmu").is_file()
-    ]
+    folders = [d for d in fmu_folders if (d / "Plant_pendulum_pcc.fmu").is_file()]
     assert folders
     t, ref = _master(ssps / "pendulum_pcc.ssp", 1.0, tmp_path, env)
     for i, d in enumerate(folders):
