@@ -68,6 +68,42 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) ->
     return {p.stem: p for p in paths}
 
 
+@pytest.fixture(scope="session")
+def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
+    """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
+    from softfmu.cosim.generate import build_ssps
+
+    out = tmp_path_factory.mktemp("ssp")
+    build_ssps(out, next(iter(fmus.values())).parent, log=None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def fmu_folders(request: pytest.FixtureRequest, fmus: dict[str, Path]) -> list[Path]:
+    """Every folder of FMUs the build makes: the pythonfmu ones, and the native twins where
+    the project builds them (fixture ``native_fmus``)."""
+    out = [next(iter(fmus.values())).parent]
+    try:
+        native = request.getfixturevalue("native_fmus")
+    except pytest.FixtureLookupError:
+        return out
+    return out + [next(iter(native.values())).parent] if native else out
+
+
+@pytest.fixture(scope="session")
+def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folders: list[Path]) -> list[Path]:
+    """Every folder of SSP systems: the pythonfmu ones and, with native FMUs, the native ones."""
+    out = [ssps]
+    if len(fmu_folders) > 1:
+        import importlib
+
+        native_ssp = importlib.import_module("softfmu.native.ssp")
+        folder = tmp_path_factory.mktemp("native_ssp")
+        native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
+        out.append(folder)
+    return out
+
+
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
 def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips
@@ -96,7 +132,7 @@ def run_host(
 ) -> dict[str, Any]:
     """Run a job of a host script in a fresh Python process; its JSON result (asserted ok)."""
     path = tmp_path / f"job_{job['task']}_{len(list(tmp_path.glob('job_*')))}.json"
-    path.write_text(json.dumps(job))
+    path.write_text(json.dumps(job), encoding="utf-8")
     proc = subprocess.run(
         [sys.executable, str(script), str(path)], capture_output=True, text=True, timeout=timeout, env=env
     )

@@ -82,7 +82,7 @@ def compile_library(dest: Path, cc: str) -> None:
     with tempfile.TemporaryDirectory(dir=dest.parent) as tmp:
         out = Path(tmp) / LIBRARY
         proc = subprocess.run(
-            [cc, *CFLAGS, "-o", str(out), *map(str, SOURCES), "-lm"], capture_output=True, text=True
+            [cc, *CFLAGS, "-o", str(out), *map(str, SOURCES), "-lm"], capture_output=True, encoding="utf-8"
         )
         if proc.returncode != 0:
             names = ", ".join(f.name for f in SOURCES)
