@@ -156,6 +156,11 @@ def task_state(job: dict[str, Any]) -> dict[str, Any]:
     return {"first": first, "again": again, "restored": restored, "size": len(blob), "messages": f.messages}
 
 
+def task_states(job: dict[str, Any]) -> dict[str, Any]:
+    """Several ``state`` jobs in one process, in order."""
+    return {"results": [task_state(j) for j in job["jobs"]]}
+
+
 def task_many(job: dict[str, Any]) -> dict[str, Any]:
     """``count`` instances alive at once, then ``cycles`` instantiate/step/free cycles."""
     h, steps = job["h"], job["steps"]

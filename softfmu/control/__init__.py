@@ -2,11 +2,12 @@
 
 from .baselines import LQR, ComputedTorque, PDPlus
 from .reference import Reference, ReferenceChannel
-from .slotine_li import Controller, ControllerOutput, SlotineLi
+from .slotine_li import Controller, ControllerOutput, ControllerState, SlotineLi
 
 __all__ = [
     "Controller",
     "ControllerOutput",
+    "ControllerState",
     "SlotineLi",
     "PDPlus",
     "ComputedTorque",

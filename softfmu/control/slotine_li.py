@@ -13,6 +13,7 @@ gravity; every other physical parameter is learnt in π̂.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -33,6 +34,25 @@ class ControllerOutput(NamedTuple):
     singular: bool = False
 
 
+@dataclass(frozen=True)
+class ControllerState:
+    """A controller's internal state z: π̂ (n_π,) for the adaptive ones, empty for static ones.
+    Everything that determines the controller's future (saved by getFMUstate)."""
+
+    z: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready and exact."""
+        return {"z": list(self.z)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ControllerState:
+        try:
+            return cls(tuple(float(v) for v in d["z"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StateError(f"not a controller state: {exc!r} in {sorted(d)}.") from None
+
+
 def _diag(value: Any, size: int, name: str, allow_zero: bool = False) -> np.ndarray:
     v = np.asarray(value, dtype=float).reshape(-1)
     if v.size == 1:
@@ -51,8 +71,9 @@ class Controller:
     """A sampled controller of the model's nq coordinates and nu inputs.
 
     ``step(q, qd, q_d, qd_d, qdd_d, h)`` returns the output held over the next h and advances
-    the internal state; ``output(...)`` only evaluates.  ``state`` is a flat array that
-    ``set_state`` restores (getFMUstate).
+    the internal state; ``output(...)`` only evaluates.  ``state`` is the internal state as a
+    flat array; ``get_state`` the same as a :class:`ControllerState` (getFMUstate), which
+    ``set_state`` restores (it also takes the flat array).
     """
 
     model: Model
@@ -75,11 +96,20 @@ class Controller:
     def state(self) -> np.ndarray:
         return np.zeros(0)
 
-    def set_state(self, state: np.ndarray) -> None:
-        if np.asarray(state).size != self.state.size:
-            raise StateError(
-                f"controller state has {np.asarray(state).size} entries, expected {self.state.size}"
-            )
+    def get_state(self) -> ControllerState:
+        return ControllerState(tuple(self.state.tolist()))
+
+    def set_state(self, state: ControllerState | np.ndarray) -> None:
+        z = self._z(state)
+        if z.size:
+            raise StateError(f"controller state has {z.size} entries, expected 0")
+
+    def _z(self, state: ControllerState | np.ndarray) -> np.ndarray:
+        """The flat state checked for size."""
+        z = np.array(state.z if isinstance(state, ControllerState) else state, dtype=float).reshape(-1)
+        if z.size != self.state.size:
+            raise StateError(f"controller state has {z.size} entries, expected {self.state.size}")
+        return z
 
     def reset(self) -> None:
         """Back to the initial internal state."""
@@ -171,9 +201,8 @@ class SlotineLi(Controller):
     def state(self) -> np.ndarray:
         return self._pi_hat.copy()
 
-    def set_state(self, state: np.ndarray) -> None:
-        super().set_state(state)
-        self._pi_hat = np.asarray(state, dtype=float).reshape(-1).copy()
+    def set_state(self, state: ControllerState | np.ndarray) -> None:
+        self._pi_hat = self._z(state)
 
     def reset(self) -> None:
         self._pi_hat = self.pi_hat0.copy()

@@ -32,7 +32,7 @@ from pythonfmu.enums import Fmi2Status
 from ..control.actuation import ActuationInverse
 from ..control.baselines import ComputedTorque, PDPlus
 from ..control.reference import Reference, ReferenceChannel
-from ..control.slotine_li import Controller, SlotineLi
+from ..control.slotine_li import Controller, ControllerState, SlotineLi
 from ..models import MODELS
 from ..models import base as _models_base
 from ..models.base import Model
@@ -434,29 +434,10 @@ class PlantSlave(SoftSlave):
         self._outputs()
 
     def _core_state(self) -> dict[str, Any]:
-        s = self.plant.get_state()
-        return {
-            "t": s.t,
-            "x": s.x.tolist(),
-            "h_next": s.h_next,
-            "rng": s.rng,
-            "y": s.y.tolist(),
-            "accepted": s.accepted,
-            "rejected": s.rejected,
-        }
+        return self.plant.get_state().to_dict()
 
     def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.plant.set_state(
-            PlantState(
-                s["t"],
-                np.array(s["x"]),
-                s["h_next"],
-                s["rng"],
-                np.array(s["y"]),
-                s["accepted"],
-                s["rejected"],
-            )
-        )
+        self.plant.set_state(PlantState.from_dict(s))
 
 
 class ControllerSlave(SoftSlave):
@@ -487,10 +468,10 @@ class ControllerSlave(SoftSlave):
             self.publish("pi_hat", c.pi_hat)
 
     def _core_state(self) -> dict[str, Any]:
-        return {"state": self.controller.state.tolist()}
+        return self.controller.get_state().to_dict()
 
     def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.controller.set_state(np.array(s["state"], dtype=float))
+        self.controller.set_state(ControllerState.from_dict(s))
 
 
 class ReferenceSlave(SoftSlave):

@@ -16,6 +16,7 @@ import ctypes
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -88,6 +89,49 @@ class IntegratorStats:
     rejected: int = 0
 
 
+@dataclass(frozen=True)
+class IntegratorState:
+    """Everything of the integrator that determines its future (an FMU saves it).
+
+    h_next : the proposed next substep [s] (None: the interval itself at the next call)
+    h_jump : the first substep accepted after the last jump of u [s] (the restart after the
+        next jump), None before any jump
+    u_prev : the inputs of the last interval (a jump is a change of them), None before the
+        first interval
+    accepted, rejected : substep counts
+    """
+
+    h_next: float | None = None
+    h_jump: float | None = None
+    u_prev: tuple[float, ...] | None = None
+    accepted: int = 0
+    rejected: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready and exact (floats survive ``json`` round trips bit for bit)."""
+        return {
+            "h_next": self.h_next,
+            "h_jump": self.h_jump,
+            "u_prev": None if self.u_prev is None else list(self.u_prev),
+            "accepted": self.accepted,
+            "rejected": self.rejected,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> IntegratorState:
+        try:
+            u = d["u_prev"]
+            return cls(
+                None if d["h_next"] is None else float(d["h_next"]),
+                None if d["h_jump"] is None else float(d["h_jump"]),
+                None if u is None else tuple(float(v) for v in u),
+                int(d["accepted"]),
+                int(d["rejected"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StateError(f"not an integrator state: {exc!r} in {sorted(d)}.") from None
+
+
 class Integrator:
     """Integrates one model with fixed parameters; ``advance`` is the interval step.
 
@@ -115,12 +159,13 @@ class Integrator:
         self._p[:] = p
         self._x_new, self._err = step.outputs
         self._check = check
-        self.h_next: float | None = self.settings.h_init
-        # restart after a jump of u: the first substep accepted after the previous jump (the
-        # sampled τ jumps every interval and re-excites the same fast layer; starting where
-        # the last layer was resolved saves the rejections that would shrink h_next again)
-        self.h_jump: float | None = None
-        self.u_prev: np.ndarray | None = None
+        # the state (IntegratorState): the proposed substep; the restart after a jump of u,
+        # the first substep accepted after the previous jump (the sampled τ jumps every
+        # interval and re-excites the same fast layer; starting where the last layer was
+        # resolved saves the rejections that would shrink h_next again); the last inputs
+        self._h_next: float | None = self.settings.h_init
+        self._h_jump: float | None = None
+        self._u_prev: np.ndarray | None = None
         self.stats = IntegratorStats()
         self._native: _NativeLoop | None = None
         if driver is not None and isinstance(step, CFunction):
@@ -130,6 +175,36 @@ class Integrator:
     def native(self) -> bool:
         """Whether the substeps run in the compiled loop."""
         return self._native is not None
+
+    @property
+    def h_next(self) -> float | None:
+        """The proposed next substep [s]."""
+        return self._h_next
+
+    @property
+    def h_jump(self) -> float | None:
+        """The first substep accepted after the last jump of u [s]."""
+        return self._h_jump
+
+    def get_state(self) -> IntegratorState:
+        """The state that determines the future (a value: later steps do not change it)."""
+        u = self._u_prev
+        return IntegratorState(
+            self._h_next,
+            self._h_jump,
+            None if u is None else tuple(u.tolist()),
+            self.stats.accepted,
+            self.stats.rejected,
+        )
+
+    def set_state(self, state: IntegratorState) -> None:
+        """Continue from ``state`` (from :meth:`get_state` of this or an equal integrator)."""
+        u = state.u_prev
+        if u is not None and len(u) != self._u.size:
+            raise StateError(f"integrator state has {len(u)} inputs, this integrator {self._u.size}.")
+        self._h_next, self._h_jump = state.h_next, state.h_jump
+        self._u_prev = None if u is None else np.array(u, dtype=float)
+        self.stats.accepted, self.stats.rejected = state.accepted, state.rejected
 
     def set_parameters(self, p: np.ndarray) -> None:
         self._p[:] = p
@@ -142,16 +217,16 @@ class Integrator:
         self._u[:] = u
         # bitwise comparison (a sign change of a zero counts as a jump: harmless, and 5x
         # cheaper than np.array_equal at these sizes)
-        jumped = self.u_prev is not None and self._u.tobytes() != self.u_prev.tobytes()
-        self.u_prev = self._u.copy()
+        jumped = self._u_prev is not None and self._u.tobytes() != self._u_prev.tobytes()
+        self._u_prev = self._u.copy()
         done = 0.0
-        h = min(self.h_next or H, s.h_max or math.inf)
-        if jumped and self.h_jump is not None:
-            h = min(h, _JUMP_GROWTH * self.h_jump)  # may grow from one jump to the next
+        h = min(self._h_next or H, s.h_max or math.inf)
+        if jumped and self._h_jump is not None:
+            h = min(h, _JUMP_GROWTH * self._h_jump)  # may grow from one jump to the next
         if self._native is not None:
-            xk, first = self._native.run(x, h, H, self)
+            xk, first, self._h_next = self._native.run(x, h, H, self)
             if jumped:
-                self.h_jump = first
+                self._h_jump = first
             return xk
         xk = np.array(x, dtype=float)
         first_accepted: float | None = None
@@ -196,9 +271,9 @@ class Integrator:
                 if h < s.h_min:
                     raise _below_h_min(s, e)
             h = min(h, s.h_max or math.inf)
-        self.h_next = h
+        self._h_next = h
         if jumped:
-            self.h_jump = first_accepted
+            self._h_jump = first_accepted
         return xk
 
 
@@ -229,8 +304,9 @@ class _NativeLoop:
         self._head = (fn, arg, res, iw, w, ctypes.addressof(self._settings), self._lower.ctypes.data)
         self._tail = (self._x.ctypes.data, self._io.ctypes.data, self._stats.ctypes.data)
 
-    def run(self, x: np.ndarray, h: float, H: float, integ: Integrator) -> tuple[np.ndarray, float]:
-        """x at t + H and the first accepted substep; updates ``integ``'s h_next and stats."""
+    def run(self, x: np.ndarray, h: float, H: float, integ: Integrator) -> tuple[np.ndarray, float, float]:
+        """x at t + H, the first accepted substep and the proposed next; updates ``integ``'s
+        stats."""
         self._x[:] = x
         io, st = self._io, self._stats
         io[0] = h
@@ -239,8 +315,7 @@ class _NativeLoop:
         integ.stats.accepted += int(st[0])
         integ.stats.rejected += int(st[1])
         if status == native.OK:
-            integ.h_next = float(io[0])
-            return self._x.copy(), float(io[1])
+            return self._x.copy(), float(io[1]), float(io[0])
         s = integ.settings
         if status == native.TOO_MANY:
             raise _too_many(s, H, float(io[2]))

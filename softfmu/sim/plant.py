@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..errors import ParameterError, StateError
 from ..models.base import Model
-from ..runtime.integrator import IntegratorSettings
+from ..runtime.integrator import IntegratorSettings, IntegratorState
 
 
 @dataclass(frozen=True)
@@ -76,18 +76,42 @@ class Disturbance:
         return t >= self.start - 1e-9 * h
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlantState:
-    """Everything that determines the plant's future: saved by getFMUstate."""
+    """Everything that determines the plant's future (saved by getFMUstate).
+
+    t [s]; x = (q, q̇) the true state; y = (q, q̇) measured at t (with noise); rng : the noise
+    generator's state, an opaque JSON-serializable value; integrator : its state.
+    """
 
     t: float
-    x: np.ndarray
-    h_next: float | None
-    rng: dict[str, Any]
-    y: np.ndarray  # the measured outputs at t (q, q̇ with noise)
-    accepted: int = 0
-    rejected: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    rng: Any
+    integrator: IntegratorState
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready and exact: ``from_dict(json.loads(json.dumps(s.to_dict()))) == s``."""
+        return {
+            "t": self.t,
+            "x": list(self.x),
+            "y": list(self.y),
+            "rng": copy.deepcopy(self.rng),
+            "integrator": self.integrator.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PlantState:
+        try:
+            return cls(
+                float(d["t"]),
+                tuple(float(v) for v in d["x"]),
+                tuple(float(v) for v in d["y"]),
+                copy.deepcopy(d["rng"]),
+                IntegratorState.from_dict(d["integrator"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StateError(f"not a plant state: {exc!r} in {sorted(d)}.") from None
 
 
 class Plant:
@@ -159,27 +183,17 @@ class Plant:
 
     # -- state save / restore (getFMUstate) -----------------------------------------------
     def get_state(self) -> PlantState:
-        integ = self.integrator
-        st = integ.stats
-        u_prev = None if integ.u_prev is None else integ.u_prev.copy()
         return PlantState(
             self.t,
-            self.x.copy(),
-            integ.h_next,
-            copy.deepcopy(dict(self._rng.bit_generator.state)),
-            self.y.copy(),
-            st.accepted,
-            st.rejected,
-            {"h_jump": integ.h_jump, "u_prev": u_prev},
+            tuple(self.x.tolist()),
+            tuple(self.y.tolist()),
+            copy.deepcopy(self._rng.bit_generator.state),
+            self.integrator.get_state(),
         )
 
     def set_state(self, s: PlantState) -> None:
-        if s.x.shape != self.x.shape:
-            raise StateError(f"plant state has {s.x.size} entries, this plant {self.x.size}")
-        self.t, self.x, self.y = float(s.t), s.x.copy(), s.y.copy()
-        self.integrator.h_next = s.h_next
-        self.integrator.h_jump = s.extra.get("h_jump")
-        u_prev = s.extra.get("u_prev")
-        self.integrator.u_prev = None if u_prev is None else np.array(u_prev, dtype=float)
-        self.integrator.stats.accepted, self.integrator.stats.rejected = s.accepted, s.rejected
+        if len(s.x) != self.x.size or len(s.y) != self.y.size:
+            raise StateError(f"plant state has {len(s.x)} entries, this plant {self.x.size}.")
+        self.integrator.set_state(s.integrator)
+        self.t, self.x, self.y = float(s.t), np.array(s.x, dtype=float), np.array(s.y, dtype=float)
         self._rng.bit_generator.state = copy.deepcopy(s.rng)
