@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..cliutil import emit_result, parse_result
-from ..errors import ParameterError
+from ..errors import FMUError, ParameterError
 
 #: (system, parameter set) pairs measured by default
 RUNS = (
@@ -56,7 +56,7 @@ def select_runs(names: list[str]) -> tuple[tuple[str, str], ...]:
 
 def _child(job: dict[str, Any]) -> dict[str, Any]:
     """In a fresh process: the full run, then an instrumented short one."""
-    from . import master as M
+    from . import instance as M
     from .master import run_ssp
 
     res = run_ssp(job["ssp"], job["set"], log=None)
@@ -68,11 +68,11 @@ def _child(job: dict[str, Any]) -> dict[str, Any]:
         "loop_s": res.info["loop_s"],
     }
     acc: dict[str, float] = defaultdict(float)
-    orig = M._Slave.__init__
+    orig = M.Instance.__init__
     pc = time.perf_counter
 
-    def init(self: Any, name: str, info: Any, cb: Any) -> None:
-        orig(self, name, info, cb)
+    def init(self: Any, name: str, info: Any, cb: Any, log_of: Any) -> None:
+        orig(self, name, info, cb, log_of)
         for attr in ("do_step", "get_real", "set_real"):
             f = getattr(self, attr)
 
@@ -99,10 +99,10 @@ def _child(job: dict[str, Any]) -> dict[str, Any]:
         timed_nop()
     wrapper = (pc() - t) / 20000
     acc.clear()
-    M._Slave.__init__ = init  # type: ignore[method-assign, assignment]
+    M.Instance.__init__ = init  # type: ignore[method-assign, assignment]
     steps = min(2000, res.info["n_steps"])
     short = run_ssp(job["ssp"], job["set"], stop_time=steps * res.info["h"], log=None)
-    M._Slave.__init__ = orig  # type: ignore[method-assign]
+    M.Instance.__init__ = orig  # type: ignore[method-assign]
     calls = {k: v / steps * 1e6 for k, v in acc.items()}
     n_calls = sum(1 for _ in calls)
     out["calls_us"] = calls
@@ -125,7 +125,7 @@ def run_child(ssp: Path, set_name: str) -> dict[str, Any]:
         os.unlink(fh.name)
     result = parse_result(proc.stdout)
     if proc.returncode != 0 or result is None:
-        raise RuntimeError(f"benchmark run of {ssp} failed: {proc.stderr[-2000:]}")
+        raise FMUError(f"The benchmark run of {ssp} failed: {proc.stderr[-2000:]}")
     return result
 
 

@@ -13,38 +13,38 @@ Semantics (the same as :func:`softfmu.sim.closed_loop.simulate`, libcosim and EC
 * row k of the result holds every component's outputs at t_k (after k steps); a step an FMU
   discards ends the run with status ``"diverged"`` and the rows up to t_k, as ``simulate``;
 * connections carry ``ssc:LinearTransformation`` (factor · value + offset);
-* every instance is terminated and freed whatever happens (except after fmi2Fatal, when a
-  pythonfmu instance must not be touched again); FMU log messages are collected (logging on)
-  and passed to ``log``; an FMU that logs an error while initializing (a parameter out of
-  range: pythonfmu cannot fail ``exitInitializationMode``) stops the run with that message.
+* every FMI call's status goes through one check (:mod:`.instance`): an error or fatal status
+  raises :class:`~softfmu.errors.FMUCallError` (component, function, status); every instance
+  is terminated and freed whatever happens, except that a failed one is only freed and a
+  fatal one is never called again; FMU log messages are collected (logging on) and passed to
+  ``log``; an FMU that logs an error while initializing (a parameter out of range: pythonfmu
+  cannot fail ``exitInitializationMode``) stops the run with that message.
 
 Speed: one ``fmi2GetReal`` and one ``fmi2SetReal`` per FMU and step, on preallocated ctypes
-arrays that share memory with numpy (the exchange is one ``numpy.take``).
+arrays that share memory with numpy (the exchange is one ``numpy.take``); one exchange
+(:class:`~.instance.Port` ``read``/``write``) for both algorithms.
 """
 
 from __future__ import annotations
 
-import atexit
 import csv
 import fnmatch
-import hashlib
 import logging
 import math
-import shutil
-import tempfile
 import time
 from collections.abc import Callable, Sequence
-from ctypes import byref, c_double, c_uint
+from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .ssp import FmuInfo, SSPError, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
+from ..errors import FMUError, SSPError
+from .instance import STATUS, Instance, Port
+from .ssp import FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
-STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _log = logging.getLogger("softfmu.cosim")
 
 
@@ -146,118 +146,6 @@ class CosimResult:
         return cls(table[:, 0], header[1:], table[:, 1:], info={"csv": str(path)})
 
 
-# -- FMUs -----------------------------------------------------------------------------------
-_EXTRACTED: dict[str, str] = {}
-
-
-def _cleanup() -> None:
-    for d in _EXTRACTED.values():
-        shutil.rmtree(d, ignore_errors=True)
-
-
-atexit.register(_cleanup)
-
-
-def extracted(path: Path) -> str:
-    """The FMU unpacked once per process and content (later pythonfmu instances keep using the
-    first instance's folder, so it must live as long as the process)."""
-    from fmpy import extract
-
-    key = hashlib.sha256(path.read_bytes()).hexdigest()
-    if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="softfmu_fmu_"))
-    return _EXTRACTED[key]
-
-
-class _Slave:
-    """One FMU instance with raw access to the FMI functions it is stepped with."""
-
-    def __init__(self, name: str, info: FmuInfo, callbacks: Any) -> None:
-        from fmpy.fmi2 import FMU2Slave
-
-        self.name, self.info = name, info
-        self.fatal = False
-        self.state = "loaded"
-        self.fmu = FMU2Slave(
-            guid=info.guid,
-            unzipDirectory=extracted(info.path),
-            modelIdentifier=info.identifier,
-            instanceName=name,
-        )
-        try:
-            self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
-        except Exception as exc:
-            self.fmu.freeLibrary()
-            self.state = "freed"
-            raise SSPError(
-                f"component {name!r}: {info.path.name} could not be instantiated ({exc})"
-            ) from None
-        self.state = "instantiated"
-        self.c = self.fmu.component
-        fn = getattr(self.fmu, "_functions", {})
-
-        def raw(n: str) -> Any:
-            return fn.get(n) or getattr(self.fmu, n)
-
-        self.do_step = raw("fmi2DoStep")
-        self.get_real = raw("fmi2GetReal")
-        self.set_real = raw("fmi2SetReal")
-
-    def call(self, what: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
-        """A wrapped fmpy call; FMICallException → SSPError (fatal remembered)."""
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            fn(*args, **kwargs)
-        except FMICallException as exc:
-            if exc.status >= 4:
-                self.fatal = True
-            raise SSPError(f"component {self.name!r}: {what} failed ({STATUS[exc.status]})") from None
-
-    def close(self) -> None:
-        from fmpy.fmi1 import FMICallException
-
-        if self.fatal or self.state in ("freed", "loaded"):
-            return  # after fmi2Fatal a pythonfmu instance must not be called again
-        if self.state == "initialized":
-            try:
-                self.fmu.terminate()
-            except FMICallException:
-                pass
-        try:
-            self.fmu.freeInstance()
-        except Exception:
-            pass
-        self.state = "freed"
-
-
-@dataclass
-class _Port:
-    """A component's exchange buffers: outputs into a slice of y, inputs gathered from y."""
-
-    slave: _Slave
-    n_out: int
-    out_vr: Any
-    out_ct: Any
-    n_in: int
-    in_vr: Any
-    in_idx: np.ndarray
-    u: np.ndarray
-    u_ct: Any
-    linear: bool
-    factor: np.ndarray
-    offset: np.ndarray
-
-
-def _ct(arr: np.ndarray) -> Any:
-    """A ctypes double array sharing memory with a float64 numpy array (or a slice of one)."""
-    return (c_double * arr.size).from_buffer(arr) if arr.size else (c_double * 1)()  # type: ignore[arg-type]
-
-
-def _vrs(values: Sequence[int]) -> Any:
-    return (c_uint * max(1, len(values)))(*values)
-
-
 # -- the master -----------------------------------------------------------------------------
 def _convert(value: Any, typ: str, what: str) -> Any:
     v: Any
@@ -343,21 +231,6 @@ def applied_parameters(
     return _parameters(system, fmus, parameter_set, dict(overrides or {}))
 
 
-def _set_values(s: _Slave, values: dict[str, Any]) -> None:
-    by_type: dict[str, tuple[list[int], list[Any]]] = {}
-    for name, value in values.items():
-        v = s.info.variables[name]
-        vrs, vals = by_type.setdefault(v.type, ([], []))
-        vrs.append(v.vr)
-        vals.append(value)
-    for typ, (vrs, vals) in by_type.items():
-        fn = {"Real": s.fmu.setReal, "Integer": s.fmu.setInteger, "Boolean": s.fmu.setBoolean}.get(typ)
-        if fn is None:
-            s.call(f"set {typ} parameters", s.fmu.setString, vrs, [x.encode() for x in vals])
-        else:
-            s.call(f"set {typ} parameters", fn, vrs, vals)
-
-
 def _pattern_match(name: str, patterns: Sequence[str]) -> bool:
     return any(fnmatch.fnmatchcase(name, p) or fnmatch.fnmatchcase(name, p + "[[]*[]]") for p in patterns)
 
@@ -396,26 +269,31 @@ def run_ssp(
     allow_unconnected : run even if an input has no incoming connection (it keeps its start
         value); by default that is an error
 
-    Raises :class:`~softfmu.cosim.ssp.SSPError` (a :class:`~softfmu.errors.SoftFMUError`) for
-    anything malformed or an FMU that fails to initialize; a discarded step is a result with
-    status ``"diverged"``.  pythonfmu FMUs leak memory per instance and may corrupt the heap at
+    Raises :class:`~softfmu.errors.SSPError` (a ``ValueError``) for anything malformed,
+    :class:`~softfmu.errors.FMUError` (a ``RuntimeError``; :class:`~softfmu.errors.FMUCallError`
+    when an FMI call failed) for an FMU that fails to instantiate, initialize or step; both are
+    :class:`~softfmu.errors.SoftFMUError`.  A discarded step is a result with status
+    ``"diverged"``.  pythonfmu FMUs leak memory per instance and may corrupt the heap at
     exit after many instances: run many simulations in worker processes (ending with os._exit).
     """
     if algorithm not in ALGORITHMS:
         raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     with open_ssp(path) as system:
+        settings = {
+            "stop_time": stop_time,
+            "step_size": step_size,
+            "start_time": start_time,
+            "algorithm": algorithm,
+            "order": order,
+            "record": record,
+        }
         return _run(
             system,
             str(path),
             parameter_set,
-            stop_time,
-            step_size,
-            start_time,
-            algorithm,
-            order,
             dict(overrides or {}),
+            settings,
             progress,
-            record,
             log,
             allow_unconnected,
         )
@@ -450,30 +328,34 @@ def _experiment(
     return float(h), t0, n
 
 
+@dataclass(frozen=True)
+class LoopSettings:
+    """How the master steps the system.
+
+    h [s], t0 [s], n_steps : the communication grid t_k = t0 + k h, k = 0..n_steps
+    algorithm : "jacobi" or "gauss-seidel"; order : the components in stepping order (the
+        element order for Jacobi)
+    record : patterns of the Real outputs recorded (None: every one)
+    """
+
+    h: float
+    t0: float
+    n_steps: int
+    algorithm: str
+    order: tuple[str, ...]
+    record: tuple[str, ...] | None = None
+
+
 def _run(
     system: SystemStructure,
     shown: str,
     parameter_set: str | None,
-    stop_time: float | None,
-    step_size: float | None,
-    start_time: float | None,
-    algorithm: str,
-    order: Sequence[str] | None,
     overrides: dict[str, Any],
+    settings: dict[str, Any],
     progress: Callable[[float], None] | None,
-    record: Sequence[str] | None,
     log: Callable[[LogMessage], None] | None,
     allow_unconnected: bool,
 ) -> CosimResult:
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (
-        fmi2CallbackAllocateMemoryTYPE,
-        fmi2CallbackFreeMemoryTYPE,
-        fmi2CallbackFunctions,
-        fmi2CallbackLoggerTYPE,
-    )
-    from fmpy.logging import addLoggerProxy
-
     fmus = load_fmus(system)
     problems = check(system, fmus, parameter_set, allow_unconnected)
     if problems:
@@ -481,22 +363,110 @@ def _run(
             f"{shown}: " + ("\n  ".join(["cannot run:", *problems]) if len(problems) > 1 else problems[0])
         )
     set_name = parameter_set if parameter_set not in (None, "*") else system.default_parameter_set()
+    loop = _loop_settings(system, set_name, **settings)
+    values = _parameters(system, fmus, parameter_set, overrides)
+    fmi_log = _FmiLog(log)
+    instances: dict[str, Instance] = {}
+    wall0 = time.perf_counter()
+    try:
+        for name in system.components:
+            instances[name] = Instance(name, fmus[name], fmi_log.callbacks, fmi_log.of)
+        stop = loop.t0 + loop.n_steps * loop.h
+        for name, inst in instances.items():
+            fmi_log.clear()
+            inst.initialize(loop.t0, stop, values[name])
+            errors = fmi_log.of(name)
+            if errors:  # pythonfmu cannot fail exitInitializationMode: it logs an error instead
+                raise FMUError(
+                    f"Component {name!r} ({system.components[name].source}) failed to initialize: {errors}"
+                )
+        ports, y, rec_names, rec_idx = _layout(system, fmus, instances, loop.record)
+        rows, status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress)
+        t_grid = loop.t0 + loop.h * np.arange(len(rows))
+        info = {
+            "ssp": shown,
+            "system": system.name,
+            "scenario": system.scenario,
+            "scenario_variants": list(system.set_experiments[set_name].variants)
+            if set_name in system.set_experiments
+            else list(system.scenario_variants),
+            "parameter_set": set_name if parameter_set != "*" else "*",
+            "algorithm": loop.algorithm,
+            "order": list(loop.order),
+            "h": loop.h,
+            "start_time": loop.t0,
+            "stop_time": stop,
+            "n_steps": loop.n_steps,
+            "loop_s": loop_s,
+            "wall_s": time.perf_counter() - wall0,
+            "real_time_factor": (float(t_grid[-1]) - loop.t0) / loop_s if loop_s > 0 else math.inf,
+            "components": {
+                c: {
+                    "source": system.components[c].source,
+                    "identifier": fmus[c].identifier,
+                    "unzipped": instances[c].fmu.unzipDirectory,
+                }
+                for c in instances
+            },
+        }
+        return CosimResult(t_grid, rec_names, rows, status, message, info, fmi_log.messages, values)
+    finally:
+        for inst in reversed(list(instances.values())):
+            inst.close()
+
+
+def _loop_settings(
+    system: SystemStructure,
+    set_name: str | None,
+    stop_time: float | None,
+    step_size: float | None,
+    start_time: float | None,
+    algorithm: str,
+    order: Sequence[str] | str | None,
+    record: Sequence[str] | None,
+) -> LoopSettings:
     h, t0, n_steps = _experiment(system, set_name, stop_time, step_size, start_time)
     names = list(system.components)
+    seq = names
     if order is not None:
-        order = [o.strip() for o in (order.split(",") if isinstance(order, str) else order)]
-        if sorted(order) != sorted(names):
+        seq = [o.strip() for o in (order.split(",") if isinstance(order, str) else order)]
+        if sorted(seq) != sorted(names):
             raise SSPError(
-                f"order must list every component once ({', '.join(names)}), got {', '.join(order)}"
+                f"order must list every component once ({', '.join(names)}), got {', '.join(seq)}."
             )
-    else:
-        order = names
-    values = _parameters(system, fmus, parameter_set, overrides)
+    if algorithm == "jacobi":
+        seq = names
+    return LoopSettings(h, t0, n_steps, algorithm, tuple(seq), None if record is None else tuple(record))
 
-    messages: list[LogMessage] = []
-    pending: list[LogMessage] = []
 
-    def on_log(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
+_FAILED = ("discard", "error", "fatal")
+
+
+class _FmiLog:
+    """The FMUs' logger callback: every message kept (``messages``) and passed to ``log``;
+    ``of(instance)`` joins the instance's errors since the last ``clear``."""
+
+    def __init__(self, log: Callable[[LogMessage], None] | None) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        self.messages: list[LogMessage] = []
+        self.pending: list[LogMessage] = []
+        self._log = log
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        self.callbacks = cb
+
+    def _on_log(self, env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
         try:
             m = LogMessage(
                 (instance or b"").decode(errors="replace"),
@@ -504,88 +474,37 @@ def _run(
                 (category or b"").decode(errors="replace"),
                 (message or b"").decode(errors="replace"),
             )
-            messages.append(m)
-            pending.append(m)
-            if log is not None:
-                log(m)
+            self.messages.append(m)
+            self.pending.append(m)
+            if self._log is not None:
+                self._log(m)
         except Exception:  # never let an exception cross the C callback
             pass
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(on_log)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
+    def clear(self) -> None:
+        self.pending.clear()
 
-    def errors_of(name: str) -> list[str]:
-        out = [m.message for m in pending if m.instance == name and m.status in ("error", "fatal", "discard")]
-        return out
-
-    slaves: dict[str, _Slave] = {}
-    wall0 = time.perf_counter()
-    try:
-        for name in names:
-            slaves[name] = _Slave(name, fmus[name], cb)
-        stop_abs = t0 + n_steps * h
-        for name in names:
-            s = slaves[name]
-            pending.clear()
-            s.call("setupExperiment", s.fmu.setupExperiment, startTime=t0, stopTime=stop_abs)
-            _set_values(s, values[name])
-            s.call("enterInitializationMode", s.fmu.enterInitializationMode)
-            s.call("exitInitializationMode", s.fmu.exitInitializationMode)
-            s.state = "initialized"
-            errs = errors_of(name)
-            if errs:
-                raise SSPError(
-                    f"component {name!r} ({system.components[name].source}) failed to initialize: "
-                    + "; ".join(errs)
-                )
-        return _loop(
-            system,
-            fmus,
-            slaves,
-            order,
-            algorithm,
-            h,
-            t0,
-            n_steps,
-            progress,
-            record,
-            messages,
-            pending,
-            values,
-            set_name,
-            parameter_set,
-            shown,
-            wall0,
+    def of(self, instance: str) -> str:
+        return "; ".join(
+            m.message
+            for m in self.pending
+            if m.instance == instance and m.status in ("error", "fatal", "discard")
         )
-    finally:
-        for s in reversed(list(slaves.values())):
-            s.close()
+
+    def failures(self) -> str:
+        """Every instance's errors since the last clear, each with its instance's name."""
+        return "; ".join(f"{m.instance}: {m.message}" for m in self.pending if m.status in _FAILED)
 
 
-def _loop(
+def _layout(
     system: SystemStructure,
     fmus: dict[str, FmuInfo],
-    slaves: dict[str, _Slave],
-    order: Sequence[str],
-    algorithm: str,
-    h: float,
-    t0: float,
-    n_steps: int,
-    progress: Callable[[float], None] | None,
+    instances: dict[str, Instance],
     record: Sequence[str] | None,
-    messages: list[LogMessage],
-    pending: list[LogMessage],
-    values: dict[str, dict[str, Any]],
-    set_name: str | None,
-    parameter_set: str | None,
-    shown: str,
-    wall0: float,
-) -> CosimResult:
-    names = list(slaves)
-    # every Real output that is recorded or feeds a connection gets a slot in y
+) -> tuple[dict[str, Port], np.ndarray, list[str], np.ndarray]:
+    """The exchange vector y (one slot per Real output that is recorded or feeds a
+    connection), each component's port on it, the recorded names and their slots."""
+    names = list(instances)
     rec_names = [
         f"{c}.{v.name}"
         for c in names
@@ -593,186 +512,80 @@ def _loop(
         if v.type == "Real" and (record is None or _pattern_match(f"{c}.{v.name}", record))
     ]
     if record is not None and not rec_names:
-        raise SSPError(f"record: no Real output matches {list(record)}")
+        raise SSPError(f"record: no Real output matches {list(record)}.")
     needed: dict[str, dict[str, None]] = {c: {} for c in names}
     for full in rec_names:
         c, _, v = full.partition(".")
         needed[c][v] = None
-    real_conns = system.connections  # check() admits Real connections only
-    for kc in real_conns:
+    for kc in system.connections:  # check() admits Real connections only
         needed[kc.start_element][kc.start_connector] = None
-    slot: dict[str, int] = {}
-    out_vars: dict[str, list[str]] = {}
-    for c in names:
-        out_vars[c] = list(needed[c])
-        for v in out_vars[c]:
-            slot[f"{c}.{v}"] = len(slot)
+    slot = {f"{c}.{v}": i for i, (c, v) in enumerate((c, v) for c in names for v in needed[c])}
     y = np.zeros(max(1, len(slot)))
-    offsets = {}
-    off = 0
+    ports: dict[str, Port] = {}
+    first = 0
     for c in names:
-        offsets[c] = off
-        off += len(out_vars[c])
-
-    ports: dict[str, _Port] = {}
-    for c in names:
-        fi = fmus[c]
-        n_out = len(out_vars[c])
-        ins = [kc for kc in real_conns if kc.end_element == c]
-        factor = np.array([kc.factor for kc in ins])
-        offset = np.array([kc.offset for kc in ins])
-        u = np.zeros(max(1, len(ins)))
-        ports[c] = _Port(
-            slaves[c],
-            n_out,
-            _vrs([fi.variables[v].vr for v in out_vars[c]]),
-            _ct(y[offsets[c] : offsets[c] + n_out]) if n_out else None,
-            len(ins),
-            _vrs([fi.variables[kc.end_connector].vr for kc in ins]),
-            np.array([slot[kc.start] for kc in ins], dtype=np.intp),
-            u,
-            _ct(u),
-            bool(len(ins) and (np.any(factor != 1.0) or np.any(offset != 0.0))),
-            factor,
-            offset,
+        variables = fmus[c].variables
+        outs = list(needed[c])
+        ins = [kc for kc in system.connections if kc.end_element == c]
+        ports[c] = Port(
+            instances[c],
+            [variables[v].vr for v in outs],
+            y[first : first + len(outs)],
+            [variables[kc.end_connector].vr for kc in ins],
+            [slot[kc.start] for kc in ins],
+            [kc.factor for kc in ins],
+            [kc.offset for kc in ins],
         )
-    rec_idx = np.array([slot[n] for n in rec_names], dtype=np.intp)
-    N1 = n_steps + 1
-    rows = np.full((N1, len(rec_names)), np.nan)
-    t_grid = t0 + h * np.arange(N1)
+        first += len(outs)
+    return ports, y, rec_names, np.array([slot[n] for n in rec_names], dtype=np.intp)
 
-    def fail(c: str, what: str, rc: int) -> None:
-        s = slaves[c]
-        if rc >= 4:
-            s.fatal = True
-        raise SSPError(
-            f"component {c!r}: {what} returned {STATUS[rc] if rc < len(STATUS) else rc}: "
-            + "; ".join(m.message for m in pending if m.instance == c)
-        )
 
-    def get(c: str) -> None:
-        p = ports[c]
-        if p.n_out:
-            rc = p.slave.get_real(p.slave.c, p.out_vr, p.n_out, p.out_ct)
-            if rc > 1:
-                fail(c, "fmi2GetReal", rc)
+def _exchange(ports: Sequence[Port], y: np.ndarray) -> None:
+    """Every output into y, then every input from y."""
+    for p in ports:
+        p.read()
+    for p in ports:
+        p.write(y)
 
-    def put(c: str) -> None:
-        p = ports[c]
-        if p.n_in:
-            np.take(y, p.in_idx, out=p.u[: p.n_in])
-            if p.linear:
-                p.u[: p.n_in] *= p.factor
-                p.u[: p.n_in] += p.offset
-            rc = p.slave.set_real(p.slave.c, p.in_vr, p.n_in, p.u_ct)
-            if rc > 1:
-                fail(c, "fmi2SetReal", rc)
 
-    pending.clear()
-    for c in names:
-        get(c)
-    for c in names:
-        put(c)
+def _step(
+    loop: LoopSettings,
+    ports: dict[str, Port],
+    y: np.ndarray,
+    rec_idx: np.ndarray,
+    fmi_log: _FmiLog,
+    progress: Callable[[float], None] | None,
+) -> tuple[np.ndarray, str, str, float]:
+    """The communication steps: the recorded rows (up to a discarded step), status, message
+    and the loop's wall time [s]."""
+    seq = [ports[c] for c in loop.order]
+    fmi_log.clear()
+    _exchange(list(ports.values()), y)
+    rows = np.full((loop.n_steps + 1, rec_idx.size), np.nan)
     rows[0] = y[rec_idx]
-    status, message, k_last = "ok", "", n_steps
-    every = max(1, n_steps // 200)
-    seq_names = list(names if algorithm == "jacobi" else order)
-    # the hot loop works on prebuilt tuples: (function, instance, arrays ..., name)
-    steps = [(ports[c].slave.do_step, ports[c].slave.c, c) for c in seq_names]
-    gets = {
-        c: (p.slave.get_real, p.slave.c, p.out_vr, p.n_out, p.out_ct) for c, p in ports.items() if p.n_out
-    }
-    puts = {
-        c: (
-            p.slave.set_real,
-            p.slave.c,
-            p.in_vr,
-            p.n_in,
-            p.u_ct,
-            p.in_idx,
-            p.u[: p.n_in],
-            p.linear,
-            p.factor,
-            p.offset,
-        )
-        for c, p in ports.items()
-        if p.n_in
-    }
-    get_seq = [(c, *gets[c]) for c in seq_names if c in gets]
-    put_seq = [(c, *puts[c]) for c in seq_names if c in puts]
-    take = np.take
+    every = max(1, loop.n_steps // 200)
+    jacobi = loop.algorithm == "jacobi"
+    h, pending = loop.h, fmi_log.pending
     loop0 = time.perf_counter()
-    for k in range(n_steps):
-        t = t0 + k * h
+    for k in range(loop.n_steps):
+        t = loop.t0 + k * h
         if pending:
             pending.clear()
-        rc = 0
-        if algorithm == "jacobi":
-            for do_step, inst, c in steps:
-                rc = do_step(inst, t, h, 1)
-                if rc > 1:
-                    if rc == 2:
-                        break
-                    fail(c, "fmi2DoStep", rc)
-            else:
-                for c, get_real, inst, vr, n, ct in get_seq:
-                    if get_real(inst, vr, n, ct) > 1:
-                        fail(c, "fmi2GetReal", 3)
-                for c, set_real, inst, vr, n, ct, idx, u, linear, factor, offset in put_seq:
-                    take(y, idx, out=u)
-                    if linear:
-                        u *= factor
-                        u += offset
-                    if set_real(inst, vr, n, ct) > 1:
-                        fail(c, "fmi2SetReal", 3)
-        else:
-            for do_step, inst, c in steps:
-                put(c)
-                rc = do_step(inst, t, h, 1)
-                if rc > 1:
-                    if rc == 2:
-                        break
-                    fail(c, "fmi2DoStep", rc)
-                get(c)
-        if rc == 2:
-            who = [m for m in pending if m.status in ("error", "discard", "fatal")]
-            status = "diverged"
-            message = f"t = {t:.6g} s: " + (
-                "; ".join(f"{m.instance}: {m.message}" for m in who) or "a step was discarded"
-            )
-            k_last = k
-            break
-        take(y, rec_idx, out=rows[k + 1])
-        if progress is not None and ((k + 1) % every == 0 or k + 1 == n_steps):
-            progress((k + 1) / n_steps)
-    loop_s = time.perf_counter() - loop0
-    if status != "ok":
-        rows, t_grid = rows[: k_last + 1], t_grid[: k_last + 1]
-    wall = time.perf_counter() - wall0
-    info = {
-        "ssp": shown,
-        "system": system.name,
-        "scenario": system.scenario,
-        "scenario_variants": list(system.set_experiments[set_name].variants)
-        if set_name in system.set_experiments
-        else list(system.scenario_variants),
-        "parameter_set": set_name if parameter_set != "*" else "*",
-        "algorithm": algorithm,
-        "order": list(order) if algorithm == "gauss-seidel" else list(names),
-        "h": h,
-        "start_time": t0,
-        "stop_time": t0 + n_steps * h,
-        "n_steps": n_steps,
-        "loop_s": loop_s,
-        "wall_s": wall,
-        "real_time_factor": (float(t_grid[-1]) - t0) / loop_s if loop_s > 0 else math.inf,
-        "components": {
-            c: {
-                "source": system.components[c].source,
-                "identifier": fmus[c].identifier,
-                "unzipped": slaves[c].fmu.unzipDirectory,
-            }
-            for c in names
-        },
-    }
-    return CosimResult(t_grid, rec_names, rows, status, message, info, messages, values)
+        done = True
+        for p in seq:
+            if not jacobi:
+                p.write(y)
+            if not p.step(t, h):
+                done = False
+                break
+            if not jacobi:
+                p.read()
+        if not done:
+            message = f"t = {t:.6g} s: " + (fmi_log.failures() or "a step was discarded")
+            return rows[: k + 1], "diverged", message, time.perf_counter() - loop0
+        if jacobi:
+            _exchange(seq, y)
+        np.take(y, rec_idx, out=rows[k + 1])
+        if progress is not None and ((k + 1) % every == 0 or k + 1 == loop.n_steps):
+            progress((k + 1) / loop.n_steps)
+    return rows, "ok", "", time.perf_counter() - loop0

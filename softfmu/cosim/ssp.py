@@ -29,7 +29,7 @@ from typing import Any
 
 from lxml import etree
 
-from ..errors import SoftFMUError
+from ..errors import SSPError
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -46,10 +46,6 @@ TYPES = ("Real", "Integer", "Boolean", "String")
 SSD_NAME = "SystemStructure.ssd"
 FMU_MIME = "application/x-fmu-sharedlibrary"
 SSV_MIME = "application/x-ssp-parameter-set"
-
-
-class SSPError(SoftFMUError):
-    """A system structure (or one of its files) that cannot be run as it is."""
 
 
 def schema_dir() -> Path:
