@@ -25,6 +25,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from ..cliutil import emit_result  # noqa: E402
+from ..errors import ParameterError  # noqa: E402
 
 
 def _die_with_parent(parent: int | None) -> None:
@@ -49,7 +50,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         timings["import_s"] = time.perf_counter() - t0
         res = run_ssp_job(job, timings)
     else:
-        raise ValueError(f"unknown job kind {job['kind']!r}")
+        raise ParameterError(f"job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
     t1 = time.perf_counter()
     if "controller.pi_hat" not in res.signals:
         import numpy as np

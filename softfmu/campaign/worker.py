@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..cliutil import parse_result
+from ..errors import ParameterError, SoftFMUError
 from .store import pack_series
 
 CHILD = "softfmu.campaign.child"
@@ -49,7 +50,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         elif task["backend"] == "ssp":
             out = _in_child({**task, "kind": "ssp"}, task)
         else:
-            raise ValueError(f"unknown backend {task['backend']!r}")
+            raise ParameterError(f"backend must be 'ssp' or 'monolithic', got {task['backend']!r}.")
     except Exception as exc:
         out = {"status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None}
         if not _is_user_error(exc):
@@ -87,8 +88,6 @@ def _pi_metrics(task: dict[str, Any], m: dict[str, Any]) -> dict[str, float]:
 
 
 def _is_user_error(exc: Exception) -> bool:
-    from ..errors import SoftFMUError
-
     return isinstance(exc, SoftFMUError)
 
 

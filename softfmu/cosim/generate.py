@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
-from ..errors import SoftFMUError
+from ..errors import GenerationError
 from ..fmu.spec import REFERENCE_KINDS, VELOCITY_ERRORS, FmuSpec, controller_spec, plant_spec, reference_spec
 from ..runtime.integrator import IntegratorSettings
 from ..scenarios import Scenario, load
@@ -55,10 +55,6 @@ STRUCTURAL = (
     "controller.kind",
     "controller.variant",
 )
-
-
-class GenerationError(SoftFMUError):
-    """The scenario data cannot be expressed as the SSP (a value the FMUs have no parameter for)."""
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FMUError, SSPError
+from ..errors import FMUError, NotFoundError, SSPError
 from .instance import STATUS, Instance, Port
 from .ssp import FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
@@ -112,7 +112,9 @@ class CosimResult:
             return self.data[:, self._groups[name]]
         if name in self._col:
             return self.data[:, self._col[name]]
-        raise KeyError(f"no recorded signal {name!r}; signals: {', '.join(self._groups)}")
+        raise NotFoundError(
+            f"There is no recorded signal {name!r}; the signals are {', '.join(self._groups)}."
+        )
 
     def __contains__(self, name: str) -> bool:
         return name in self._groups or name in self._col

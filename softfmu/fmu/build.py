@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
+from ..errors import BuildError
 from ..models.base import Model
 from ..runtime.bundle import write_bundle
 from ..runtime.cache import KernelSet
@@ -194,13 +195,13 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
     svs = root.find("ModelVariables").findall("ScalarVariable")
     scalars = [(g, k) for g in spec.groups for k in range(g.size)]
     if len(svs) != len(scalars):
-        raise RuntimeError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec")
+        raise BuildError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec.")
     units: dict[str, None] = {}
     outputs = []
     for index, (sv, (g, k)) in enumerate(zip(svs, scalars, strict=True), start=1):
         if sv.get("name") != g.names()[k]:
-            raise RuntimeError(
-                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}"
+            raise BuildError(
+                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}."
             )
         typ = sv[0]
         if g.type == "Real":

@@ -16,7 +16,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
-from ..errors import SoftFMUError
+from ..errors import BuildError
 
 
 def libpython() -> Path:
@@ -27,9 +27,9 @@ def libpython() -> Path:
         for n in names:
             if d and n and n.endswith(tuple(f".so{s}" for s in ("", ".1", ".1.0"))) and Path(d, n).exists():
                 return Path(d, n).resolve()
-    raise SoftFMUError(
-        f"no shared libpython found for {sys.executable} (looked for {names} in {dirs}); "
-        "a C host needs a Python built with --enable-shared"
+    raise BuildError(
+        f"No shared libpython found for {sys.executable} (looked for {names} in {dirs}); "
+        "a C host needs a Python built with --enable-shared."
     )
 
 

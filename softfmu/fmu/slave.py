@@ -33,6 +33,7 @@ from ..control.actuation import ActuationInverse
 from ..control.baselines import ComputedTorque, PDPlus
 from ..control.reference import Reference, ReferenceChannel
 from ..control.slotine_li import Controller, ControllerState, SlotineLi
+from ..errors import FMUError, ParameterError
 from ..models import MODELS
 from ..models import base as _models_base
 from ..models.base import Model
@@ -171,7 +172,7 @@ class SoftSlave(Fmi2Slave):
         instead of one per group); the spec orders them so (checked here)."""
         slots = [self._slot[n] for n in names]
         if any(a.stop != b.start for a, b in zip(slots, slots[1:], strict=False)):
-            raise RuntimeError(f"{self.modelName}: variable groups {names} are not consecutive")
+            raise FMUError(f"{self.modelName}: the variable groups {names} are not consecutive.")
         return slice(slots[0].start, slots[-1].stop)
 
     def publish(self, name: str, values: Any) -> None:
@@ -337,7 +338,7 @@ def _model_params(kind: str, get: Values) -> Any:
 
 def _velocity_error(index: int) -> str:
     if not 0 <= index < len(VELOCITY_ERRORS):
-        raise ValueError(
+        raise ParameterError(
             "integrator_velocity_error must be "
             + " or ".join(f"{i} ({k})" for i, k in enumerate(VELOCITY_ERRORS))
             + f", got {index}"
@@ -387,7 +388,9 @@ def make_controller(sp: dict[str, Any], get: Values, factory: ModelFactory = bun
         return PDPlus(model, get.vec("Lambda"), get.vec("Kd"), act)
     if which == "computed_torque":
         return ComputedTorque(model, get.vec("Kp"), get.vec("Kv"), act)
-    raise ValueError(f"unknown controller {which!r}")
+    raise ParameterError(
+        f"controller must be one of lqr, slotine_li, pd_plus, computed_torque, got {which!r}."
+    )
 
 
 def make_reference(get: Values) -> Reference:
@@ -396,7 +399,7 @@ def make_reference(get: Values) -> Reference:
     chans = []
     for j, k in enumerate(kinds):
         if not (k == int(k) and 0 <= int(k) < len(REFERENCE_KINDS)):
-            raise ValueError(
+            raise ParameterError(
                 f"kind[{j + 1}] must be one of "
                 + ", ".join(f"{i} ({name})" for i, name in enumerate(REFERENCE_KINDS))
                 + f", got {k:g}"
@@ -408,7 +411,7 @@ def make_reference(get: Values) -> Reference:
         try:
             chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
         except ValueError as exc:
-            raise ValueError(f"channel {j + 1}: {exc}") from None
+            raise ParameterError(f"channel {j + 1}: {exc}") from None
     return Reference(chans)
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..control.reference import ReferenceChannel
+from ..errors import NotFoundError, ParameterError
 from ..models import MODELS, Model
 from ..params import Field, ModelParams
 
@@ -110,7 +111,7 @@ class FmuSpec:
         for g in self.groups:
             if g.name == name:
                 return g
-        raise KeyError(f"{self.identifier} has no variable group {name!r}")
+        raise NotFoundError(f"{self.identifier} has no variable group {name!r}.")
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -155,7 +156,7 @@ def _floats(v: Any, size: int) -> tuple[float, ...]:
     if a.size == 1:
         a = np.full(size, a[0])
     if a.size != size:
-        raise ValueError(f"default has {a.size} entries, expected {size}")
+        raise ParameterError(f"The default has {a.size} entries, expected {size}.")
     return tuple(float(x) for x in a)
 
 
@@ -408,10 +409,10 @@ _CONTROLLER_NAMES = {
 def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto") -> FmuSpec:
     """A controller of the model ``kind`` (n segments); ``variant``: the Slotine–Li regressor."""
     if controller not in CONTROLLERS:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+        raise ParameterError(f"controller must be one of {CONTROLLERS}, got {controller!r}.")
     model = _model(kind, n)
     if variant not in model.REGRESSOR_VARIANTS or (variant != "auto" and controller != "slotine_li"):
-        raise ValueError(f"{controller} of {kind} has no regressor variant {variant!r}")
+        raise ParameterError(f"{controller} of {kind} has no regressor variant {variant!r}.")
     nq, nu = model.nq, model.nu
     labels = _coord_labels(kind, model)
     sc = _scenario_for(kind, n, "controller")

@@ -28,9 +28,9 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from ..errors import BuildError
+from ..errors import BuildError, NotFoundError
 from . import driver
-from .cache import BACKENDS, Backend, KernelSet
+from .cache import Backend, KernelSet, check_backend
 from .kernel import CasadiFunction, CFunction, Function
 
 META = "meta.json"
@@ -45,7 +45,9 @@ def write_bundle(ks: KernelSet, keys: Iterable[str], dest: Path, casadi: bool = 
     shipped = []
     for key in keys:
         if key not in meta["functions"]:
-            raise KeyError(f"{ks.kind} n={ks.n} has no function {key!r}; it has {sorted(meta['functions'])}")
+            raise NotFoundError(
+                f"{ks.kind} n={ks.n} has no function {key!r}; it has {sorted(meta['functions'])}."
+            )
         shipped.append(key)
     out = []
     for key in shipped:
@@ -73,8 +75,7 @@ class BundledKernelSet(KernelSet):
     def __init__(self, directory: str | Path, backend: Backend = "auto") -> None:
         # KernelSet.__init__ would locate the cache by the sources' hash: not wanted here
         backend = os.environ.get("SOFTFMU_BACKEND", backend)  # type: ignore[assignment]
-        if backend not in BACKENDS:
-            raise BuildError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        check_backend(backend)
         self.dir = Path(directory)
         meta_path = self.dir / META
         if not meta_path.exists():
@@ -131,7 +132,7 @@ class BundledKernelSet(KernelSet):
     def function(self, key: str) -> Function:
         if key not in self._loaded:
             if key not in self.names:
-                raise KeyError(f"{self.kind} has no function {key!r}; it has {self.names}")
+                raise NotFoundError(f"{self.kind} has no function {key!r}; it has {self.names}.")
             self._loaded[key] = self._load(key)
             self.backends[key] = self._loaded[key].backend
         return self._loaded[key]

@@ -28,7 +28,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-from ..errors import BuildError
+from ..errors import BuildError, NotFoundError, ParameterError
 from . import driver
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
@@ -100,12 +100,17 @@ def _signature(f: Any) -> Signature:
     )
 
 
+def check_backend(backend: str) -> None:
+    """The one rule for a requested back-end (kernel sets of the cache and of a bundle)."""
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}.")
+
+
 class KernelSet:
     """The functions of one model (kind, n), loaded lazily from the cache."""
 
     def __init__(self, kind: str, n: int, backend: Backend = "auto", root: Path | None = None):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        check_backend(backend)
         self.kind, self.n = kind, n
         self.dir = (root or cache_root()) / f"{kind}-n{n}-{source_hash()}"
         self.requested = backend
@@ -223,7 +228,7 @@ class KernelSet:
         is not made: one instance per key and KernelSet)."""
         if key not in self._loaded:
             if key not in self.names:
-                raise KeyError(f"{self.kind} has no function {key!r}; it has {self.names}")
+                raise NotFoundError(f"{self.kind} has no function {key!r}; it has {self.names}.")
             sig = self.signature(key)
             if self.backend_for(key) == "c":
                 lib = ctypes.CDLL(str(self.library(key)))

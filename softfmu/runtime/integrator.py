@@ -328,4 +328,4 @@ class _NativeLoop:
             raise StateError(
                 f"state entry {i + 1} left the domain (x = {self._x[i]:g} <= {self._lower[i]:g})"
             )
-        raise ArithmeticError(f"{self._step.sig.name} failed")
+        raise StateError(f"The compiled function {self._step.sig.name} failed.")

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ParameterError, StateError
+
 _int = ctypes.c_longlong
 _dbl_p = ctypes.POINTER(ctypes.c_double)
 
@@ -96,15 +98,17 @@ class Function:
 
     def _check(self, args: Sequence[Any]) -> list[np.ndarray]:
         if len(args) != len(self.sig.in_names):
-            raise TypeError(
-                f"{self.sig.name} takes {len(self.sig.in_names)} inputs {self.sig.in_names}, got {len(args)}"
+            raise ParameterError(
+                f"{self.sig.name} takes {len(self.sig.in_names)} inputs {self.sig.in_names}, got {len(args)}."
             )
         out = []
         for name, shape, a in zip(self.sig.in_names, self.sig.in_shapes, args, strict=True):
             arr = np.asarray(a, dtype=float)
             size = shape[0] * shape[1]
             if arr.size != size:
-                raise ValueError(f"{self.sig.name}: input {name} must have {size} entries, got {arr.size}")
+                raise ParameterError(
+                    f"{self.sig.name}: input {name} must have {size} entries, got {arr.size}."
+                )
             out.append(np.ascontiguousarray(arr.T if arr.ndim == 2 else arr, dtype=float).reshape(-1))
         return out
 
@@ -151,7 +155,7 @@ class CFunction(Function):
 
     def eval(self) -> None:
         if self._fn(*self._args) != 0:
-            raise ArithmeticError(f"{self.sig.name} failed")
+            raise StateError(f"The compiled function {self.sig.name} failed.")
 
 
 class CasadiFunction(Function):

@@ -7,6 +7,8 @@ from typing import Any
 
 import casadi as ca
 
+from ..errors import NotFoundError, ParameterError
+
 #: a builder returns the model's functions, optionally with JSON-able information for the
 #: kernel metadata (e.g. ``{"regressor_columns": [...]}``)
 Built = dict[str, ca.Function] | tuple[dict[str, ca.Function], dict[str, Any]]
@@ -48,7 +50,7 @@ def _pendulum(kind: str) -> Builder:
         from . import kernels, pendulum, regressor
 
         if n != 1:
-            raise ValueError(f"{kind} has one segment, got n={n}")
+            raise ParameterError(f"{kind} has one segment, got n={n}.")
         affine = kind == "pendulum_affine"
         mech, kin = pendulum.affine_mechanics() if affine else pendulum.pcc_mechanics()
         fns = kernels.build(mech, kind)
@@ -72,7 +74,7 @@ BUILDERS.update({kind: _pendulum(kind) for kind in ("pendulum_affine", "pendulum
 def build(kind: str, n: int) -> tuple[dict[str, ca.Function], dict[str, Any]]:
     """The model's functions (dense outputs) and its metadata information."""
     if kind not in BUILDERS:
-        raise KeyError(f"unknown model kind {kind!r}; known: {sorted(BUILDERS)}")
+        raise NotFoundError(f"There is no model kind {kind!r}; the kinds are {sorted(BUILDERS)}.")
     from .control_law import law_functions
 
     built = BUILDERS[kind](n)

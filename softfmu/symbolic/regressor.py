@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import ParameterError
 from ..params import ModelParams
 from .lagrangian import Mechanics, body_angular_jacobian
 from .params import views
@@ -119,15 +120,19 @@ def regressor_parts(
 
     for pm in mech.masses:
         if ca.depends_on(pm.m, q):
-            raise ValueError("a lumped mass must not depend on q")
+            raise ParameterError("A lumped mass must not depend on q.")
         mname = pname(pm.m)
         a = [ca.jacobian(pm.pos, L0[j]) for j in range(n_L)]
         for j, aj in enumerate(a):
             if ca.depends_on(aj, L0):
-                raise ValueError(f"mass {mname}: position is not affine in the rest lengths (L0[{j}])")
+                raise ParameterError(
+                    f"mass {mname}: its position is not affine in the rest lengths (L0[{j}])."
+                )
         c = ca.substitute(pm.pos, L0, zeros_L)
         if ca.depends_on(ca.vertcat(c, *a), p):
-            raise ValueError(f"mass {mname}: position depends on parameters other than the rest lengths")
+            raise ParameterError(
+                f"mass {mname}: its position depends on parameters other than the rest lengths."
+            )
         live = [j for j in range(n_L) if not a[j].is_zero()]
         ia = {j: vecs.index(a[j]) for j in live}
         ic = vecs.index(c) if not c.is_zero() else None
@@ -163,7 +168,7 @@ def regressor_parts(
     for mat, vec, label in ((mech.K, q, "K"), (mech.D, qdr, "D")):
         lin = ca.jacobian(mat @ vec, p)
         if ca.depends_on(lin, p):
-            raise ValueError(f"{label} must be linear in the parameters")
+            raise ParameterError(f"{label} must be linear in the parameters.")
         for k in range(p.numel()):
             col = lin[:, k]
             if not col.is_zero():
@@ -217,7 +222,7 @@ def _constant_shape(I: SX, scale: SX, p: SX) -> np.ndarray:
     rng = np.random.default_rng(0)
     samples = [np.array(f(rng.uniform(0.5, 2.0, p.numel()))) for _ in range(3)]
     if any(np.abs(s - samples[0]).max() > 1e-12 for s in samples[1:]):
-        raise ValueError("a body's inertia must be a scalar parameter times a constant matrix")
+        raise ParameterError("A body's inertia must be a scalar parameter times a constant matrix.")
     return samples[0]
 
 
