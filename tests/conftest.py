@@ -12,12 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from softfmu import FmuSpec, Robot3DParams, SoftRobot3D, default_specs
 from softfmu.cliutil import parse_result
 from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
-from softfmu.fmu.spec import FmuSpec, default_specs, plant_spec
-from softfmu.models import SoftRobot3D
-from softfmu.params import Robot3DParams
+from softfmu.fmu.spec import plant_spec
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from softfmu.models import SoftRobot3D
+from softfmu import SoftRobot3D
 from softfmu.symbolic import lagrangian, rigid
 
 from .conftest import random_params, robot

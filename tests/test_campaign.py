@@ -20,12 +20,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from softfmu.campaign.engine import run_campaign
+from softfmu import ParameterError, run_campaign
 from softfmu.campaign.report import summarize
 from softfmu.campaign.sampling import ScenarioPlan
 from softfmu.campaign.spec import load, parse
 from softfmu.campaign.store import Store
-from softfmu.errors import ParameterError
 from softfmu.scenarios import load as load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -512,3 +511,4 @@ t_transient = 5.0
         nominal = [r for r in st.records() if r.idx == -1][0].metrics
     for k in ("rms_e", "pi_hat_max", "tau_peak"):
         assert recs[-1].metrics[k] == pytest.approx(nominal[k], rel=1e-12), k
+

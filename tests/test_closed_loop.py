@@ -7,15 +7,27 @@ import math
 import numpy as np
 import pytest
 
-from softfmu.control import ControllerOutput, PDPlus, Reference, SlotineLi
-from softfmu.control.slotine_li import Controller
-from softfmu.errors import ParameterError, StateError
-from softfmu.models import PCCPendulum, PlanarPCC
-from softfmu.params import PendulumParams, PlanarParams
-from softfmu.runtime.integrator import IntegratorSettings
-from softfmu.sim.closed_loop import metrics, simulate
-from softfmu.sim.plant import Disturbance, Noise, Plant
-from softfmu.sim.stability import loop_stability, max_stable_step
+from softfmu import (
+    Controller,
+    ControllerOutput,
+    Disturbance,
+    IntegratorSettings,
+    Noise,
+    ParameterError,
+    PCCPendulum,
+    PDPlus,
+    PendulumParams,
+    PlanarParams,
+    PlanarPCC,
+    Plant,
+    Reference,
+    SlotineLi,
+    StateError,
+    loop_stability,
+    max_stable_step,
+    metrics,
+    simulate,
+)
 
 
 @pytest.fixture(scope="module")

@@ -6,11 +6,22 @@ import control as ct
 import numpy as np
 import pytest
 
-from softfmu.control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
-from softfmu.control.actuation import ActuationInverse
-from softfmu.errors import ParameterError, StateError
-from softfmu.models import PCCPendulum, PlanarPCC
-from softfmu.params import PendulumParams, PlanarParams, Robot3DParams
+from softfmu import (
+    LQR,
+    ActuationInverse,
+    ComputedTorque,
+    ParameterError,
+    PCCPendulum,
+    PDPlus,
+    PendulumParams,
+    PlanarParams,
+    PlanarPCC,
+    Reference,
+    ReferenceChannel,
+    Robot3DParams,
+    SlotineLi,
+    StateError,
+)
 
 from .conftest import Bdot, random_params, robot
 

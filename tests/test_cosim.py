@@ -25,11 +25,10 @@ import numpy as np
 import pytest
 from lxml import etree
 
+from softfmu import ClosedLoopResult, CosimResult, open_ssp
 from softfmu.cosim.generate import SYSTEMS, build_ssps, generate, parameter_sets, stale_sources
-from softfmu.cosim.master import CosimResult
-from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, open_ssp, schema
+from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, schema
 from softfmu.scenarios import load
-from softfmu.sim.closed_loop import ClosedLoopResult
 
 from .conftest import run_ecos_cli, run_host
 

@@ -18,19 +18,31 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from softfmu.control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
-from softfmu.control.actuation import ActuationInverse
-from softfmu.errors import BuildError
+from softfmu import (
+    LQR,
+    MODELS,
+    ActuationInverse,
+    BuildError,
+    ComputedTorque,
+    Disturbance,
+    FmuSpec,
+    IntegratorSettings,
+    Model,
+    Noise,
+    PDPlus,
+    Plant,
+    Reference,
+    ReferenceChannel,
+    SlotineLi,
+    default_specs,
+    simulate,
+)
 from softfmu.fmu.build import model_description
 from softfmu.fmu.controllers import ScipyLQR
 from softfmu.fmu.env import host_env, host_env_lines
-from softfmu.fmu.spec import FmuSpec, default_specs, fmu_table
-from softfmu.models import MODELS, Model
+from softfmu.fmu.spec import fmu_table
 from softfmu.runtime.bundle import BundledKernelSet, write_bundle
 from softfmu.runtime.cache import KernelSet
-from softfmu.runtime.integrator import IntegratorSettings
-from softfmu.sim.closed_loop import simulate
-from softfmu.sim.plant import Disturbance, Noise, Plant
 
 from .conftest import run_ecos_cli, run_host
 

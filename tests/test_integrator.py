@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from softfmu import IntegratorSettings, ParameterError, Robot3DParams, StateError
 from softfmu import ros34pw2 as tab
-from softfmu.errors import ParameterError, StateError
-from softfmu.params import Robot3DParams
-from softfmu.runtime.integrator import IntegratorSettings
 
 from .conftest import robot
 

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from softfmu.cosim.master import run_ssp
-from softfmu.errors import FMUCallError, SoftFMUError
+from softfmu import FMUCallError, SoftFMUError, run_ssp
 
 SOURCE = Path(__file__).with_name("data") / "status_fmu.c"
 GUID = "{6b1f0a52-8d7e-4a8c-9b1e-5d1c3f0e7a21}"

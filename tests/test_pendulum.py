@@ -11,10 +11,15 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from softfmu.errors import ParameterError
-from softfmu.models import AffinePendulum, Model, PCCPendulum
-from softfmu.params import AffinePendulumParams, PendulumParams
-from softfmu.runtime.integrator import IntegratorSettings
+from softfmu import (
+    AffinePendulum,
+    AffinePendulumParams,
+    IntegratorSettings,
+    Model,
+    ParameterError,
+    PCCPendulum,
+    PendulumParams,
+)
 from softfmu.symbolic import pendulum as sym
 
 #: the open-loop upright equilibrium of the affine pendulum is stable iff k/(m g L) > this

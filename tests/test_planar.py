@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from softfmu.errors import ParameterError
-from softfmu.models import PlanarPCC
-from softfmu.params import PlanarParams
-from softfmu.runtime.integrator import IntegratorSettings
+from softfmu import IntegratorSettings, ParameterError, PlanarParams, PlanarPCC
 
 from .conftest import Bdot
 

@@ -8,10 +8,19 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from softfmu.errors import ParameterError
-from softfmu.models import AffinePendulum, Model, PCCPendulum, PlanarPCC
+from softfmu import (
+    AffinePendulum,
+    AffinePendulumParams,
+    Model,
+    ModelParams,
+    ParameterError,
+    PCCPendulum,
+    PendulumParams,
+    PlanarParams,
+    PlanarPCC,
+    Robot3DParams,
+)
 from softfmu.models.base import regressor_rank
-from softfmu.params import AffinePendulumParams, ModelParams, PendulumParams, PlanarParams, Robot3DParams
 
 from .conftest import random_params, robot
 from .test_planar import random_params as planar_random_params

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from softfmu.errors import ParameterError, StateError
-from softfmu.params import Robot3DParams
+from softfmu import ParameterError, Robot3DParams, StateError
 
 from .conftest import Bdot, random_params, robot
 

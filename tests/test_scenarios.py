@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from softfmu import ParameterError, parse_overrides
 from softfmu.cli import main as cli_main
-from softfmu.errors import ParameterError
 from softfmu.scenarios import available, load
 from softfmu.scenarios.accuracy import accuracy
-from softfmu.scenarios.cli import _overrides
 from softfmu.scenarios.compare import compare
 
 
@@ -45,13 +44,13 @@ def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-
         load("planar", overrides={"controller.kind": "fuzzy"}).controller()
     with pytest.raises(ParameterError, match="no regressor column name contains 'zz'"):
         load("robot3d", overrides={"controller.K_pi": {"default": 1.0, "zz": 2.0}}).controller()
-    assert _overrides(["controller.Lambda=3", "plant.noise.seed=4", "x.y=[1, 2]"]) == {
+    assert parse_overrides(["controller.Lambda=3", "plant.noise.seed=4", "x.y=[1, 2]"]) == {
         "controller.Lambda": 3,
         "plant.noise.seed": 4,
         "x.y": [1, 2],
     }
     with pytest.raises(ParameterError, match="--set needs KEY=VALUE"):
-        _overrides(["Lambda"])
+        parse_overrides(["Lambda"])
 
 
 def test_initial_state_is_the_papers_initial_error() -> None:

@@ -16,10 +16,21 @@ from typing import Any
 import numpy as np
 import pytest
 
-from softfmu.control import LQR, ComputedTorque, Controller, ControllerState, PDPlus, SlotineLi
-from softfmu.models import MODELS, Model
-from softfmu.runtime.integrator import IntegratorSettings
-from softfmu.sim.plant import Disturbance, Noise, Plant, PlantState
+from softfmu import (
+    LQR,
+    MODELS,
+    ComputedTorque,
+    Controller,
+    ControllerState,
+    Disturbance,
+    IntegratorSettings,
+    Model,
+    Noise,
+    PDPlus,
+    Plant,
+    PlantState,
+    SlotineLi,
+)
 
 from .conftest import run_host
 

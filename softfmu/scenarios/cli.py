@@ -7,11 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..cliutil import parse_assignments
-
-
-def _overrides(pairs: list[str]) -> dict[str, Any]:
-    return parse_assignments(pairs, "KEY=VALUE (TOML value)")
+from ..errors import ParameterError
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -26,8 +22,9 @@ def _list(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .report import run_scenario
+    from .scenario import parse_overrides
 
-    s = run_scenario(args.name, args.variant, args.out, _overrides(args.set), progress=not args.quiet)
+    s = run_scenario(args.name, args.variant, args.out, parse_overrides(args.set), progress=not args.quiet)
     m = s["metrics"]
     print(
         f"{s['scenario']} {' '.join(s['variants'])}: {s['status']} {s['message']}\n"
@@ -42,8 +39,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from .compare import compare, markdown_table
+    from .scenario import parse_overrides
 
-    rows = compare(args.name, args.variant, args.error, overrides=_overrides(args.set))
+    rows = compare(args.name, args.variant, args.error, overrides=parse_overrides(args.set))
     table = markdown_table(rows)
     print(table)
     out = Path(args.out)
@@ -56,9 +54,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _stability(args: argparse.Namespace) -> int:
     from ..sim.stability import loop_stability, max_stable_step
-    from .scenario import load
+    from .scenario import load, parse_overrides
 
-    sc = load(args.name, args.variant, _overrides(args.set))
+    sc = load(args.name, args.variant, parse_overrides(args.set))
     plant, ctrl = sc.plant_model(), sc.controller()
     z = plant.pi() if ctrl.n_pi == len(plant.regressor_columns) else None
     scheme = sc.experiment.get("scheme", "jacobi")
@@ -73,8 +71,6 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _point(text: str) -> tuple[float, float]:
-    from ..errors import ParameterError
-
     try:
         rtol, atol = (float(v) for v in text.split(","))
     except ValueError:
@@ -87,9 +83,9 @@ def _accuracy(args: argparse.Namespace) -> int:
 
     from ..plotting import plot_accuracy
     from .accuracy import accuracy, markdown_table
-    from .scenario import load
+    from .scenario import load, parse_overrides
 
-    sc = load(args.name, args.variant, _overrides(args.set))
+    sc = load(args.name, args.variant, parse_overrides(args.set))
     points = [_point(p) for p in args.point] or None
     if args.grid:
         own = sc.integrator_settings()
@@ -99,7 +95,7 @@ def _accuracy(args: argparse.Namespace) -> int:
         args.name,
         args.variant,
         points,
-        overrides=_overrides(args.set),
+        overrides=parse_overrides(args.set),
         progress=lambda s: print(f"  run: {s}", file=sys.stderr, flush=True),
     )
     table = markdown_table(study)

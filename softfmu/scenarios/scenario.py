@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cliutil import read_toml
+from ..cliutil import parse_assignments, read_toml
 from ..control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
 from ..control.slotine_li import Controller
 from ..errors import ParameterError
@@ -23,6 +23,12 @@ from ..sim.plant import Disturbance, Noise, Plant
 
 DATA = Path(__file__).with_name("data")
 CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (VALUE read as TOML: ``3``, ``[1, 2]``, ``"x"``) as the overrides
+    :func:`load` takes: ``["controller.Lambda=3"]`` → ``{"controller.Lambda": 3}``."""
+    return parse_assignments(pairs, "KEY=VALUE (TOML value)")
 
 
 def available() -> list[str]:
