@@ -512,3 +512,31 @@ t_transient = 5.0
     for k in ("rms_e", "pi_hat_max", "tau_peak"):
         assert recs[-1].metrics[k] == pytest.approx(nominal[k], rel=1e-12), k
 
+
+def test_the_html_report_escapes_every_value(tmp_path: Path) -> None:
+    """A name, a description and a parameter value that are markup appear as text."""
+    p = tmp_path / "inject.toml"
+    p.write_text(
+        """
+name = "<b>inject</b>"
+description = "<script>alert('description')</script> & more"
+runs = 1
+[target]
+scenario = "planar"
+backend = "monolithic"
+stop_time = 0.1
+[overrides]
+"title" = "<script>alert('value')</script>"
+[parameters]
+"plant.params.m" = { grid = [0.01] }
+"""
+    )
+    out = run_campaign(load(p), tmp_path / "run", progress=None)
+    assert out.counts == {"ok": 1}
+    page = (tmp_path / "run" / "report.html").read_text()
+    assert "<script" not in page
+    assert "&lt;script&gt;alert(&#39;description&#39;)&lt;/script&gt; &amp; more" in page
+    assert "&lt;script&gt;alert(&#39;value&#39;)&lt;/script&gt;" in page
+    assert "<h1>Campaign &lt;b&gt;inject&lt;/b&gt;: no criteria</h1>" in page
+    md = (tmp_path / "run" / "report.md").read_text()
+    assert "<script>alert('description')</script>" in md  # Markdown is text: the description as written

@@ -9,9 +9,7 @@ embedded), ``runs.csv`` (one row per run: status, varied values, metrics, timing
 
 from __future__ import annotations
 
-import base64
 import csv
-import html
 import io
 import json
 import math
@@ -20,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from . import page
 from .sampling import NOMINAL
 from .spec import METRICS, CampaignSpec
 from .store import RunRecord, Store, write_atomic
@@ -291,11 +290,10 @@ def write_report(spec: CampaignSpec, folder: str | Path) -> Path:
     _write_csv(folder / "runs.csv", recs)
     write_atomic(folder / "summary.json", json.dumps(s, indent=1, default=_jsonable).encode())
 
-    md = _markdown(spec, s, recs, worst, list(figs))
-    write_atomic(folder / "report.md", md.encode())
-    page = _html(md, figs)
+    ctx = _context(spec, s, recs, worst, list(figs))
+    write_atomic(folder / "report.md", page.markdown(ctx).encode())
     path = folder / "report.html"
-    write_atomic(path, page.encode())
+    write_atomic(path, page.html(ctx, figs).encode())
     return path
 
 
@@ -344,106 +342,86 @@ def _write_csv(path: Path, recs: list[RunRecord]) -> None:
     write_atomic(path, buf.getvalue().encode())
 
 
-def _markdown(
+def _context(
     spec: CampaignSpec, s: dict[str, Any], recs: list[RunRecord], worst: list[RunRecord], figs: list[str]
-) -> str:
+) -> dict[str, Any]:
+    """What the report says, as plain values for the templates of :mod:`.page`."""
     t = spec.target
-    what = f"scenario `{Path(t.scenario).name if t.scenario else ''}`" if t.scenario else f"SSP `{t.ssp}`"
-    if t.variants:
-        what += f" (variants {', '.join(t.variants)})"
-    if t.parameter_set:
-        what += f" (parameter set {t.parameter_set})"
-    verdict = {True: "**PASS**", False: "**FAIL**", None: "no criteria"}[s["passed"]]
-    counts = ", ".join(f"{v} {k}" for k, v in sorted(s["counts"].items())) or "none"
-    lines = [
-        f"# Campaign {spec.name}: {verdict}",
-        "",
-        spec.description,
-        "",
-        f"- target: {what}, back-end `{t.backend}`"
-        + (f", stop time {t.stop_time:g} s" if t.stop_time else "")
-        + (f", step {t.step_size:g} s" if t.step_size else ""),
-        f"- runs: {s['stored']} of {s['runs']} stored ({counts}); seed {spec.seed}; "
-        f"fingerprint `{spec.fingerprint()}`",
-        "- varied: "
-        + (
-            "; ".join(
-                f"`{d.key}` {d.kind} {_args_text(d.args)}{'' if d.per_element else ' (shared)'}"
-                for d in spec.parameters
-            )
-            or "nothing"
-        ),
-    ]
-    if spec.overrides:
-        lines.append("- fixed: " + "; ".join(f"`{k}` = {_g(v)}" for k, v in spec.overrides.items()))
+    kind, name = page.target_name(t.scenario, t.ssp)
     tm = s["timings"]
-    if tm["wall_s"]["n"]:
-        lines.append(
-            f"- time per run (median): {tm['wall_s']['median']:.2f} s, of which the simulation "
-            f"{tm['sim_s']['median']:.2f} s and overhead (process start, imports, FMU load) "
-            f"{tm['overhead_s']['median']:.2f} s"
-        )
-    lines += ["", "## Acceptance criteria", ""]
-    if s["criteria"]:
-        lines += ["| criterion | rule | runs passing | required | verdict |", "|---|---|---|---|---|"]
-        for c in s["criteria"]:
-            fail = "" if not c["failing"] else f" (failing: {_idx_list(c['failing'])})"
-            lines.append(
-                f"| {c['name']} | {c['rule']} | {c['passed']}/{c['runs']} ({c['share']:.0%}){fail} | "
-                f"{c['required']:.0%} | {'PASS' if c['verdict'] else 'FAIL'} |"
-            )
-        if s["stored"] < s["runs"]:
-            lines += ["", f"Incomplete: {s['runs'] - s['stored']} runs missing, no criterion can pass yet."]
-    else:
-        lines.append("None given.")
-    lines += [
-        "",
-        "## Metric distributions",
-        "",
-        "| metric | nominal run | runs | min | 5 % | median | 95 % | max |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
     nom = (s["nominal"] or {}).get("metrics") or {}
-    for m, q in s["metrics"].items():
-        lines.append(
-            f"| {m} | {_g(nom.get(m))} | {q['n']} | "
-            + " | ".join(_g(q[k]) for k in ("min", "p5", "median", "p95", "max"))
-            + " |"
-        )
-    if s["nominal"] is not None and s["nominal"]["status"] != "ok":
-        lines += ["", f"The nominal run ended {s['nominal']['status']}: {s['nominal']['message'][:300]}"]
-    lines.append("")
-    for f in figs:
-        lines += [f"![{f}]({f})", ""]
     rank = _rank_metric(spec)
-    lines += [f"## Worst runs (by {rank}; runs that did not finish first)", ""]
     keys = [d.key for d in spec.parameters]
-    lines += [
-        "| run | status | " + " | ".join(keys) + f" | {rank} | message |",
-        "|---|---|" + "---|" * len(keys) + "---|---|",
-    ]
-    for r in worst:
-        m = (r.metrics or {}).get(rank)
-        msg = html.escape(r.message.splitlines()[0][:160]) if r.message else ""
-        lines.append(
-            f"| {r.idx} | {r.status} | "
-            + " | ".join(_g(r.params.get(k)) for k in keys)
-            + f" | {_g(m)} | {msg} |"
-        )
     bad = [r for r in recs if r.status != "ok"]
-    if bad:
-        lines += ["", "## Runs that did not finish", "", "| run | status | reason |", "|---|---|---|"]
-        for r in bad[:50]:
-            msg = html.escape(r.message.splitlines()[0][:300]) if r.message else ""
-            lines.append(f"| {r.idx} | {r.status} | {msg} |")
-        if len(bad) > 50:
-            lines.append(f"| … | | {len(bad) - 50} more in runs.csv |")
-    lines += [
-        "",
-        "Every run: `runs.csv`; run index: `runs.sqlite`; time series: `series/run_NNNNNN.npz`.",
-        "",
-    ]
-    return "\n".join(lines)
+
+    def first_line(r: RunRecord, n: int) -> str:
+        return r.message.splitlines()[0][:n] if r.message else ""
+
+    return {
+        "name": spec.name,
+        "verdict": {True: "PASS", False: "FAIL", None: None}[s["passed"]],
+        "description": spec.description,
+        "target": {
+            "kind": kind,
+            "name": name,
+            "variants": list(t.variants),
+            "parameter_set": t.parameter_set or "",
+            "backend": t.backend,
+            "stop_time": f"{t.stop_time:g}" if t.stop_time else "",
+            "step_size": f"{t.step_size:g}" if t.step_size else "",
+        },
+        "stored": s["stored"],
+        "runs": s["runs"],
+        "counts": ", ".join(f"{v} {k}" for k, v in sorted(s["counts"].items())) or "none",
+        "seed": spec.seed,
+        "fingerprint": spec.fingerprint(),
+        "varied": [
+            {"key": d.key, "kind": d.kind, "args": _args_text(d.args), "per_element": d.per_element}
+            for d in spec.parameters
+        ],
+        "fixed": [{"key": k, "value": _g(v)} for k, v in spec.overrides.items()],
+        "timing": {
+            "wall": f"{tm['wall_s']['median']:.2f}",
+            "sim": f"{tm['sim_s']['median']:.2f}",
+            "overhead": f"{tm['overhead_s']['median']:.2f}",
+        }
+        if tm["wall_s"]["n"]
+        else None,
+        "criteria": [
+            {
+                "name": c["name"],
+                "rule": c["rule"],
+                "passing": f"{c['passed']}/{c['runs']} ({c['share']:.0%})",
+                "failing": _idx_list(c["failing"]) if c["failing"] else "",
+                "required": f"{c['required']:.0%}",
+                "verdict": "PASS" if c["verdict"] else "FAIL",
+            }
+            for c in s["criteria"]
+        ],
+        "incomplete": s["runs"] - s["stored"] if s["criteria"] and s["stored"] < s["runs"] else 0,
+        "metrics": [
+            [m, _g(nom.get(m)), str(q["n"]), *(_g(q[k]) for k in ("min", "p5", "median", "p95", "max"))]
+            for m, q in s["metrics"].items()
+        ],
+        "nominal_note": f"The nominal run ended {s['nominal']['status']}: {s['nominal']['message'][:300]}"
+        if s["nominal"] is not None and s["nominal"]["status"] != "ok"
+        else "",
+        "figures": [{"name": f} for f in figs],
+        "rank": rank,
+        "keys": keys,
+        "worst": [
+            {
+                "idx": r.idx,
+                "status": r.status,
+                "cells": [_g(r.params.get(k)) for k in keys],
+                "metric": _g((r.metrics or {}).get(rank)),
+                "message": first_line(r, 160),
+            }
+            for r in worst
+        ],
+        "unfinished": [{"idx": r.idx, "status": r.status, "message": first_line(r, 300)} for r in bad[:50]],
+        "more_unfinished": max(0, len(bad) - 50),
+    }
 
 
 def _idx_list(ix: list[int], n: int = 12) -> str:
@@ -452,63 +430,3 @@ def _idx_list(ix: list[int], n: int = 12) -> str:
 
 def _args_text(a: dict[str, Any]) -> str:
     return "(" + ", ".join(f"{k} {_g(v)}" for k, v in a.items()) + ")" if a else ""
-
-
-def _html(md: str, figs: dict[str, bytes]) -> str:
-    """The Markdown page as self-contained HTML (tables, headings, lists, embedded PNGs)."""
-    out = [
-        "<!doctype html><html><head><meta charset='utf-8'><title>campaign report</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;"
-        "font-size:13px}th{background:#eee}img{max-width:100%}code{background:#f4f4f4}</style>",
-        "</head><body>",
-    ]
-    rows: list[list[str]] = []
-    in_list = False
-
-    def inline(s: str) -> str:
-        import re
-
-        s = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
-        return re.sub(r"`(.+?)`", r"<code>\1</code>", s)
-
-    def flush_table() -> None:
-        if rows:
-            out.append("<table>")
-            out.append("<tr>" + "".join(f"<th>{inline(c)}</th>" for c in rows[0]) + "</tr>")
-            for r in rows[1:]:
-                out.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in r) + "</tr>")
-            out.append("</table>")
-            rows.clear()
-
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if not all(set(c) <= {"-"} for c in cells):
-                rows.append(cells)
-            continue
-        flush_table()
-        if line.startswith("- "):
-            if not in_list:
-                out.append("<ul>")
-                in_list = True
-            out.append(f"<li>{inline(line[2:])}</li>")
-            continue
-        if in_list:
-            out.append("</ul>")
-            in_list = False
-        if line.startswith("!["):
-            name = line[line.index("(") + 1 : line.rindex(")")]
-            b64 = base64.b64encode(figs[name]).decode()
-            out.append(f"<p><img alt='{name}' src='data:image/png;base64,{b64}'></p>")
-        elif line.startswith("## "):
-            out.append(f"<h2>{inline(line[3:])}</h2>")
-        elif line.startswith("# "):
-            out.append(f"<h1>{inline(line[2:])}</h1>")
-        elif line.strip():
-            out.append(f"<p>{inline(line)}</p>")
-    flush_table()
-    if in_list:
-        out.append("</ul>")
-    out.append("</body></html>")
-    return "\n".join(out)
