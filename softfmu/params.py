@@ -43,12 +43,14 @@ class ModelParams:
     """Base of the parameter classes: validation, flat vector, uniform construction.
 
     Subclasses are frozen dataclasses whose attributes are read-only float arrays, and set
-    ``FIELDS``, ``DOF_PER_SEGMENT``, ``COORDINATE_NAMES`` and ``N_AXES``.
+    ``FIELDS``, ``DOF_PER_SEGMENT``, ``COORDINATE_NAMES``, ``COORDINATE_UNITS`` and ``N_AXES``.
     """
 
     FIELDS: ClassVar[tuple[Field, ...]]
     DOF_PER_SEGMENT: ClassVar[int]
     COORDINATE_NAMES: ClassVar[tuple[str, ...]]
+    #: the unit of each coordinate of one segment ("rad" or "m"), in the order of the names
+    COORDINATE_UNITS: ClassVar[tuple[str, ...]]
     N_AXES: ClassVar[int]
 
     # -- sizes -------------------------------------------------------------------------
@@ -211,6 +213,7 @@ class Robot3DParams(ModelParams):
     )
     DOF_PER_SEGMENT: ClassVar[int] = 3
     COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("Δx", "Δy", "δL")
+    COORDINATE_UNITS: ClassVar[tuple[str, ...]] = ("rad", "rad", "m")
     N_AXES: ClassVar[int] = 3
 
     @classmethod
@@ -254,6 +257,7 @@ class PlanarParams(ModelParams):
     )
     DOF_PER_SEGMENT: ClassVar[int] = 1
     COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ",)
+    COORDINATE_UNITS: ClassVar[tuple[str, ...]] = ("rad",)
     N_AXES: ClassVar[int] = 2
 
     @classmethod
@@ -334,6 +338,7 @@ class PendulumParams(_PendulumFields):
 
     DOF_PER_SEGMENT: ClassVar[int] = 1
     COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ0",)
+    COORDINATE_UNITS: ClassVar[tuple[str, ...]] = ("rad",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,3 +348,4 @@ class AffinePendulumParams(_PendulumFields):
 
     DOF_PER_SEGMENT: ClassVar[int] = 2
     COORDINATE_NAMES: ClassVar[tuple[str, ...]] = ("θ0", "θ1")
+    COORDINATE_UNITS: ClassVar[tuple[str, ...]] = ("rad", "rad")

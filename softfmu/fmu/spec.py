@@ -22,13 +22,6 @@ from ..errors import NotFoundError, ParameterError
 from ..models import MODELS, Model
 from ..params import Field, ModelParams
 
-#: unit of each generalized coordinate of one segment, per model kind
-COORD_UNITS: dict[str, tuple[str, ...]] = {
-    "robot3d": ("rad", "rad", "m"),
-    "planar": ("rad",),
-    "pendulum_pcc": ("rad",),
-    "pendulum_affine": ("rad", "rad"),
-}
 #: the generalized force and the per-coordinate parameters of an angular / linear coordinate
 _BY_COORD = {
     "rad": {"q": "rad", "qd": "rad/s", "qdd": "rad/s2", "tau": "N.m", "k": "N.m/rad", "beta": "N.m.s/rad"},
@@ -130,25 +123,18 @@ class FmuSpec:
 # -- helpers -----------------------------------------------------------------------------
 def _model(kind: str, n: int) -> Model:
     cls = MODELS[kind]
-    uniform: Any = getattr(cls.Params, "uniform")  # noqa: B009 - every parameter class has one
-    params = uniform(n) if kind in ("robot3d", "planar") else uniform()
-    return cls(params)
+    return cls(cls.Params.uniform(n))  # type: ignore[attr-defined]
 
 
-def _coord_labels(kind: str, model: Model) -> tuple[str, ...]:
-    names = model.Params.COORDINATE_NAMES
-    d = len(names)
-    return tuple(f"coordinate {j + 1} (segment {j // d + 1}, {names[j % d]})" for j in range(model.nq))
+def _coord_units(model: Model, what: str, size: int | None = None) -> tuple[str, ...]:
+    """The unit of ``what`` (q, qd, qdd, tau, k, beta) for each coordinate (or its first
+    ``size``)."""
+    cu = model.coordinate_units()
+    return tuple(_BY_COORD[cu[j % len(cu)]][what] for j in range(model.nq if size is None else size))
 
 
-def _coord_units(kind: str, nq: int, what: str) -> tuple[str, ...]:
-    cu = COORD_UNITS[kind]
-    return tuple(_BY_COORD[cu[j % len(cu)]][what] for j in range(nq))
-
-
-def _tau_units(kind: str, nu: int) -> tuple[str, ...]:
-    # robot3d and planar: one input per coordinate; pendulums: one torque
-    return _coord_units(kind, nu, "tau") if kind in ("robot3d", "planar") else ("N.m",) * nu
+def _tau_units(model: Model) -> tuple[str, ...]:
+    return tuple(_BY_COORD[k]["tau"] for k in model.input_kinds())
 
 
 def _floats(v: Any, size: int) -> tuple[float, ...]:
@@ -193,18 +179,18 @@ def _param_groups(kind: str, model: Model, params: ModelParams, what: str) -> li
                 "parameter",
                 f"{what}{f.description}",
                 getattr(params, f.name),
-                _field_units(kind, f, size),
+                _field_units(model, f, size),
                 _field_labels(model, f, size),
             )
         )
     return out
 
 
-def _field_units(kind: str, f: Field, size: int) -> tuple[str, ...]:
+def _field_units(model: Model, f: Field, size: int) -> tuple[str, ...]:
     if f.name in _FIELD_UNITS:
         return (_FIELD_UNITS[f.name],) * size
     if f.per == "coordinate":
-        return _coord_units(kind, size, f.name)
+        return _coord_units(model, f.name, size)
     return (_BY_COORD["rad"][f.name],) * size
 
 
@@ -212,7 +198,7 @@ def _field_labels(model: Model, f: Field, size: int) -> tuple[str, ...]:
     if f.per == "segment":
         return tuple(f"segment {i + 1}" for i in range(size))
     if f.per == "coordinate":
-        return _coord_labels(model.KIND, model)
+        return model.coordinate_labels()
     if f.per == "axis":
         return tuple(f"component {'xyz'[i]}" for i in range(size))
     return ()
@@ -234,10 +220,7 @@ def _default_params(kind: str, n: int, section: str = "plant") -> ModelParams:
     sc = _scenario_for(kind, n, section)
     if sc is not None:
         return sc.plant_params() if section == "plant" else sc.controller_params()
-    uniform: Any = getattr(MODELS[kind].Params, "uniform")  # noqa: B009
-    if kind == "robot3d":  # scenario-3 segments: slender-rod inertia, hanging
-        return uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))  # type: ignore[no-any-return]
-    return uniform(n) if kind == "planar" else uniform()  # type: ignore[no-any-return]
+    return MODELS[kind].default_params(n)
 
 
 def _io(kind: str, model: Model, causality: str, names: tuple[str, ...], what: str) -> list[Group]:
@@ -251,14 +234,14 @@ def _io(kind: str, model: Model, causality: str, names: tuple[str, ...], what: s
         "qdd_d": "desired acceleration",
     }
     unit = {"q": "q", "qd": "qd", "q_true": "q", "qd_true": "qd", "q_d": "q", "qd_d": "qd", "qdd_d": "qdd"}
-    labels = _coord_labels(kind, model)
+    labels = model.coordinate_labels()
     return [
         _vec(
             nm,
             causality,
             what + desc[nm],
             0.0,
-            _coord_units(kind, model.nq, unit[nm]),
+            _coord_units(model, unit[nm]),
             labels,
         )
         for nm in names
@@ -267,7 +250,7 @@ def _io(kind: str, model: Model, causality: str, names: tuple[str, ...], what: s
 
 # -- the FMUs ----------------------------------------------------------------------------
 def _suffix(kind: str, n: int) -> str:
-    return f"{kind}_n{n}" if kind in ("robot3d", "planar") else kind
+    return f"{kind}_n{n}" if MODELS[kind].SEGMENTED else kind
 
 
 def plant_spec(kind: str, n: int = 4) -> FmuSpec:
@@ -300,10 +283,10 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
             "velocity_error": VELOCITY_ERRORS.index(st.velocity_error),
         }
     dim = model.DIM
-    labels = _coord_labels(kind, model)
+    labels = model.coordinate_labels()
     tip_labels = tuple(f"tip of segment {i // dim + 1}, {'xyz'[i % dim]}" for i in range(model.n_ext))
     groups = [
-        _vec("tau", "input", "actuation", 0.0, _tau_units(kind, model.nu), _tau_labels(kind, model)),
+        _vec("tau", "input", "actuation", 0.0, _tau_units(model), model.input_labels()),
         _vec(
             "f_ext",
             "input",
@@ -315,8 +298,8 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
         *_io(kind, model, "output", ("q", "qd"), "measured (with noise) "),
         *_io(kind, model, "output", ("q_true", "qd_true"), ""),
         *_param_groups(kind, model, params, ""),
-        _vec("q0", "parameter", "initial coordinate", q0, _coord_units(kind, model.nq, "q"), labels),
-        _vec("qd0", "parameter", "initial velocity", qd0, _coord_units(kind, model.nq, "qd"), labels),
+        _vec("q0", "parameter", "initial coordinate", q0, _coord_units(model, "q"), labels),
+        _vec("qd0", "parameter", "initial velocity", qd0, _coord_units(model, "qd"), labels),
         _scalar(
             "noise_q_std", "std of the Gaussian noise on the measured q (rad or m)", noise.get("q_std", 0.0)
         ),
@@ -370,12 +353,7 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
             typ="Integer",
         ),
     ]
-    title = {
-        "robot3d": f"3D PCC soft robot, {n} segments",
-        "planar": f"planar PCC soft robot, {n} segments",
-        "pendulum_pcc": "soft pendulum, constant curvature",
-        "pendulum_affine": "soft pendulum, affine curvature",
-    }[kind]
+    title = MODELS[kind].title(n)
     return FmuSpec(
         f"Plant_{_suffix(kind, n)}",
         "plant",
@@ -384,12 +362,6 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
         f"softfmu plant: {title} (stiff ROS34PW2 integrator, measurement noise, step disturbance)",
         tuple(groups),
     )
-
-
-def _tau_labels(kind: str, model: Model) -> tuple[str, ...]:
-    if kind in ("robot3d", "planar"):
-        return _coord_labels(kind, model)
-    return ("bending torque",)
 
 
 _CONTROLLER_TITLES = {
@@ -414,7 +386,7 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
     if variant not in model.REGRESSOR_VARIANTS or (variant != "auto" and controller != "slotine_li"):
         raise ParameterError(f"{controller} of {kind} has no regressor variant {variant!r}.")
     nq, nu = model.nq, model.nu
-    labels = _coord_labels(kind, model)
+    labels = model.coordinate_labels()
     sc = _scenario_for(kind, n, "controller")
     gains: dict[str, Any] = {}
     if sc is not None:  # the scenario's controller gains, as the library reads them
@@ -426,8 +398,8 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
     groups = [
         *_io(kind, model, "input", ("q", "qd"), "measured "),
         *_io(kind, model, "input", ("q_d", "qd_d", "qdd_d"), ""),
-        _vec("tau", "output", "actuation", 0.0, _tau_units(kind, nu), _tau_labels(kind, model)),
-        _vec("e", "output", "tracking error q_d - q", 0.0, _coord_units(kind, nq, "q"), labels),
+        _vec("tau", "output", "actuation", 0.0, _tau_units(model), model.input_labels()),
+        _vec("e", "output", "tracking error q_d - q", 0.0, _coord_units(model, "q"), labels),
     ]
     notes: tuple[str, ...] = ()
     if controller in ("slotine_li", "pd_plus"):
@@ -488,8 +460,8 @@ def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto
         groups += [
             _vec("Q_q", "parameter", "LQR weight on q - q_d", 1.0, ("",) * nq, labels),
             _vec("Q_qd", "parameter", "LQR weight on qd - qd_d", 0.01, ("",) * nq, labels),
-            _vec("R", "parameter", "LQR weight on tau", 1.0, ("",) * nu, _tau_labels(kind, model)),
-            _vec("q_star", "parameter", "linearization point", 0.0, _coord_units(kind, nq, "q"), labels),
+            _vec("R", "parameter", "LQR weight on tau", 1.0, ("",) * nu, model.input_labels()),
+            _vec("q_star", "parameter", "linearization point", 0.0, _coord_units(model, "q"), labels),
             _scalar("h", "sampling step the design assumes (use the communication step)", 1e-3, "s"),
         ]
     what = "controller model: " if controller == "slotine_li" else "nominal model: "
@@ -520,15 +492,15 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
     """The reference generator for the controller of ``kind``: one channel per coordinate."""
     model = _model(kind, n)
     nq = model.nq
-    labels = _coord_labels(kind, model)
+    labels = model.coordinate_labels()
     sc = _scenario_for(kind, n, "controller")
     chans: list[Any] = list(sc.reference().channels) if sc is not None else []
     chans += [ReferenceChannel()] * (nq - len(chans))
 
-    def col(key: str, default: float) -> list[float]:
+    def col(key: str) -> list[float]:
         return [float(getattr(c, key)) for c in chans]
 
-    qu = _coord_units(kind, nq, "q")
+    qu = _coord_units(model, "q")
     dim = model.DIM
     tips = tuple(f"tip of segment {i // dim + 1}, {'xyz'[i % dim]}" for i in range(model.n_ext))
     groups = [
@@ -550,13 +522,13 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
             labels,
             typ="Integer",
         ),
-        _vec("amplitude", "parameter", "amplitude", col("amplitude", 0.0), qu, labels),
-        _vec("omega", "parameter", "angular frequency (sine)", col("omega", 1.0), ("rad/s",) * nq, labels),
-        _vec("phase", "parameter", "phase (sine)", col("phase", 0.0), ("rad",) * nq, labels),
-        _vec("offset", "parameter", "offset", col("offset", 0.0), qu, labels),
-        _vec("start", "parameter", "start time (smooth_step)", col("start", 0.0), ("s",) * nq, labels),
+        _vec("amplitude", "parameter", "amplitude", col("amplitude"), qu, labels),
+        _vec("omega", "parameter", "angular frequency (sine)", col("omega"), ("rad/s",) * nq, labels),
+        _vec("phase", "parameter", "phase (sine)", col("phase"), ("rad",) * nq, labels),
+        _vec("offset", "parameter", "offset", col("offset"), qu, labels),
+        _vec("start", "parameter", "start time (smooth_step)", col("start"), ("s",) * nq, labels),
         _vec(
-            "duration", "parameter", "duration (smooth_step), > 0", col("duration", 1.0), ("s",) * nq, labels
+            "duration", "parameter", "duration (smooth_step), > 0", col("duration"), ("s",) * nq, labels
         ),
         _vec(
             "f_ext_const",
@@ -587,9 +559,7 @@ def default_specs() -> list[FmuSpec]:
         for k, n in (("robot3d", 4), ("planar", 4), ("pendulum_pcc", 1), ("pendulum_affine", 1))
     ]
     for k, n in models:
-        out.append(controller_spec("slotine_li", k, n))
-        if k == "pendulum_pcc":
-            out.append(controller_spec("slotine_li", k, n, variant="text"))
+        out += [controller_spec("slotine_li", k, n, variant=v) for v in MODELS[k].REGRESSOR_VARIANTS]
     for c in ("pd_plus", "computed_torque", "lqr"):
         out += [controller_spec(c, k, n) for k, n in models]
     out += [reference_spec(k, n) for k, n in models]

@@ -47,6 +47,39 @@ class Model:
     DIM: ClassVar[int]  # dimension of the workspace (3 or 2)
     #: regressors offered: "auto" (built from the model) and possibly published ones
     REGRESSOR_VARIANTS: ClassVar[tuple[str, ...]] = ("auto",)
+    #: what the model is, for titles (``{n}``: the number of segments)
+    TITLE: ClassVar[str]
+    #: whether the number of segments is a choice (False: always one)
+    SEGMENTED: ClassVar[bool] = True
+
+    @classmethod
+    def default_params(cls, n: int = 1) -> ModelParams:
+        """The parameters an FMU of this model has by default: equal segments."""
+        uniform: Any = getattr(cls.Params, "uniform")  # noqa: B009 - every parameter class has one
+        return uniform(n)  # type: ignore[no-any-return]
+
+    @classmethod
+    def title(cls, n: int) -> str:
+        return cls.TITLE.format(n=n)
+
+    def coordinate_labels(self) -> tuple[str, ...]:
+        """What each coordinate is: ``coordinate 4 (segment 2, Δx)``."""
+        names = self.Params.COORDINATE_NAMES
+        d = len(names)
+        return tuple(f"coordinate {j + 1} (segment {j // d + 1}, {names[j % d]})" for j in range(self.nq))
+
+    def coordinate_units(self) -> tuple[str, ...]:
+        """The unit of each coordinate, ``"rad"`` or ``"m"`` (nq,)."""
+        cu = self.Params.COORDINATE_UNITS
+        return tuple(cu[j % len(cu)] for j in range(self.nq))
+
+    def input_kinds(self) -> tuple[str, ...]:
+        """The coordinate unit each input τ_i acts along (nu,): one input per coordinate."""
+        return self.coordinate_units()
+
+    def input_labels(self) -> tuple[str, ...]:
+        """What each input τ_i is (nu,)."""
+        return self.coordinate_labels()
 
     def __init__(self, params: ModelParams, backend: Backend = "auto") -> None:
         if not isinstance(params, self.Params):

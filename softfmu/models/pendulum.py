@@ -18,6 +18,14 @@ from .base import Model
 
 class _SoftPendulum(Model):
     DIM: ClassVar[int] = 2
+    SEGMENTED: ClassVar[bool] = False
+
+    def input_kinds(self) -> tuple[str, ...]:
+        """One bending torque."""
+        return ("rad",) * self.nu
+
+    def input_labels(self) -> tuple[str, ...]:
+        return ("bending torque",) * self.nu
 
     def forward_kinematics(self, q: Any) -> dict[str, Any]:
         """tip (2,) [m] and tip_angle [rad] (tangent angle, counter-clockwise from +y)."""
@@ -37,6 +45,7 @@ class AffinePendulum(_SoftPendulum):
     """Affine curvature κ(s) = θ0 + θ1 s; q = (θ0 [rad], θ1 [rad]); input matrix (1, ½)ᵀ."""
 
     KIND: ClassVar[str] = "pendulum_affine"
+    TITLE: ClassVar[str] = "soft pendulum, affine curvature"
     Params = AffinePendulumParams
     params: AffinePendulumParams
 
@@ -50,6 +59,7 @@ class PCCPendulum(_SoftPendulum):
     """
 
     KIND: ClassVar[str] = "pendulum_pcc"
+    TITLE: ClassVar[str] = "soft pendulum, constant curvature"
     Params = PendulumParams
     REGRESSOR_VARIANTS: ClassVar[tuple[str, ...]] = ("auto", "text")
     params: PendulumParams

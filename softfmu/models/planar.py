@@ -18,6 +18,7 @@ class PlanarPCC(Model):
     """
 
     KIND: ClassVar[str] = "planar"
+    TITLE: ClassVar[str] = "planar PCC soft robot, {n} segments"
     Params = PlanarParams
     DIM: ClassVar[int] = 2
 

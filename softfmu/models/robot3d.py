@@ -18,8 +18,14 @@ class SoftRobot3D(Model):
     """
 
     KIND: ClassVar[str] = "robot3d"
+    TITLE: ClassVar[str] = "3D PCC soft robot, {n} segments"
     Params = Robot3DParams
     DIM: ClassVar[int] = 3
+
+    @classmethod
+    def default_params(cls, n: int = 1) -> Robot3DParams:
+        """Scenario 3's segments: slender-rod inertia, hanging under gravity."""
+        return Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81))
 
     params: Robot3DParams
 
