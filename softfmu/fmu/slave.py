@@ -35,7 +35,6 @@ from ..control.reference import Reference, ReferenceChannel
 from ..control.slotine_li import Controller, ControllerState, SlotineLi
 from ..errors import FMUError, ParameterError
 from ..models import MODELS
-from ..models import base as _models_base
 from ..models.base import Model
 from ..runtime.bundle import BundledKernelSet
 from ..runtime.integrator import IntegratorSettings
@@ -86,13 +85,7 @@ def spec() -> dict[str, Any]:
 def bundled_model(kind: str, n: int, params: Any) -> Model:
     """The model ``kind`` with its kernels from this FMU's bundle (a kernel set of its own per
     instance: no buffers shared between instances)."""
-    ks = BundledKernelSet(_PKG / "kernels" / f"{kind}-n{n}")
-    # Model.__init__ takes its kernels from the models' registry: this package's registry is
-    # private to this FMU (the package name is unique), so the bundle is registered there
-    _models_base._KERNEL_SETS[(kind, n, "auto")] = ks
-    model = MODELS[kind](params)
-    assert model.kernels is ks
-    return model
+    return MODELS[kind](params, kernels=BundledKernelSet(_PKG / "kernels" / f"{kind}-n{n}"))
 
 
 class SoftSlave(Fmi2Slave):

@@ -309,7 +309,10 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
             noise.get("qd_std", 0.0),
         ),
         _scalar(
-            "noise_seed", "seed of the noise generator (xoshiro256** seeded by splitmix64), >= 0", noise.get("seed", 0), typ="Integer"
+            "noise_seed",
+            "seed of the noise generator (xoshiro256** seeded by splitmix64), >= 0",
+            noise.get("seed", 0),
+            typ="Integer",
         ),
         _scalar(
             "dist_magnitude",
@@ -527,9 +530,7 @@ def reference_spec(kind: str, n: int = 4) -> FmuSpec:
         _vec("phase", "parameter", "phase (sine)", col("phase"), ("rad",) * nq, labels),
         _vec("offset", "parameter", "offset", col("offset"), qu, labels),
         _vec("start", "parameter", "start time (smooth_step)", col("start"), ("s",) * nq, labels),
-        _vec(
-            "duration", "parameter", "duration (smooth_step), > 0", col("duration"), ("s",) * nq, labels
-        ),
+        _vec("duration", "parameter", "duration (smooth_step), > 0", col("duration"), ("s",) * nq, labels),
         _vec(
             "f_ext_const",
             "parameter",

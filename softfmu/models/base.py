@@ -81,7 +81,12 @@ class Model:
         """What each input τ_i is (nu,)."""
         return self.coordinate_labels()
 
-    def __init__(self, params: ModelParams, backend: Backend = "auto") -> None:
+    def __init__(
+        self, params: ModelParams, backend: Backend = "auto", kernels: KernelSet | None = None
+    ) -> None:
+        """params : the model's parameters; backend : which kernels to load from the cache
+        (:func:`kernel_set`); kernels : a kernel set to use instead (an FMU hands its bundled
+        one)."""
         if not isinstance(params, self.Params):
             raise ParameterError(
                 f"{type(self).__name__} needs {self.Params.__name__}, got {type(params).__name__}"
@@ -89,7 +94,12 @@ class Model:
         self.params = params
         self.p = params.vector()
         self.n = params.n_segments
-        self.kernels = kernel_set(self.KIND, self.n, backend)
+        self.kernels = kernel_set(self.KIND, self.n, backend) if kernels is None else kernels
+        if (self.kernels.kind, self.kernels.n) != (self.KIND, self.n):
+            raise ParameterError(
+                f"{type(self).__name__} of {self.n} segments needs the kernels of ({self.KIND!r}, {self.n}), "
+                f"got ({self.kernels.kind!r}, {self.kernels.n})."
+            )
         sig = self.kernels.signature("dyn")
         self.nq = sig.in_shapes[0][0] // 2
         self.nu_total = sig.in_shapes[1][0]
