@@ -19,7 +19,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import shutil
 import sqlite3
 import time
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import fileio
 from ..errors import ParameterError
 
 _SCHEMA = """
@@ -102,18 +102,8 @@ def _unjson(text: str | None) -> Any:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that ``path`` is either absent, old or complete."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    dfd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
+    """Write ``data`` to ``path`` durably: absent, old or complete even after a power cut."""
+    fileio.write_atomic(path, data, durable=True)
 
 
 class Store:

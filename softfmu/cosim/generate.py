@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 import re
 import shutil
-import tempfile
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -39,6 +38,7 @@ import numpy as np
 from lxml import etree
 
 from ..errors import GenerationError
+from ..fileio import atomic_path
 from ..fmu.spec import REFERENCE_KINDS, VELOCITY_ERRORS, FmuSpec, controller_spec, plant_spec, reference_spec
 from ..runtime.integrator import IntegratorSettings
 from ..scenarios import Scenario, load
@@ -508,18 +508,10 @@ def build_ssps(
             if old.name not in {Path(source(s)).name for s in g.fmus.values()}:
                 old.unlink()
         target = ssp_dir / f"{g.spec.name}.ssp"
-        with tempfile.NamedTemporaryFile(dir=ssp_dir, suffix=".ssp.tmp", delete=False) as fh:
-            tmp = Path(fh.name)
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-                z.write(folder / SSD_NAME, SSD_NAME)
-                for f in sorted((folder / "resources").iterdir()):
-                    z.write(f, f"resources/{f.name}")
-            tmp.chmod(0o644)
-            tmp.replace(target)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.write(folder / SSD_NAME, SSD_NAME)
+            for f in sorted((folder / "resources").iterdir()):
+                z.write(f, f"resources/{f.name}")
         out.append(target)
         if log:
             log(f"wrote {target} ({', '.join(g.sets)}) and {folder}/")

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import FMUError, NotFoundError, SSPError
+from ..fileio import atomic_path
 from .instance import STATUS, Instance, Port
 from .ssp import FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
@@ -128,12 +129,10 @@ class CosimResult:
     def to_csv(self, path: str | Path) -> Path:
         """Write atomically; values as the shortest repr that reads back exactly."""
         path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             fh.write(",".join(self.columns()) + "\n")
             rep = float.__repr__
             fh.writelines(",".join(map(rep, row)) + "\n" for row in self.table().tolist())
-        tmp.replace(path)
         return path
 
     @classmethod

@@ -38,6 +38,7 @@ _PKG = Path(__file__).resolve().parent.parent
 RUNTIME_FILES = (
     "__init__.py",
     "errors.py",
+    "fileio.py",
     "params.py",
     "models/__init__.py",
     "models/base.py",

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from ..errors import BuildError, NotFoundError, ParameterError
+from ..fileio import atomic_path, write_atomic
 from . import driver
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
@@ -83,13 +84,6 @@ def _locked(path: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
-
-
 def _signature(f: Any) -> Signature:
     return Signature(
         f.name(),
@@ -137,10 +131,10 @@ class KernelSet:
         fns, info = registry.build(self.kind, self.n)
         meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}, "info": info}
         for key, f in fns.items():
-            f.save(str(self.dir / f"{key}.casadi.tmp"))
-            os.replace(self.dir / f"{key}.casadi.tmp", self.dir / f"{key}.casadi")
+            with atomic_path(self.dir / f"{key}.casadi") as tmp:
+                f.save(str(tmp))
             meta["functions"][key] = _signature(f).to_meta()
-        _atomic_write(self.dir / "meta.json", json.dumps(meta, indent=1).encode())
+        write_atomic(self.dir / "meta.json", json.dumps(meta, indent=1))
 
     @property
     def info(self) -> dict[str, Any]:

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..fileio import write_atomic
 from ..plotting import plot_closed_loop, plot_shape_trace
 from .scenario import Scenario, load
 
@@ -66,7 +67,5 @@ def run_scenario(
     fig = plot_closed_loop(res, out / f"{tag}.png", title=f"{sc.title} {' '.join(variants)}")
     shape = plot_shape_trace(sc.plant_model(), res, out / f"{tag}_shape.png", title=sc.title)
     summary["files"] = [str(csv), str(fig), str(shape)]
-    tmp = out / f"{tag}_metrics.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, default=float))
-    tmp.replace(out / f"{tag}_metrics.json")
+    write_atomic(out / f"{tag}_metrics.json", json.dumps(summary, indent=2, default=float))
     return summary

@@ -33,6 +33,7 @@ import numpy as np
 from ..control.reference import Reference
 from ..control.slotine_li import Controller
 from ..errors import ParameterError, StateError
+from ..fileio import atomic_path
 from .plant import Plant
 
 SCHEMES = ("jacobi", "gauss-seidel")
@@ -65,12 +66,10 @@ class ClosedLoopResult:
     def to_csv(self, path: str | Path) -> Path:
         """Write atomically (a temporary file renamed into place)."""
         path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as fh:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(self.columns())
             w.writerows(self.table().tolist())
-        tmp.replace(path)
         return path
 
 
