@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..variables import split_index
 from .spec import CampaignSpec
 
 _STAR = re.compile(r"^(?P<base>[^\[\]]+)\[\*\]$")
@@ -70,10 +71,11 @@ class SspPlan:
         if not m:
             return [key]
         base = m.group("base")
-        names = [k for k in self.nominal_values if k.startswith(base + "[") and k.endswith("]")]
+        indexed = {k: split_index(k) for k in self.nominal_values}
+        names = [k for k, (b, i) in indexed.items() if b == base and i is not None]
         if not names:
             raise ParameterError(f"campaign: {key!r}: the SSP has no parameters {base}[1..]")
-        return sorted(names, key=lambda k: int(k[len(base) + 1 : -1]))
+        return sorted(names, key=lambda k: indexed[k][1] or 0)
 
     def nominal(self, key: str) -> Any:
         names = self._expand(key)

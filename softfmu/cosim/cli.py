@@ -17,6 +17,7 @@ from typing import Any
 
 from ..cliutil import parse_assignments
 from ..errors import SoftFMUError
+from ..variables import split_index
 from .ssp import SSPError
 
 
@@ -289,7 +290,7 @@ def _fmu_lines(info: Any, indent: str = "", values: dict[str, Any] | None = None
         lines.append(f"{indent}{caus}s:")
         groups: dict[str, list[Any]] = {}
         for v in vs:
-            groups.setdefault(v.name.partition("[")[0], []).append(v)
+            groups.setdefault(split_index(v.name)[0], []).append(v)
         for members in groups.values():
             v0 = members[0]
             starts = [(values or {}).get(m.name, m.start) for m in members]
@@ -356,9 +357,9 @@ def _info(args: argparse.Namespace) -> int:
         for k in system.connections:
             key = (
                 k.start_element,
-                k.start_connector.partition("[")[0],
+                split_index(k.start_connector)[0],
                 k.end_element,
-                k.end_connector.partition("[")[0],
+                split_index(k.end_connector)[0],
                 k.factor,
                 k.offset,
             )

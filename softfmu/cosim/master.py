@@ -27,7 +27,6 @@ arrays that share memory with numpy (the exchange is one ``numpy.take``); one ex
 
 from __future__ import annotations
 
-import csv
 import fnmatch
 import logging
 import math
@@ -40,24 +39,14 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FMUError, NotFoundError, SSPError
-from ..fileio import atomic_path
+from ..errors import FMUError, SSPError
+from ..variables import convert
 from .instance import STATUS, Instance, Port
+from .result import CosimResult, LogMessage
 from .ssp import FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 _log = logging.getLogger("softfmu.cosim")
-
-
-@dataclass(frozen=True)
-class LogMessage:
-    instance: str
-    status: str
-    category: str
-    message: str
-
-    def __str__(self) -> str:
-        return f"[{self.instance}] {self.status}: {self.message}"
 
 
 def _default_log(m: LogMessage) -> None:
@@ -65,113 +54,7 @@ def _default_log(m: LogMessage) -> None:
     _log.log(level, "%s", m)
 
 
-# -- the result -----------------------------------------------------------------------------
-class CosimResult:
-    """t (N+1,); ``names`` the recorded scalars ``component.variable``; ``data`` (N+1, len(names)).
-
-    Like :class:`softfmu.sim.closed_loop.ClosedLoopResult`: ``res["plant.q"]`` is the (N+1, n)
-    array of ``plant.q[1..n]``, ``res["plant.q[3]"]`` one column; ``to_csv`` writes ``time``
-    and one column per scalar with the same names; status ``"ok"`` or ``"diverged"``.
-    ``parameters``: the values set, per component; ``messages``: the FMUs' log.
-    """
-
-    def __init__(
-        self,
-        t: np.ndarray,
-        names: Sequence[str],
-        data: np.ndarray,
-        status: str = "ok",
-        message: str = "",
-        info: dict[str, Any] | None = None,
-        messages: list[LogMessage] | None = None,
-        parameters: dict[str, dict[str, Any]] | None = None,
-    ) -> None:
-        self.t = np.asarray(t, dtype=float)
-        self.names = list(names)
-        self.data = np.asarray(data, dtype=float).reshape(len(self.t), len(self.names))
-        self.status, self.message = status, message
-        self.info = info or {}
-        self.messages = messages or []
-        self.parameters = parameters or {}
-        self._col = {n: i for i, n in enumerate(self.names)}
-        groups: dict[str, list[tuple[int, int]]] = {}
-        for i, n in enumerate(self.names):
-            base, br, rest = n.partition("[")
-            if br and rest.endswith("]") and rest[:-1].isdigit():
-                groups.setdefault(base, []).append((int(rest[:-1]), i))
-            else:
-                groups.setdefault(n, []).append((1, i))
-        self._groups = {g: [i for _, i in sorted(v)] for g, v in groups.items()}
-
-    @property
-    def signals(self) -> dict[str, np.ndarray]:
-        """``component.variable`` → (N+1, n) array of its scalars in index order."""
-        return {g: self.data[:, idx] for g, idx in self._groups.items()}
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        if name in self._groups:
-            return self.data[:, self._groups[name]]
-        if name in self._col:
-            return self.data[:, self._col[name]]
-        raise NotFoundError(
-            f"There is no recorded signal {name!r}; the signals are {', '.join(self._groups)}."
-        )
-
-    def __contains__(self, name: str) -> bool:
-        return name in self._groups or name in self._col
-
-    def columns(self) -> list[str]:
-        return ["time", *self.names]
-
-    def table(self) -> np.ndarray:
-        return np.column_stack([self.t, self.data])
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write atomically; values as the shortest repr that reads back exactly."""
-        path = Path(path)
-        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
-            fh.write(",".join(self.columns()) + "\n")
-            rep = float.__repr__
-            fh.writelines(",".join(map(rep, row)) + "\n" for row in self.table().tolist())
-        return path
-
-    @classmethod
-    def from_csv(cls, path: str | Path) -> CosimResult:
-        """A result read back from :meth:`to_csv` (or ClosedLoopResult.to_csv) output."""
-        path = Path(path)
-        with path.open(newline="") as fh:
-            header = next(csv.reader(fh))
-        if not header or header[0] != "time":
-            raise SSPError(f"{path}: not a results CSV (first column must be 'time')")
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        return cls(table[:, 0], header[1:], table[:, 1:], info={"csv": str(path)})
-
-
 # -- the master -----------------------------------------------------------------------------
-def _convert(value: Any, typ: str, what: str) -> Any:
-    v: Any
-    try:
-        if typ == "Real":
-            v = float(value)
-        elif typ == "Integer":
-            f = float(value)
-            if f != int(f):
-                raise ValueError
-            v = int(f)
-        elif typ == "Boolean":
-            if isinstance(value, str):
-                if value.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError
-                v = value.lower() in ("true", "1")
-            else:
-                v = bool(value)
-        else:
-            v = str(value)
-    except (TypeError, ValueError):
-        raise SSPError(f"{what}: {value!r} is not a valid {typ}") from None
-    return v
-
-
 def _parameters(
     system: SystemStructure,
     fmus: dict[str, FmuInfo],
@@ -196,12 +79,12 @@ def _parameters(
             for p in b.values:
                 name = resolve(b, p)
                 v = fmus[c.name].variables[name]
-                out[c.name][name] = _convert(p.value, v.type, f"{b.where}: {name}")
+                out[c.name][name] = convert(p.value, v.type, f"{b.where}: {name}")
     for b in chosen(system.bindings):
         for p in b.values:
             comp, _, name = resolve(b, p).partition(".")
             v = fmus[comp].variables[name]
-            out[comp][name] = _convert(p.value, v.type, f"{b.where}: {comp}.{name}")
+            out[comp][name] = convert(p.value, v.type, f"{b.where}: {comp}.{name}")
     for key, value in overrides.items():
         comp, dot, name = key.partition(".")
         if not dot or comp not in system.components:
@@ -217,7 +100,7 @@ def _parameters(
             )
         if not settable(var):
             raise SSPError(f"override {key!r}: {comp}.{name} is an {var.causality} and cannot be set")
-        out[comp][name] = _convert(value, var.type, f"override {key!r}")
+        out[comp][name] = convert(value, var.type, f"override {key!r}")
     return out
 
 

@@ -30,6 +30,7 @@ from typing import Any
 from lxml import etree
 
 from ..errors import SSPError
+from ..variables import convert, split_index
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -250,18 +251,7 @@ def _values(pset: etree._Element, where: str) -> list[ParameterValue]:
         line = p.sourceline
         if typ not in TYPES or raw is None:
             raise SSPError(f"{where}:{line}: parameter {name!r}: type {typ or 'none'} is not supported")
-        value: Any
-        try:
-            if typ == "Real":
-                value = float(raw)
-            elif typ == "Integer":
-                value = int(raw)
-            elif typ == "Boolean":
-                value = raw.strip() in ("true", "1")
-            else:
-                value = raw
-        except ValueError:
-            raise SSPError(f"{where}:{line}: parameter {name!r}: {raw!r} is not a {typ}") from None
+        value = convert(raw, typ, f"{where}:{line}: parameter {name!r}")
         out.append(ParameterValue(name, typ, value, unit))
     return out
 
@@ -531,13 +521,12 @@ def ranges(names: list[str]) -> str:
     groups: dict[str, list[int]] = {}
     order: list[str] = []
     for n in names:
-        base, br, rest = n.partition("[")
-        key = base if br and rest[:-1].isdigit() else n
+        key, index = split_index(n)
         if key not in groups:
             groups[key] = []
             order.append(key)
-        if key == base and br:
-            groups[key].append(int(rest[:-1]))
+        if index is not None:
+            groups[key].append(index)
     out = []
     for k in order:
         idx = sorted(groups[k])
