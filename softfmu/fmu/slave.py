@@ -264,12 +264,25 @@ class SoftSlave(Fmi2Slave):
     def _step(self, t: float, h: float) -> None:
         raise NotImplementedError
 
-    # -- FMU state (getFMUstate / setFMUstate / serialization) --------------------------
-    def _core_state(self) -> dict[str, Any]:
-        return {}
+    def _load_kernels(self, model: Model) -> None:
+        """Load every kernel now (not at the first step) and log which back-end each runs on."""
+        model.kernels.build_all()
+        self.log(f"{self.modelName}: kernels {getattr(model.kernels, 'backends', {})}")
 
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        pass
+    # -- FMU state (getFMUstate / setFMUstate / serialization) --------------------------
+    def _stateful(self) -> tuple[Any, Any] | None:
+        """The library object whose state the FMU state holds (its ``get_state`` /
+        ``set_state``) and the class of that state (``to_dict`` / ``from_dict``); None: none."""
+        return None
+
+    def _core_state(self) -> dict[str, Any]:
+        s = self._stateful()
+        return {} if s is None else s[0].get_state().to_dict()  # type: ignore[no-any-return]
+
+    def _set_core_state(self, d: dict[str, Any]) -> None:
+        s = self._stateful()
+        if s is not None:
+            s[0].set_state(s[1].from_dict(d))
 
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
@@ -415,8 +428,7 @@ class PlantSlave(SoftSlave):
 
     def _initialize(self) -> None:
         self.plant = make_plant(spec(), self, self._t0)
-        self.plant.model.kernels.build_all()
-        self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
+        self._load_kernels(self.plant.model)
         self._out = self.span("q", "qd", "q_true", "qd_true")
         self._outputs()
 
@@ -429,11 +441,8 @@ class PlantSlave(SoftSlave):
         self.plant.step(h, self.vec("tau"), self.vec("f_ext"))
         self._outputs()
 
-    def _core_state(self) -> dict[str, Any]:
-        return self.plant.get_state().to_dict()
-
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.plant.set_state(PlantState.from_dict(s))
+    def _stateful(self) -> tuple[Any, Any]:
+        return self.plant, PlantState
 
 
 class ControllerSlave(SoftSlave):
@@ -448,8 +457,7 @@ class ControllerSlave(SoftSlave):
             self.publish("pi_hat", c.pi_hat)
         self._in = self.span("q", "qd", "q_d", "qd_d", "qdd_d")
         self._out = self.span("tau", "e")
-        c.model.kernels.build_all()
-        self.log(f"{self.modelName}: kernels {getattr(c.model.kernels, 'backends', {})}")
+        self._load_kernels(c.model)
 
     def _step(self, t: float, h: float) -> None:
         c = self.controller
@@ -463,11 +471,8 @@ class ControllerSlave(SoftSlave):
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
 
-    def _core_state(self) -> dict[str, Any]:
-        return self.controller.get_state().to_dict()
-
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.controller.set_state(ControllerState.from_dict(s))
+    def _stateful(self) -> tuple[Any, Any]:
+        return self.controller, ControllerState
 
 
 class ReferenceSlave(SoftSlave):
