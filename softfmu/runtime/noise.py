@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import BuildError, ParameterError
 from . import driver
 
 MASK = (1 << 64) - 1
@@ -94,7 +94,7 @@ class NormalGenerator:
         if lib is not None and not hasattr(lib, "sf_rng_normals"):
             lib = None
         if native and lib is None:
-            raise RuntimeError("the runtime C library (noise.c) is not available")
+            raise BuildError("The runtime C library (noise.c) is not available.")
         self._lib = lib
         self._c = _Rng()
         self._s: list[int] = []
@@ -114,7 +114,9 @@ class NormalGenerator:
     def state(self, words: Sequence[int]) -> None:
         w = [int(v) for v in words]
         if len(w) != 4 or any(not 0 <= v <= MASK for v in w) or not any(w):
-            raise ValueError(f"noise generator state must be 4 words in [0, 2^64), not all 0, got {words!r}")
+            raise ParameterError(
+                f"noise generator state must be 4 words in [0, 2^64), not all 0, got {words!r}."
+            )
         if self._lib is not None:
             self._c.s[:] = w
         else:
