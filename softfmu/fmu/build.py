@@ -38,6 +38,7 @@ _PKG = Path(__file__).resolve().parent.parent
 RUNTIME_FILES = (
     "__init__.py",
     "errors.py",
+    "fileio.py",
     "params.py",
     "models/__init__.py",
     "models/base.py",
@@ -205,14 +206,14 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
     svs = root.find("ModelVariables").findall("ScalarVariable")
     scalars = [(g, k) for g in spec.groups for k in range(g.size)]
     if len(svs) != len(scalars):
-        raise RuntimeError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec")
+        raise BuildError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec.")
     units: dict[str, None] = {}
     outputs = []
     first: dict[str, int] = {}
     for index, (sv, (g, k)) in enumerate(zip(svs, scalars, strict=True), start=1):
         if sv.get("name") != g.names()[k]:
-            raise RuntimeError(
-                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}"
+            raise BuildError(
+                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}."
             )
         first.setdefault(g.name, index)
         typ = sv[0]

@@ -43,9 +43,9 @@ from pythonfmu.enums import Fmi2Status
 from ..control.actuation import ActuationInverse
 from ..control.baselines import ComputedTorque, PDPlus
 from ..control.reference import Reference, ReferenceChannel
-from ..control.slotine_li import Controller, SlotineLi
+from ..control.slotine_li import Controller, ControllerState, SlotineLi
+from ..errors import FMUError, ParameterError
 from ..models import MODELS
-from ..models import base as _models_base
 from ..models.base import Model
 from ..runtime.bundle import BundledKernelSet
 from ..runtime.integrator import IntegratorSettings
@@ -146,13 +146,7 @@ def finalize_python_at_exit(resources: str | None, identifier: str) -> bool:
 def bundled_model(kind: str, n: int, params: Any, pkg: Path = _PKG) -> Model:
     """The model ``kind`` with its kernels from the FMU's bundle in ``pkg`` (a kernel set of
     its own per instance: no buffers shared between instances)."""
-    ks = BundledKernelSet(pkg / "kernels" / f"{kind}-n{n}")
-    # Model.__init__ takes its kernels from the models' registry: this package's registry is
-    # private to this FMU (the package name is unique), so the bundle is registered there
-    _models_base._KERNEL_SETS[(kind, n, "auto")] = ks
-    model = MODELS[kind](params)
-    assert model.kernels is ks
-    return model
+    return MODELS[kind](params, kernels=BundledKernelSet(pkg / "kernels" / f"{kind}-n{n}"))
 
 
 class SoftSlave(Fmi2Slave):
@@ -234,7 +228,7 @@ class SoftSlave(Fmi2Slave):
         instead of one per group); the spec orders them so (checked here)."""
         slots = [self._slot[n] for n in names]
         if any(a.stop != b.start for a, b in zip(slots, slots[1:], strict=False)):
-            raise RuntimeError(f"{self.modelName}: variable groups {names} are not consecutive")
+            raise FMUError(f"{self.modelName}: the variable groups {names} are not consecutive.")
         return slice(slots[0].start, slots[-1].stop)
 
     def publish(self, name: str, values: Any) -> None:
@@ -336,12 +330,25 @@ class SoftSlave(Fmi2Slave):
     def _step(self, t: float, h: float) -> None:
         raise NotImplementedError
 
-    # -- FMU state (getFMUstate / setFMUstate / serialization) --------------------------
-    def _core_state(self) -> dict[str, Any]:
-        return {}
+    def _load_kernels(self, model: Model) -> None:
+        """Load every kernel now (not at the first step) and log which back-end each runs on."""
+        model.kernels.build_all()
+        self.log(f"{self.modelName}: kernels {getattr(model.kernels, 'backends', {})}")
 
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        pass
+    # -- FMU state (getFMUstate / setFMUstate / serialization) --------------------------
+    def _stateful(self) -> tuple[Any, Any] | None:
+        """The library object whose state the FMU state holds (its ``get_state`` /
+        ``set_state``) and the class of that state (``to_dict`` / ``from_dict``); None: none."""
+        return None
+
+    def _core_state(self) -> dict[str, Any]:
+        s = self._stateful()
+        return {} if s is None else s[0].get_state().to_dict()  # type: ignore[no-any-return]
+
+    def _set_core_state(self, d: dict[str, Any]) -> None:
+        s = self._stateful()
+        if s is not None:
+            s[0].set_state(s[1].from_dict(d))
 
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
@@ -403,7 +410,7 @@ def _model_params(kind: str, get: Values) -> Any:
 
 def _velocity_error(index: int) -> str:
     if not 0 <= index < len(VELOCITY_ERRORS):
-        raise ValueError(
+        raise ParameterError(
             "integrator_velocity_error must be "
             + " or ".join(f"{i} ({k})" for i, k in enumerate(VELOCITY_ERRORS))
             + f", got {index}"
@@ -453,7 +460,9 @@ def make_controller(sp: dict[str, Any], get: Values, factory: ModelFactory = bun
         return PDPlus(model, get.vec("Lambda"), get.vec("Kd"), act)
     if which == "computed_torque":
         return ComputedTorque(model, get.vec("Kp"), get.vec("Kv"), act)
-    raise ValueError(f"unknown controller {which!r}")
+    raise ParameterError(
+        f"controller must be one of lqr, slotine_li, pd_plus, computed_torque, got {which!r}."
+    )
 
 
 def make_reference(get: Values) -> Reference:
@@ -462,7 +471,7 @@ def make_reference(get: Values) -> Reference:
     chans = []
     for j, k in enumerate(kinds):
         if not (k == int(k) and 0 <= int(k) < len(REFERENCE_KINDS)):
-            raise ValueError(
+            raise ParameterError(
                 f"kind[{j + 1}] must be one of "
                 + ", ".join(f"{i} ({name})" for i, name in enumerate(REFERENCE_KINDS))
                 + f", got {k:g}"
@@ -474,7 +483,7 @@ def make_reference(get: Values) -> Reference:
         try:
             chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
         except ValueError as exc:
-            raise ValueError(f"channel {j + 1}: {exc}") from None
+            raise ParameterError(f"channel {j + 1}: {exc}") from None
     return Reference(chans)
 
 
@@ -485,8 +494,7 @@ class PlantSlave(SoftSlave):
 
     def _initialize(self) -> None:
         self.plant = make_plant(self._spec, self, self._t0, self._factory)
-        self.plant.model.kernels.build_all()
-        self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
+        self._load_kernels(self.plant.model)
         self._out = self.span("q", "qd", "q_true", "qd_true")
         self._outputs()
 
@@ -499,30 +507,8 @@ class PlantSlave(SoftSlave):
         self.plant.step(h, self.vec("tau"), self.vec("f_ext"))
         self._outputs()
 
-    def _core_state(self) -> dict[str, Any]:
-        s = self.plant.get_state()
-        return {
-            "t": s.t,
-            "x": s.x.tolist(),
-            "h_next": s.h_next,
-            "rng": s.rng,
-            "y": s.y.tolist(),
-            "accepted": s.accepted,
-            "rejected": s.rejected,
-        }
-
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.plant.set_state(
-            PlantState(
-                s["t"],
-                np.array(s["x"]),
-                s["h_next"],
-                s["rng"],
-                np.array(s["y"]),
-                s["accepted"],
-                s["rejected"],
-            )
-        )
+    def _stateful(self) -> tuple[Any, Any]:
+        return self.plant, PlantState
 
 
 class ControllerSlave(SoftSlave):
@@ -537,8 +523,7 @@ class ControllerSlave(SoftSlave):
             self.publish("pi_hat", c.pi_hat)
         self._in = self.span("q", "qd", "q_d", "qd_d", "qdd_d")
         self._out = self.span("tau", "e")
-        c.model.kernels.build_all()
-        self.log(f"{self.modelName}: kernels {getattr(c.model.kernels, 'backends', {})}")
+        self._load_kernels(c.model)
 
     def _step(self, t: float, h: float) -> None:
         c = self.controller
@@ -552,11 +537,8 @@ class ControllerSlave(SoftSlave):
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
 
-    def _core_state(self) -> dict[str, Any]:
-        return {"state": self.controller.state.tolist()}
-
-    def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.controller.set_state(np.array(s["state"], dtype=float))
+    def _stateful(self) -> tuple[Any, Any]:
+        return self.controller, ControllerState
 
 
 class ReferenceSlave(SoftSlave):

@@ -47,8 +47,46 @@ class Model:
     DIM: ClassVar[int]  # dimension of the workspace (3 or 2)
     #: regressors offered: "auto" (built from the model) and possibly published ones
     REGRESSOR_VARIANTS: ClassVar[tuple[str, ...]] = ("auto",)
+    #: what the model is, for titles (``{n}``: the number of segments)
+    TITLE: ClassVar[str]
+    #: whether the number of segments is a choice (False: always one)
+    SEGMENTED: ClassVar[bool] = True
 
-    def __init__(self, params: ModelParams, backend: Backend = "auto") -> None:
+    @classmethod
+    def default_params(cls, n: int = 1) -> ModelParams:
+        """The parameters an FMU of this model has by default: equal segments."""
+        uniform: Any = getattr(cls.Params, "uniform")  # noqa: B009 - every parameter class has one
+        return uniform(n)  # type: ignore[no-any-return]
+
+    @classmethod
+    def title(cls, n: int) -> str:
+        return cls.TITLE.format(n=n)
+
+    def coordinate_labels(self) -> tuple[str, ...]:
+        """What each coordinate is: ``coordinate 4 (segment 2, Δx)``."""
+        names = self.Params.COORDINATE_NAMES
+        d = len(names)
+        return tuple(f"coordinate {j + 1} (segment {j // d + 1}, {names[j % d]})" for j in range(self.nq))
+
+    def coordinate_units(self) -> tuple[str, ...]:
+        """The unit of each coordinate, ``"rad"`` or ``"m"`` (nq,)."""
+        cu = self.Params.COORDINATE_UNITS
+        return tuple(cu[j % len(cu)] for j in range(self.nq))
+
+    def input_kinds(self) -> tuple[str, ...]:
+        """The coordinate unit each input τ_i acts along (nu,): one input per coordinate."""
+        return self.coordinate_units()
+
+    def input_labels(self) -> tuple[str, ...]:
+        """What each input τ_i is (nu,)."""
+        return self.coordinate_labels()
+
+    def __init__(
+        self, params: ModelParams, backend: Backend = "auto", kernels: KernelSet | None = None
+    ) -> None:
+        """params : the model's parameters; backend : which kernels to load from the cache
+        (:func:`kernel_set`); kernels : a kernel set to use instead (an FMU hands its bundled
+        one)."""
         if not isinstance(params, self.Params):
             raise ParameterError(
                 f"{type(self).__name__} needs {self.Params.__name__}, got {type(params).__name__}"
@@ -56,7 +94,12 @@ class Model:
         self.params = params
         self.p = params.vector()
         self.n = params.n_segments
-        self.kernels = kernel_set(self.KIND, self.n, backend)
+        self.kernels = kernel_set(self.KIND, self.n, backend) if kernels is None else kernels
+        if (self.kernels.kind, self.kernels.n) != (self.KIND, self.n):
+            raise ParameterError(
+                f"{type(self).__name__} of {self.n} segments needs the kernels of ({self.KIND!r}, {self.n}), "
+                f"got ({self.kernels.kind!r}, {self.kernels.n})."
+            )
         sig = self.kernels.signature("dyn")
         self.nq = sig.in_shapes[0][0] // 2
         self.nu_total = sig.in_shapes[1][0]

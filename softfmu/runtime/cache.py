@@ -28,7 +28,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-from ..errors import BuildError
+from ..errors import BuildError, NotFoundError, ParameterError
+from ..fileio import atomic_path, write_atomic
 from . import driver
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
@@ -83,13 +84,6 @@ def _locked(path: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
-
-
 def _signature(f: Any) -> Signature:
     return Signature(
         f.name(),
@@ -100,12 +94,17 @@ def _signature(f: Any) -> Signature:
     )
 
 
+def check_backend(backend: str) -> None:
+    """The one rule for a requested back-end (kernel sets of the cache and of a bundle)."""
+    if backend not in BACKENDS:
+        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}.")
+
+
 class KernelSet:
     """The functions of one model (kind, n), loaded lazily from the cache."""
 
     def __init__(self, kind: str, n: int, backend: Backend = "auto", root: Path | None = None):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        check_backend(backend)
         self.kind, self.n = kind, n
         self.dir = (root or cache_root()) / f"{kind}-n{n}-{source_hash()}"
         self.requested = backend
@@ -132,10 +131,10 @@ class KernelSet:
         fns, info = registry.build(self.kind, self.n)
         meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}, "info": info}
         for key, f in fns.items():
-            f.save(str(self.dir / f"{key}.casadi.tmp"))
-            os.replace(self.dir / f"{key}.casadi.tmp", self.dir / f"{key}.casadi")
+            with atomic_path(self.dir / f"{key}.casadi") as tmp:
+                f.save(str(tmp))
             meta["functions"][key] = _signature(f).to_meta()
-        _atomic_write(self.dir / "meta.json", json.dumps(meta, indent=1).encode())
+        write_atomic(self.dir / "meta.json", json.dumps(meta, indent=1))
 
     @property
     def info(self) -> dict[str, Any]:
@@ -215,7 +214,7 @@ class KernelSet:
         is not made: one instance per key and KernelSet)."""
         if key not in self._loaded:
             if key not in self.names:
-                raise KeyError(f"{self.kind} has no function {key!r}; it has {self.names}")
+                raise NotFoundError(f"{self.kind} has no function {key!r}; it has {self.names}.")
             sig = self.signature(key)
             if self.backend_for(key) == "c":
                 lib = ctypes.CDLL(str(self.library(key)))
