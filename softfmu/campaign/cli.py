@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..errors import ParameterError
+
 
 def add_commands(sub: Any) -> None:
     """Register ``campaign`` on the ``softfmu`` command's subparsers."""
@@ -65,8 +67,24 @@ def _campaign(args: argparse.Namespace) -> int:
         return bench_main(spec, workers=args.workers)
     folder = Path(args.out or Path("out") / "campaigns" / spec.name)
     if args.report_only:
-        path = write_report(spec, folder)
-        _print_summary(summarize(spec, folder), path)
+        from .lock import FolderLock
+        from .store import Store
+
+        if not (folder / "runs.sqlite").is_file():
+            raise ParameterError(f"{folder} holds no campaign runs (no runs.sqlite): nothing to report")
+        with FolderLock(folder, "softfmu campaign --report-only"):
+            with Store(folder) as store:
+                damaged = store.verify()
+            for msg in damaged:
+                print(f"softfmu campaign: {folder}: {msg}", file=sys.stderr)
+            if damaged:
+                print(
+                    f"softfmu campaign: {len(damaged)} run(s) removed from the store; run the command "
+                    "without --report-only to run them again",
+                    file=sys.stderr,
+                )
+            path = write_report(spec, folder)
+            _print_summary(summarize(spec, folder), path)
         return 0
 
     def on_term(signum: int, frame: Any) -> None:

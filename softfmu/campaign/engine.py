@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .executors import DaskPool, LocalPool, make_executor
+from .lock import FolderLock
 from .sampling import NOMINAL
 from .sampling import plan as make_plan
 from .spec import CampaignSpec
@@ -134,12 +135,33 @@ def run_campaign(
     report: bool = True,
     executor: LocalPool | DaskPool | None = None,
 ) -> CampaignOutcome:
-    """Run every missing run of ``spec`` into the folder ``out``; see the module docstring."""
-    folder = Path(out)
+    """Run every missing run of ``spec`` into the folder ``out``; see the module docstring.
+
+    The folder is locked for the whole call (:class:`.lock.FolderLock`: a second process is
+    refused); stored series are verified first and damaged or missing ones run again."""
+    with FolderLock(out):
+        return _run_campaign(
+            spec, Path(out), workers, scheduler, progress, retry_failed, restart, report, executor
+        )
+
+
+def _run_campaign(
+    spec: CampaignSpec,
+    folder: Path,
+    workers: int | None,
+    scheduler: str | None,
+    progress: TextIO | None,
+    retry_failed: bool,
+    restart: bool,
+    report: bool,
+    executor: LocalPool | DaskPool | None,
+) -> CampaignOutcome:
     t_start = time.perf_counter()
     plan = make_plan(spec)
-    with Store(folder) as store:
+    with Store(folder, fresh=restart) as store:
         store.bind(spec.fingerprint(), spec.definition(), force=restart)
+        for msg in store.verify():
+            print(f"softfmu campaign: {folder}: {msg}", file=sys.stderr, flush=True)
         if retry_failed:
             store.forget(("error", "crashed"))
         stored = store.done()
@@ -196,6 +218,8 @@ def run_campaign(
                                 "metrics": None,
                                 "timings": {},
                             }
+                        if res["status"] == "interrupted":  # stopped by a signal: not a result
+                            res = {**res, "status": "crashed", "message": "interrupted: " + res["message"]}
                         if res["status"] == "crashed" and crashed[i] < spec.target.retries:
                             crashed[i] += 1
                             todo.appendleft(i)

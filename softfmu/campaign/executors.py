@@ -16,6 +16,7 @@ import signal
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from ..errors import ParameterError
 from .worker import execute
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -38,9 +39,9 @@ class LocalPool:
     lost_errors: tuple[type[BaseException], ...] = (BrokenProcessPool, cf.CancelledError)
 
     def __init__(self, workers: int | None = None) -> None:
+        if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+            raise ParameterError(f"--workers must be a whole number >= 1, got {workers}")
         self.slots = int(workers or os.cpu_count() or 1)
-        if self.slots < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
         self.generation = 0
         self._pool = self._new()
         self.description = f"local pool of {self.slots} process{'es' if self.slots > 1 else ''}"

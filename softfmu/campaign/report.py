@@ -228,6 +228,7 @@ def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
     """The numbers the report shows (also written as summary.json)."""
     with Store(folder) as store:
         recs, nominal = _records(spec, store)
+        rerun = int(store.meta("rerun_damaged") or 0)
     criteria, passed = _judge(spec, recs, nominal)
     counts: dict[str, int] = {}
     for r in recs:
@@ -252,7 +253,21 @@ def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
         if nominal is None
         else {"status": nominal.status, "message": nominal.message, "metrics": nominal.metrics},
         "timings": timing,
+        "rerun_damaged": rerun,
     }
+
+
+def _strict_json(v: Any) -> Any:
+    """``v`` with every non-finite float as None (JSON has no NaN or infinity)."""
+    if isinstance(v, float | np.floating):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _strict_json(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_strict_json(x) for x in v]
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def _rank_metric(spec: CampaignSpec) -> str:
@@ -289,7 +304,8 @@ def write_report(spec: CampaignSpec, folder: str | Path) -> Path:
     for name, data in figs.items():
         write_atomic(folder / name, data)
     _write_csv(folder / "runs.csv", recs)
-    write_atomic(folder / "summary.json", json.dumps(s, indent=1, default=_jsonable).encode())
+    summary = json.dumps(_strict_json(s), indent=1, default=_jsonable, allow_nan=False)
+    write_atomic(folder / "summary.json", summary.encode())
 
     md = _markdown(spec, s, recs, worst, list(figs))
     write_atomic(folder / "report.md", md.encode())
@@ -392,6 +408,12 @@ def _markdown(
                 f"| {c['name']} | {c['rule']} | {c['passed']}/{c['runs']} ({c['share']:.0%}){fail} | "
                 f"{c['required']:.0%} | {'PASS' if c['verdict'] else 'FAIL'} |"
             )
+        if s.get("rerun_damaged"):
+            lines += [
+                "",
+                f"{s['rerun_damaged']} run(s) were run again because their stored series was damaged "
+                "or missing.",
+            ]
         if s["stored"] < s["runs"]:
             lines += ["", f"Incomplete: {s['runs'] - s['stored']} runs missing, no criterion can pass yet."]
     else:

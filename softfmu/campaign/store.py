@@ -1,21 +1,25 @@
 """Durable results: the SQLite run index and one compressed time-series file per run.
 
-Only the coordinating process writes (one writer, no locking between workers).  A finished
-run's series is written first (temporary file, fsync, rename into place), then its row is
-committed in one transaction (WAL journal, synchronous=FULL): a crash at any point leaves
-either the complete run or no trace of it, and a run without a row is simply run again.
+Only the coordinating process writes (its workers never touch the folder), and one process at
+a time: campaign commands hold the folder's lock (:mod:`.lock`).  A finished run's series is
+written first (temporary file, fsync, rename into place), then its row, with the series'
+SHA-256, is committed in one transaction (WAL journal, synchronous=FULL): a crash at any point
+leaves either the complete run or no trace of it, and a run without a row is simply run again.
+:meth:`Store.verify` checks every stored series against its checksum (resume, report and
+``--retry-failed`` call it): a damaged or missing series loses its row, so the run runs again.
 
 Table ``runs``: ``idx`` (the run index, primary key: a run is never stored twice), ``status``
 (``ok``, ``diverged``, ``error``: the run raised, ``crashed``: its process died or timed
 out), ``params`` (JSON: the varied values), ``metrics`` (JSON), ``message`` (the reason of a
 non-ok status), ``series`` (file name under ``series/``), timings (``wall_s`` as seen by the
 worker, ``sim_s`` the stepping loop, ``overhead_s`` = wall − sim: process start, imports, FMU
-load), ``attempts``, ``worker``, ``finished`` (UTC).  Table ``meta``: the campaign's
-fingerprint and definition.
+load), ``attempts``, ``worker``, ``finished`` (UTC), ``sha256`` (of the series file).  Table
+``meta``: the campaign's fingerprint and definition.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -30,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, SoftFMUError
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -47,7 +51,8 @@ CREATE TABLE IF NOT EXISTS runs (
     timings TEXT,
     attempts INTEGER NOT NULL DEFAULT 1,
     worker TEXT,
-    finished TEXT NOT NULL
+    finished TEXT NOT NULL,
+    sha256 TEXT
 );
 """
 FINAL = ("ok", "diverged", "error", "crashed")
@@ -104,11 +109,15 @@ def _unjson(text: str | None) -> Any:
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that ``path`` is either absent, old or complete."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise StoreError(f"cannot write {path} ({exc.strerror or exc})") from None
     dfd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(dfd)
@@ -119,14 +128,49 @@ def write_atomic(path: Path, data: bytes) -> None:
 class Store:
     """A campaign folder: ``runs.sqlite`` and ``series/run_NNNNNN.npz``."""
 
-    def __init__(self, folder: str | Path) -> None:
+    def __init__(self, folder: str | Path, fresh: bool = False) -> None:
+        """``fresh``: a damaged ``runs.sqlite`` is replaced by an empty one (``--restart``)
+        instead of refused."""
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
-        (self.folder / "series").mkdir(exist_ok=True)
-        self.db = sqlite3.connect(self.folder / "runs.sqlite", timeout=60.0, isolation_level=None)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=FULL")
-        self.db.executescript(_SCHEMA)
+        db = self.folder / "runs.sqlite"
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            (self.folder / "series").mkdir(exist_ok=True)
+            try:
+                self.db = self._open(db)
+            except sqlite3.OperationalError as exc:  # read-only, locked, cannot open: not damage
+                raise StoreError(f"{db}: cannot open the campaign index for writing ({exc})") from None
+            except sqlite3.DatabaseError:
+                if not fresh:
+                    raise
+                for suffix in ("", "-wal", "-shm"):
+                    db.with_name(db.name + suffix).unlink(missing_ok=True)
+                self.db = self._open(db)
+        except StoreError:
+            raise
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(
+                f"{db} is damaged or not a campaign index ({exc}); use --restart to start over "
+                "(its runs are lost) or restore it from a copy"
+            ) from None
+        except OSError as exc:
+            why = exc.strerror or exc
+            raise StoreError(f"{self.folder}: cannot write the campaign folder ({why})") from None
+
+    @staticmethod
+    def _open(path: Path) -> sqlite3.Connection:
+        db = sqlite3.connect(path, timeout=60.0, isolation_level=None)
+        try:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute("PRAGMA synchronous=FULL")
+            db.executescript(_SCHEMA)
+            cols = {r[1] for r in db.execute("PRAGMA table_info(runs)")}
+            if "sha256" not in cols:  # a folder written before series were checksummed
+                db.execute("ALTER TABLE runs ADD COLUMN sha256 TEXT")
+        except BaseException:
+            db.close()
+            raise
+        return db
 
     def close(self) -> None:
         self.db.close()
@@ -175,10 +219,11 @@ class Store:
     def put(self, result: dict[str, Any], attempts: int = 1) -> None:
         """Store one finished run: its series file (atomically), then its row (one commit)."""
         idx = int(result["index"])
-        series_name = None
+        series_name = digest = None
         if result.get("series"):
-            series_name = "run_nominal.npz" if idx < 0 else f"run_{idx:06d}.npz"
+            series_name = series_file(idx)
             write_atomic(self.folder / "series" / series_name, result["series"])
+            digest = hashlib.sha256(result["series"]).hexdigest()
         t = dict(result.get("timings", {}))
         wall, sim = t.get("wall_s"), t.get("sim_s")
         over = wall - sim if wall is not None and sim is not None else None
@@ -196,9 +241,10 @@ class Store:
             attempts,
             str(result.get("worker", "")),
             time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            digest,
         )
         self.db.execute("BEGIN IMMEDIATE")
-        self.db.execute("INSERT OR REPLACE INTO runs VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)", row)
+        self.db.execute("INSERT OR REPLACE INTO runs VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)", row)
         self.db.execute("COMMIT")
 
     def forget(self, statuses: tuple[str, ...]) -> int:
@@ -208,6 +254,51 @@ class Store:
         n = self.db.execute(f"DELETE FROM runs WHERE status IN ({q})", statuses).rowcount
         self.db.execute("COMMIT")
         return int(n)
+
+    def verify(self) -> list[str]:
+        """Check every stored run's series file against its checksum; a missing or damaged one
+        loses its row (the run is then run again) and is named in the returned messages.  A
+        row from before checksums were kept is checked by reading its file, then given one."""
+        for tmp in (self.folder / "series").glob(".*.tmp"):  # a killed writer's (the folder is locked)
+            tmp.unlink(missing_ok=True)
+        problems: list[tuple[int, str]] = []
+        fill: list[tuple[str, int]] = []
+        rows = self.db.execute("SELECT idx, series, sha256 FROM runs WHERE series IS NOT NULL").fetchall()
+        for idx, name, digest in rows:
+            path = self.folder / "series" / name
+            try:
+                data = path.read_bytes()
+            except FileNotFoundError:
+                problems.append((idx, f"its series file series/{name} is missing"))
+                continue
+            except OSError as exc:
+                problems.append((idx, f"its series file series/{name} cannot be read ({exc.strerror})"))
+                continue
+            actual = hashlib.sha256(data).hexdigest()
+            if digest is None:
+                try:
+                    with np.load(io.BytesIO(data)) as z:
+                        for k in z.files:
+                            z[k]
+                except Exception as exc:
+                    problems.append((idx, f"its series file series/{name} is damaged ({exc})"))
+                    continue
+                fill.append((actual, idx))
+            elif actual != digest:
+                problems.append((idx, f"its series file series/{name} is damaged (checksum mismatch)"))
+        if fill:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.executemany("UPDATE runs SET sha256 = ? WHERE idx = ?", fill)
+            self.db.execute("COMMIT")
+        if problems:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.executemany("DELETE FROM runs WHERE idx = ?", [(i,) for i, _ in problems])
+            n = int(self.meta("rerun_damaged") or 0) + len(problems)
+            self.db.execute("INSERT OR REPLACE INTO meta VALUES ('rerun_damaged', ?)", (str(n),))
+            self.db.execute("COMMIT")
+            for i, _ in problems:
+                (self.folder / "series" / series_file(i)).unlink(missing_ok=True)
+        return [f"{run_name(i)}: {why}; it will run again" for i, why in problems]
 
     def records(self) -> Iterator[RunRecord]:
         cur = self.db.execute(
@@ -237,8 +328,24 @@ class Store:
         path = self.folder / "series" / rec.series
         if not path.exists():
             return None
-        with np.load(path) as z:
-            return {k: z[k] for k in z.files}
+        try:
+            with np.load(path) as z:
+                return {k: z[k] for k in z.files}
+        except Exception as exc:  # damaged after verify(): name the run, never a raw zip error
+            where = f"{self.folder}: {run_name(rec.idx)}: series/{rec.series}"
+            raise StoreError(f"{where} is damaged ({exc})") from None
+
+
+def series_file(idx: int) -> str:
+    return "run_nominal.npz" if idx < 0 else f"run_{idx:06d}.npz"
+
+
+def run_name(idx: int) -> str:
+    return "the nominal run" if idx < 0 else f"run {idx}"
+
+
+class StoreError(SoftFMUError, OSError):
+    """The campaign folder's stored data cannot be read or written (the message says which)."""
 
 
 # -- time series -------------------------------------------------------------------------------
