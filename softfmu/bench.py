@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from . import tempdirs
 from .models import AffinePendulum, Model, PCCPendulum, PlanarPCC, SoftRobot3D
 from .params import AffinePendulumParams, PendulumParams, PlanarParams, Robot3DParams
 
@@ -161,7 +162,7 @@ def bench_fmus(repeat: int, out_dir: str | None = None) -> dict[str, float]:
     from .fmu.slave import make_controller, make_plant
     from .fmu.spec import controller_spec, plant_spec
 
-    tmp = tempfile.mkdtemp(prefix="softfmu_bench_")
+    tmp = tempdirs.mkdtemp("bench-")
     out: dict[str, float] = {}
     try:
         specs = {"plant": plant_spec("robot3d", 4), "controller": controller_spec("slotine_li", "robot3d", 4)}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -100,14 +101,32 @@ def main(argv: list[str] | None = None) -> int:
 
     campaign_commands(sub)
     args = parser.parse_args(argv)
+    from . import tempdirs
+
+    tempdirs.sweep()  # what killed softfmu processes left in $TMPDIR
+    old = signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args))
     except SoftFMUError as exc:
         print(f"softfmu: error: {exc}", file=sys.stderr)
         return 1
+    except Terminated:
+        print("softfmu: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("softfmu: interrupted", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        tempdirs.cleanup()
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an exception so that every clean-up runs (exit status 143)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 if __name__ == "__main__":

@@ -69,6 +69,16 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) ->
 
 
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
+@pytest.fixture(scope="session")
+def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
+    """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
+    from softfmu.cosim.generate import build_ssps
+
+    out = tmp_path_factory.mktemp("ssp")
+    build_ssps(out, next(iter(fmus.values())).parent, log=None)
+    return out
+
+
 def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips
     when ecospy is not installed); asserts it exits 0."""

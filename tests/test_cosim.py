@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from softfmu.cosim.generate import SYSTEMS, build_ssps, generate, parameter_sets, stale_sources
+from softfmu.cosim.generate import SYSTEMS, generate, parameter_sets, stale_sources
 from softfmu.cosim.master import CosimResult
 from softfmu.cosim.ssp import NS, SSD_NAME, check, fmu_info, open_ssp, schema
 from softfmu.scenarios import load
@@ -35,14 +35,6 @@ from .conftest import run_ecos_cli, run_host
 
 HOST = Path(__file__).with_name("cosim_host.py")
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture(scope="session")
-def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
-    """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
-    out = tmp_path_factory.mktemp("ssp")
-    build_ssps(out, next(iter(fmus.values())).parent, log=None)
-    return out
 
 
 def host(job: dict[str, Any], tmp_path: Path) -> dict[str, Any]:

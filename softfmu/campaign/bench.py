@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from .. import tempdirs
 from .engine import run_campaign
 from .spec import CampaignSpec
 from .store import Store
@@ -42,7 +43,7 @@ def measure(spec: CampaignSpec, workers: int = 2, rounds: int = 2) -> dict[str, 
     res["load_average_before"] = os.getloadavg()[0]
     order = [1, workers, workers, 1] * (rounds // 2) if rounds > 1 else [1, workers]
     walls: dict[int, list[float]] = {1: [], workers: []}
-    with tempfile.TemporaryDirectory(prefix="softfmu-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bench-", dir=tempdirs.process_dir()) as tmp:
         for k, n in enumerate(order):
             folder = Path(tmp) / f"w{n}_{k}"
             t0 = time.perf_counter()

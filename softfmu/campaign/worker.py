@@ -27,6 +27,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from .. import tempdirs
 from ..cliutil import parse_result
 from .store import pack_series
 
@@ -153,12 +154,14 @@ def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
 
 def _in_child(job: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
     """Run ``job`` in ``python -m softfmu.campaign.child``; its result, or ``crashed``."""
-    with tempfile.TemporaryDirectory(prefix="softfmu-run-") as tmp:
+    # the child ends with os._exit (no clean-up of its own): its TMPDIR is this folder, which
+    # goes when the child is done, whatever the child unpacked into it
+    with tempfile.TemporaryDirectory(prefix="run-", dir=tempdirs.process_dir()) as tmp:
         job = {**job, "series_path": str(Path(tmp) / "series.npz"), "parent": os.getpid()}
         job_path = Path(tmp) / "job.json"
-        job_path.write_text(json.dumps(job))
+        job_path.write_text(json.dumps(job), encoding="utf-8")
         spawned = time.time()
-        env = dict(os.environ, SOFTFMU_SPAWNED=repr(spawned))
+        env = dict(os.environ, SOFTFMU_SPAWNED=repr(spawned), TMPDIR=tmp)
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             env.setdefault(var, "1")
         try:

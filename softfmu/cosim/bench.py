@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import tempdirs
 from ..cliutil import emit_result, parse_result
 from ..errors import ParameterError
 
@@ -139,7 +140,7 @@ def bench_cosim(
 
     tmp = None
     if ssp_dir is None:
-        tmp = tempfile.TemporaryDirectory(prefix="softfmu_cosim_bench_")
+        tmp = tempfile.TemporaryDirectory(prefix="cosim-bench-", dir=tempdirs.process_dir())
         from ..fmu.build import build_fmu
         from .generate import generate
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from ..cliutil import parse_assignments
 from ..errors import SoftFMUError
-from .ssp import SSPError
+from .ssp import MAX_STEPS, SSPError
 
 
 def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -159,6 +159,8 @@ def _run(args: argparse.Namespace) -> int:
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
         record=args.record or None,
+        allow_external=args.allow_external,
+        max_steps=args.max_steps,
     )
     if not args.quiet and res.status != "ok":
         sys.stderr.write("\n")  # the progress bar stopped short of 100 %
@@ -181,12 +183,23 @@ def _run(args: argparse.Namespace) -> int:
     files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots)
     i = res.info
     print(
-        f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['n_steps']} steps of "
-        f"{i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s ({i['real_time_factor']:.1f}x real time)"
+        f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['steps_done']} of "
+        f"{i['n_steps']} steps of {i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s "
+        f"({i['real_time_factor']:.1f}x real time)"
     )
     for f in files:
         print(f"wrote {f}")
+    if res.status == "interrupted":  # the rows so far are written; the exit status says why
+        from .. import interrupts
+
+        return interrupts.EXIT_STATUS.get(interrupts.pending, 130)
     return 0 if res.status == "ok" else 2
+
+
+_EXTERNAL_HELP = (
+    "let the SSP use FMUs and parameter files outside its archive or folder (absolute paths, ..); "
+    "only for an SSP you trust: an FMU runs native code"
+)
 
 
 # -- validate ---------------------------------------------------------------------------------
@@ -199,7 +212,7 @@ def validate_fmu(path: Path) -> list[str]:
         return [f"cannot be read ({exc})"]
 
 
-def validate_ssp(path: Path) -> tuple[list[str], list[str]]:
+def validate_ssp(path: Path, allow_external: bool = False) -> tuple[list[str], list[str]]:
     """(problems, warnings) of an SSP: schema, structure against its FMUs, every parameter set,
     its FMUs; a softfmu-generated one also against the scenario data of now."""
     from .master import load_fmus
@@ -207,7 +220,7 @@ def validate_ssp(path: Path) -> tuple[list[str], list[str]]:
 
     warnings: list[str] = []
     try:
-        with open_ssp(path) as system:
+        with open_ssp(path, allow_external) as system:
             warnings += system.warnings
             fmus = load_fmus(system)
             problems = check(system, fmus)
@@ -252,14 +265,14 @@ def _validate(args: argparse.Namespace) -> int:
                 f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
             )
     bad = 0
-    for p in paths:
-        if not p.exists():
-            raise SSPError(f"{p}: no such file or folder")
+    for p in paths:  # every file is reported, whatever the ones before it were
         warnings: list[str] = []
-        if p.suffix.lower() == ".fmu":
+        if not p.exists():
+            problems = ["no such file or folder"]
+        elif p.suffix.lower() == ".fmu":
             problems = validate_fmu(p)
         else:
-            problems, warnings = validate_ssp(p)
+            problems, warnings = validate_ssp(p, args.allow_external)
         for w in warnings:
             print(f"{p}: warning: {w}")
         if problems:
@@ -403,12 +416,20 @@ def add_commands(sub: Any) -> None:
     )
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")
+    r.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
+    r.add_argument(
+        "--max-steps",
+        type=int,
+        default=MAX_STEPS,
+        help=f"the most communication steps a run may take (default {MAX_STEPS}; rows are kept in memory)",
+    )
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     r.add_argument("-v", "--verbose", action="store_true", help="show the FMUs' informational messages too")
     r.set_defaults(func=_guard(_run))
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
     v.add_argument("paths", nargs="*", help="FMUs and SSPs (default: fmus/*.fmu and ssp/*.ssp)")
+    v.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
     v.add_argument("--fmu-dir", default="fmus")
     v.add_argument("--ssp-dir", default="ssp")
     v.set_defaults(func=_guard(_validate))

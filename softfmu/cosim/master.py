@@ -31,7 +31,6 @@ import hashlib
 import logging
 import math
 import shutil
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from ctypes import byref, c_double, c_uint
@@ -41,7 +40,19 @@ from typing import Any
 
 import numpy as np
 
-from .ssp import FmuInfo, SSPError, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
+from .. import interrupts, tempdirs
+from .ssp import (
+    MAX_STEPS,
+    FmuInfo,
+    SSPError,
+    SystemStructure,
+    check,
+    fmu_info,
+    open_ssp,
+    ranges,
+    resolve,
+    settable,
+)
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -165,7 +176,7 @@ def extracted(path: Path) -> str:
 
     key = hashlib.sha256(path.read_bytes()).hexdigest()
     if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="softfmu_fmu_"))
+        _EXTRACTED[key] = extract(str(path), unzipdir=tempdirs.mkdtemp("fmu-"))
     return _EXTRACTED[key]
 
 
@@ -376,6 +387,8 @@ def run_ssp(
     record: Sequence[str] | None = None,
     log: Callable[[LogMessage], None] | None = _default_log,
     allow_unconnected: bool = False,
+    allow_external: bool = False,
+    max_steps: int = MAX_STEPS,
 ) -> CosimResult:
     """Run an SSP (``.ssp`` archive, folder with SystemStructure.ssd, or ``.ssd``).
 
@@ -393,6 +406,10 @@ def run_ssp(
         ``"plant.q[1]"``); default every Real output of every component
     log : receives every FMU log message (default: the ``softfmu.cosim`` logger); all are also
         in ``result.messages``
+    max_steps : the most communication steps a run may take (its rows are kept in memory:
+        raise it explicitly for very long runs)
+    allow_external : let the SSP's ``source`` attributes point outside its archive or folder
+        (refused by default: an SSP is closed; an FMU runs native code, so only for SSPs you trust)
     allow_unconnected : run even if an input has no incoming connection (it keeps its start
         value); by default that is an error
 
@@ -403,7 +420,9 @@ def run_ssp(
     """
     if algorithm not in ALGORITHMS:
         raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    with open_ssp(path) as system:
+    # Ctrl-C / SIGTERM stop the run between two steps (rows so far, status "interrupted")
+    # instead of raising inside an FMU's callback
+    with interrupts.deferred(), open_ssp(path, allow_external) as system:
         return _run(
             system,
             str(path),
@@ -418,6 +437,7 @@ def run_ssp(
             record,
             log,
             allow_unconnected,
+            max_steps,
         )
 
 
@@ -431,6 +451,7 @@ def _experiment(
     stop_time: float | None,
     step_size: float | None,
     start_time: float | None,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[float, float, int]:
     exp = system.set_experiments.get(set_name or "")
     h = step_size or (exp.step_size if exp else None) or system.step_size
@@ -442,7 +463,16 @@ def _experiment(
         raise SSPError("no stop time: give one (the SSD's DefaultExperiment has no stopTime)")
     if not (math.isfinite(h) and h > 0):
         raise SSPError(f"step size must be > 0 s, got {h!r}")
-    n = int(round((stop - t0) / h))
+    for what, v in (("stop time", stop), ("start time", t0)):
+        if not math.isfinite(v):
+            raise SSPError(f"{what} must be a finite number of seconds, got {v!r}")
+    steps = (stop - t0) / h
+    if steps > max_steps:
+        raise SSPError(
+            f"{stop - t0:g} s in steps of {h:g} s is {steps:.4g} communication steps, more than the "
+            f"limit of {max_steps} (allow it with max_steps, --max-steps on the command line)"
+        )
+    n = int(round(steps))
     if n < 1 or abs(n * h - (stop - t0)) > 1e-6 * h:
         raise SSPError(
             f"stop time {stop:g} s must be a whole number (>= 1) of steps of {h:g} s after the start {t0:g} s"
@@ -464,6 +494,7 @@ def _run(
     record: Sequence[str] | None,
     log: Callable[[LogMessage], None] | None,
     allow_unconnected: bool,
+    max_steps: int,
 ) -> CosimResult:
     from fmpy import calloc, free
     from fmpy.fmi2 import (
@@ -481,7 +512,7 @@ def _run(
             f"{shown}: " + ("\n  ".join(["cannot run:", *problems]) if len(problems) > 1 else problems[0])
         )
     set_name = parameter_set if parameter_set not in (None, "*") else system.default_parameter_set()
-    h, t0, n_steps = _experiment(system, set_name, stop_time, step_size, start_time)
+    h, t0, n_steps = _experiment(system, set_name, stop_time, step_size, start_time, max_steps)
     names = list(system.components)
     if order is not None:
         order = [o.strip() for o in (order.split(",") if isinstance(order, str) else order)]
@@ -704,6 +735,11 @@ def _loop(
     loop0 = time.perf_counter()
     for k in range(n_steps):
         t = t0 + k * h
+        if interrupts.pending:  # Ctrl-C or SIGTERM, acted on between two steps
+            status = "interrupted"
+            message = f"{interrupts.describe(interrupts.pending)} at step {k} of {n_steps} (t = {t:.6g} s)"
+            k_last = k
+            break
         if pending:
             pending.clear()
         rc = 0
@@ -763,6 +799,7 @@ def _loop(
         "start_time": t0,
         "stop_time": t0 + n_steps * h,
         "n_steps": n_steps,
+        "steps_done": k_last,
         "loop_s": loop_s,
         "wall_s": wall,
         "real_time_factor": (float(t_grid[-1]) - t0) / loop_s if loop_s > 0 else math.inf,

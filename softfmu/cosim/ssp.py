@@ -20,8 +20,8 @@ import contextlib
 import math
 import os
 import shutil
-import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +29,7 @@ from typing import Any
 
 from lxml import etree
 
+from .. import tempdirs
 from ..errors import SoftFMUError
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -270,7 +271,48 @@ def _values(pset: etree._Element, where: str) -> list[ParameterValue]:
     return out
 
 
-def _bindings(parent: etree._Element, base: Path, shown_base: str, warnings: list[str]) -> list[Binding]:
+#: the default limit on a run's communication steps (run_ssp's max_steps, --max-steps)
+MAX_STEPS = 10_000_000
+#: the largest file an SSP archive may unpack (bytes; ``SOFTFMU_SSP_MAX_BYTES`` overrides)
+MAX_MEMBER_BYTES = 1 << 30
+#: the largest total an SSP archive may unpack (bytes; ``SOFTFMU_SSP_MAX_TOTAL_BYTES`` overrides)
+MAX_TOTAL_BYTES = 4 << 30
+
+
+def _limit(name: str, default: int) -> int:
+    raw = os.environ.get(name)
+    if raw is None:
+        return default
+    try:
+        value = int(raw)
+    except ValueError:
+        raise SSPError(f"{name} must be a whole number of bytes, got {raw!r}") from None
+    if value <= 0:
+        raise SSPError(f"{name} must be > 0 bytes, got {value}")
+    return value
+
+
+def _inside(base: Path, src: str, where: str, what: str, allow_external: bool) -> Path:
+    """``base / src``, refused (SSPError) when it resolves outside ``base`` (an absolute path,
+    ``..`` or a symbolic link out of the SSP) unless ``allow_external``."""
+    if "://" in src and not src.startswith("file://"):
+        raise SSPError(f"{where}: {what} source {src!r} is a URI; only files inside the SSP are supported")
+    path = base / src.removeprefix("file://")
+    if not allow_external:
+        root = os.path.realpath(base)
+        real = os.path.realpath(path)
+        if os.path.isabs(src) or os.path.commonpath([root, real]) != root:
+            raise SSPError(
+                f"{where}: {what} source {src!r} points outside the SSP ({real}); an SSP may only use "
+                "files inside its archive or folder (allow_external=True, or --allow-external on the "
+                "command line, lifts this for an SSP you trust: its FMUs run native code)"
+            )
+    return path
+
+
+def _bindings(
+    parent: etree._Element, base: Path, shown_base: str, warnings: list[str], allow_external: bool = False
+) -> list[Binding]:
     out = []
     for b in parent.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         line = b.sourceline
@@ -285,7 +327,7 @@ def _bindings(parent: etree._Element, base: Path, shown_base: str, warnings: lis
         prefix = b.get("prefix", "")
         src = b.get("source")
         if src:
-            path = base / src
+            path = _inside(base, src, f"{shown_base}:{line}", "parameter binding", allow_external)
             shown = os.path.join(os.path.dirname(shown_base), src)
             if not path.is_file():
                 raise SSPError(f"{shown_base}:{line}: parameter binding source {src!r} does not exist")
@@ -307,8 +349,9 @@ def _bindings(parent: etree._Element, base: Path, shown_base: str, warnings: lis
     return out
 
 
-def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
-    """Read and check the form of an .ssd (its .ssv files included); FMUs are not opened."""
+def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = False) -> SystemStructure:
+    """Read and check the form of an .ssd (its .ssv files included); FMUs are not opened.
+    Every ``source`` must lie inside the SSD's folder unless ``allow_external``."""
     ssd = Path(ssd)
     shown = shown or str(ssd)
     warnings: list[str] = []
@@ -349,9 +392,9 @@ def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
         components[name] = Component(
             name,
             src,
-            base / src,
+            _inside(base, src, f"{shown}:{el.sourceline}", f"component {name!r}", allow_external),
             conns,
-            _bindings(el, base, shown, warnings),
+            _bindings(el, base, shown, warnings, allow_external),
             el.get("description", ""),
             el.sourceline or 0,
         )
@@ -395,7 +438,7 @@ def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
         system.get("name", ""),
         components,
         connections,
-        _bindings(system, base, shown, warnings),
+        _bindings(system, base, shown, warnings, allow_external),
         start,
         stop,
         step,
@@ -416,10 +459,34 @@ def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
     return out
 
 
+def _extract(z: zipfile.ZipFile, info: zipfile.ZipInfo, root: Path, limit: int, shown: str | Path) -> None:
+    """Unpack one member, stopping at ``limit`` bytes whatever its header declares."""
+    dest = root / info.filename
+    if info.is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        return
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    written = 0
+    with z.open(info) as src, open(dest, "wb") as out:
+        while chunk := src.read(1 << 20):
+            written += len(chunk)
+            if written > limit:
+                raise SSPError(
+                    f"{shown}: archive member {info.filename!r} unpacks to more than {limit} bytes "
+                    "(SOFTFMU_SSP_MAX_BYTES)"
+                )
+            out.write(chunk)
+
+
 @contextlib.contextmanager
-def open_ssp(path: str | Path) -> Iterator[SystemStructure]:
+def open_ssp(path: str | Path, allow_external: bool = False) -> Iterator[SystemStructure]:
     """The system structure of an ``.ssp`` archive (unpacked to a temporary folder for the
-    duration of the ``with`` block), a folder with ``SystemStructure.ssd``, or an ``.ssd``."""
+    duration of the ``with`` block), a folder with ``SystemStructure.ssd``, or an ``.ssd``.
+
+    The SSP is closed: every ``source`` must resolve inside it (``allow_external`` lifts
+    that, for an SSP you trust).  An archive may unpack at most ``MAX_MEMBER_BYTES`` per file
+    and ``MAX_TOTAL_BYTES`` in all (environment variables ``SOFTFMU_SSP_MAX_BYTES`` and
+    ``SOFTFMU_SSP_MAX_TOTAL_BYTES`` change them)."""
     p = Path(path)
     if not p.exists():
         raise SSPError(
@@ -428,24 +495,42 @@ def open_ssp(path: str | Path) -> Iterator[SystemStructure]:
     if p.is_dir():
         if not (p / SSD_NAME).is_file():
             raise SSPError(f"{path}: folder without {SSD_NAME}")
-        yield read_ssd(p / SSD_NAME, str(p / SSD_NAME))
+        yield read_ssd(p / SSD_NAME, str(p / SSD_NAME), allow_external)
         return
     if p.suffix.lower() == ".ssd":
-        yield read_ssd(p)
+        yield read_ssd(p, None, allow_external)
         return
     if not zipfile.is_zipfile(p):
         raise SSPError(f"{path}: not an SSP archive (not a zip file) and not an .ssd")
-    tmp = tempfile.mkdtemp(prefix="softfmu_ssp_")
+    tmp = tempdirs.mkdtemp("ssp-")
     try:
         try:
             with zipfile.ZipFile(p) as z:
-                for member in z.namelist():
+                max_one = _limit("SOFTFMU_SSP_MAX_BYTES", MAX_MEMBER_BYTES)
+                max_all = _limit("SOFTFMU_SSP_MAX_TOTAL_BYTES", MAX_TOTAL_BYTES)
+                total = 0
+                for info in z.infolist():
+                    member = info.filename
                     target = os.path.realpath(os.path.join(tmp, member))
                     if not target.startswith(os.path.realpath(tmp) + os.sep):
                         raise SSPError(f"{path}: archive member {member!r} points outside the archive")
-                z.extractall(tmp)
-        except zipfile.BadZipFile as exc:
+                    total += info.file_size
+                    if info.file_size > max_one:
+                        raise SSPError(
+                            f"{path}: archive member {member!r} unpacks to {info.file_size} bytes, more than "
+                            f"the limit of {max_one} (SOFTFMU_SSP_MAX_BYTES)"
+                        )
+                    if total > max_all:
+                        raise SSPError(
+                            f"{path}: the archive unpacks to more than {max_all} bytes in all "
+                            "(SOFTFMU_SSP_MAX_TOTAL_BYTES)"
+                        )
+                for info in z.infolist():  # member by member, each checked against its declared size
+                    _extract(z, info, Path(tmp), max_one, path)
+        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
             raise SSPError(f"{path}: damaged SSP archive ({exc})") from None
+        except OSError as exc:
+            raise SSPError(f"{path}: cannot unpack the SSP archive ({exc.strerror or exc})") from None
         if not Path(tmp, SSD_NAME).is_file():
             raise SSPError(f"{path}: the archive has no {SSD_NAME} at its top")
         yield read_ssd(Path(tmp, SSD_NAME), f"{path}!/{SSD_NAME}")

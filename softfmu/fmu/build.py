@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
+from .. import tempdirs
 from ..models.base import Model
 from ..runtime.bundle import write_bundle
 from ..runtime.cache import KernelSet
@@ -136,7 +137,7 @@ def build_fmu(spec: FmuSpec, out_dir: str | Path) -> Path:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"softfmu_{spec.identifier}_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"build-{spec.identifier}-", dir=tempdirs.process_dir()) as tmp:
         stage = Path(tmp)
         staged = _stage_package(spec, stage)
         tag = f"{spec.identifier}_{_tree_hash(staged)}"
