@@ -101,6 +101,8 @@ class ModelParams:
             raise ParameterError(f"{first.name} must have at least one segment, got none")
         for field in self.FIELDS:
             raw = getattr(self, field.name)
+            if isinstance(raw, bool | np.bool_) or np.asarray(raw).dtype == bool:
+                raise ParameterError(f"{field.name} must be a number (a Real), got the Boolean {raw!r}")
             try:
                 arr = np.array(raw, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
@@ -123,10 +125,11 @@ class ModelParams:
                 )
                 if not ok:
                     unit = f" {field.unit}" if field.unit else ""
+                    rule = _RULE_TEXT[field.rule] + ("" if field.rule == "finite" else unit)
+                    if not math.isfinite(value) and field.rule != "finite":
+                        rule = f"a finite number {rule}"  # not "> 0 kg, got inf"
                     raise ParameterError(
-                        f"{self._element_label(field, idx)}: {field.name} must be "
-                        f"{_RULE_TEXT[field.rule]}{'' if field.rule == 'finite' else unit}, "
-                        f"got {value:g}"
+                        f"{self._element_label(field, idx)}: {field.name} must be {rule}, got {value:g}"
                     )
             arr.setflags(write=False)
             object.__setattr__(self, field.name, arr)

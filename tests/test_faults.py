@@ -5,8 +5,10 @@ compared with an uninterrupted run, and no softfmu entry left in a private TMPDI
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
+import math
 import os
 import shutil
 import signal
@@ -161,12 +163,15 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
             stderr=subprocess.PIPE,
             text=True,
         )
-        t0 = time.monotonic()
-        while not list(tmp.glob("softfmu-*/fmu-*")) and time.monotonic() - t0 < 60:
-            time.sleep(0.05)
-        time.sleep(1.5)  # inside the stepping loop
+        assert proc.stderr is not None
+        seen = ""
+        while "  2 %" not in seen:  # the progress bar: inside the stepping loop
+            ch = proc.stderr.read(1)
+            assert ch, f"the run ended before stepping: {seen}"
+            seen += ch
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
+        err = seen + err
         assert proc.returncode == rc, err
         assert "Traceback" not in err and "fatal" not in err
         summary = json.loads((out_dir / "planar_summary.json").read_text())
@@ -339,3 +344,86 @@ def test_summary_json_has_no_bare_nan(reference: Path) -> None:
         raise AssertionError(f"summary.json contains {name}")
 
     json.loads((reference / "summary.json").read_text(), parse_constant=refuse)
+
+
+# -- Dask as a user deploys it ----------------------------------------------------------------------
+def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, reference: Path) -> None:
+    """A `dask scheduler` and two `dask worker` processes started from the command line; one
+    worker is killed (SIGKILL) while it holds runs: they are resubmitted, every run is stored
+    exactly once, and the results equal the local pool's."""
+    import psutil
+
+    dask = Path(sys.executable).with_name("dask")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    sched_file = tmp_path / "scheduler.json"
+    procs = [
+        subprocess.Popen(
+            [str(dask), "scheduler", "--scheduler-file", str(sched_file), "--port", "0", "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            start_new_session=True,
+        )
+    ]
+    try:
+        t0 = time.monotonic()
+        while not sched_file.exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        for k in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(dask),
+                        "worker",
+                        address,
+                        "--nworkers",
+                        "1",
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--name",
+                        f"w{k}",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    env=env,
+                    start_new_session=True,
+                )
+            )
+        spec, folder = short_spec(tmp_path), tmp_path / "dask"
+        camp = _start(spec, folder, "--scheduler", address)
+        # kill a worker while one of its runs is in flight (its run process is a child of it)
+        victim = None
+        t0 = time.monotonic()
+        while victim is None and time.monotonic() - t0 < 120:
+            for p in procs[1:]:
+                kids = psutil.Process(p.pid).children(recursive=True)
+                if any("softfmu.campaign.child" in " ".join(c.cmdline()) for c in kids):
+                    victim = p
+                    break
+            assert camp.poll() is None, camp.communicate()
+            time.sleep(0.05)
+        assert victim is not None, "no run seen in flight on a worker"
+        os.killpg(victim.pid, signal.SIGKILL)
+        out, err = camp.communicate(timeout=600)
+        assert camp.returncode == 0, err
+        assert sorted(rows(folder)) == list(range(-1, 6))
+        assert_same_results(folder, reference)
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def test_parameter_messages_for_infinite_and_boolean_values() -> None:
+    from softfmu.errors import ParameterError
+    from softfmu.params import Robot3DParams
+
+    with pytest.raises(ParameterError, match=r"segment 2: m must be a finite number > 0 kg, got inf"):
+        Robot3DParams.uniform(2).replace(m=[1.0, math.inf])
+    with pytest.raises(ParameterError, match="m must be a number \\(a Real\\), got the Boolean True"):
+        Robot3DParams.uniform(2).replace(m=True)
+    with pytest.raises(ParameterError, match=r"segment 1: m must be > 0 kg, got -1"):
+        Robot3DParams.uniform(2).replace(m=[-1.0, 1.0])

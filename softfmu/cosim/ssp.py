@@ -89,7 +89,11 @@ def parse_xml(path: Path, kind: str, shown: str | None = None) -> etree._Element
         line = exc.lineno if exc.lineno else "?"
         raise SSPError(f"{shown}:{line}: invalid XML: {exc.msg}") from None
     sch = schema(kind)
-    if not sch.validate(tree):
+    try:
+        valid = sch.validate(tree)
+    except etree.XMLSchemaValidateError as exc:  # e.g. an unresolved entity reference in the tree
+        raise SSPError(f"{shown}: cannot be checked against the SSP 1.0 schema ({exc})") from None
+    if not valid:
         errs = [f"{shown}:{e.line}: {_short(e.message)}" for e in sch.error_log][:8]
         what = "SSP 1.0 system structure description" if kind == "ssd" else "SSP 1.0 parameter set"
         raise SSPError(f"{shown}: not a valid {what} (schema {sch_name(kind)}):\n  " + "\n  ".join(errs))
