@@ -22,8 +22,8 @@ from typing import Any
 #: the number of the signal received during the current run (0: none)
 pending = 0
 
-NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
-EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+NAMES: dict[int, str] = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
+EXIT_STATUS: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
 def _record(signum: int, frame: Any) -> None:
@@ -57,4 +57,4 @@ def deferred() -> Iterator[None]:
 
 
 def describe(signum: int) -> str:
-    return NAMES.get(signal.Signals(signum), f"signal {signum}")
+    return NAMES.get(signum, f"signal {signum}")

@@ -115,6 +115,7 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
             c: {k: v for k, v in d.items() if k != "unzipped"}
             for c, d in res.info.get("components", {}).items()
         },
+        "parameters": res.parameters,
     }
     if res.info.get("scenario"):
         from ..scenarios import load
@@ -187,6 +188,22 @@ def _run(args: argparse.Namespace) -> int:
         f"{i['n_steps']} steps of {i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s "
         f"({i['real_time_factor']:.1f}x real time)"
     )
+    if args.animate:
+        from ..animate import animate
+
+        plant = res.info.get("components", {}).get("plant", {})
+        model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
+        if model is None or "plant.q_true" not in res:
+            print("no animation: it needs a softfmu plant named 'plant' with plant.q_true recorded")
+        else:
+            if not args.quiet:
+                print(f"writing {tag}.gif ({args.frames} frames at most) ...", flush=True)
+            gif = Path(args.out) / f"{tag}.gif"
+            files.append(
+                animate(
+                    model, res.t, res["plant.q_true"], gif, fps=args.fps, max_frames=args.frames, title=title
+                )
+            )
     for f in files:
         print(f"wrote {f}")
     if res.status == "interrupted":  # the rows so far are written; the exit status says why
@@ -194,6 +211,23 @@ def _run(args: argparse.Namespace) -> int:
 
         return interrupts.EXIT_STATUS.get(interrupts.pending, 130)
     return 0 if res.status == "ok" else 2
+
+
+def animation_options(p: Any) -> None:
+    """The animation options of ``softfmu animate`` and of ``--animate`` on the run commands."""
+    p.add_argument("--fps", type=int, default=20, help="frames per second of the playback (default 20)")
+    p.add_argument(
+        "--frames", type=int, default=200, help="the most frames, spread evenly over the run (200)"
+    )
+
+
+def _animate(args: argparse.Namespace) -> int:
+    from ..animate import animate_csv, model_for
+
+    model = model_for(args.model, args.segments) if args.model else None
+    path = animate_csv(args.result, args.out, model, fps=args.fps, max_frames=args.frames)
+    print(f"wrote {path}")
+    return 0
 
 
 _EXTERNAL_HELP = (
@@ -394,6 +428,19 @@ def add_commands(sub: Any) -> None:
     )
     b.set_defaults(func=_guard(_build))
 
+    a = sub.add_parser(
+        "animate",
+        help="write a GIF (or MP4) of the backbone moving, from a run's result CSV",
+        description="Animate plant.q_true of a result CSV of `softfmu run` or `softfmu scenario run`. "
+        "The model comes from the summary written beside the CSV, or from --model/--segments.",
+    )
+    a.add_argument("result", help="result CSV (time and plant.q_true[k] columns)")
+    a.add_argument("--out", help="output .gif or .mp4 (default: the CSV's name with .gif)")
+    a.add_argument("--model", help="the plant model (robot3d, planar, pendulum_pcc, pendulum_affine)")
+    a.add_argument("--segments", type=int, default=1, help="segments of --model (default 1)")
+    animation_options(a)
+    a.set_defaults(func=_guard(_animate))
+
     r = sub.add_parser("run", help="run an SSP through the softfmu master; writes the CSV and the figures")
     r.add_argument("ssp", help="an .ssp archive, a folder with SystemStructure.ssd, or an .ssd file")
     r.add_argument("-p", "--parameter-set", help="the ParameterSet to apply (default: the first, nominal)")
@@ -415,6 +462,8 @@ def add_commands(sub: Any) -> None:
         "plant.q_true, reference.q_d, controller.tau and controller.pi_hat)",
     )
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
+    animation_options(r)
     r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")
     r.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
     r.add_argument(

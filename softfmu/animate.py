@@ -1,0 +1,220 @@
+"""Animations of the backbone moving: GIF (Pillow, shipped with matplotlib) or MP4 (ffmpeg).
+
+:func:`animate` draws one frame per sampled instant of a run: the backbone, the base, the
+segment junctions and the tip, the tip's path so far, the gravity direction and the time.
+Limits are fitted to the whole motion, once, so the robot does not jump between frames.
+:func:`animate_csv` does the same for a result CSV of ``softfmu run`` or ``softfmu scenario
+run``; the model comes from the summary file written beside the CSV, or is given.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import animation  # noqa: E402
+
+from .errors import ParameterError  # noqa: E402
+
+
+def frame_indices(t: np.ndarray, max_frames: int) -> np.ndarray:
+    """At most ``max_frames`` sample indices evenly spaced in time, first and last included."""
+    if max_frames < 2:
+        raise ParameterError(f"an animation needs at least 2 frames, got max_frames = {max_frames}")
+    n = len(t)
+    if n <= max_frames:
+        return np.arange(n)
+    return np.unique(np.searchsorted(t, np.linspace(t[0], t[-1], max_frames)).clip(0, n - 1))
+
+
+def _writer(path: Path, fps: int) -> animation.AbstractMovieWriter:
+    suffix = path.suffix.lower()
+    if suffix == ".gif":
+        return animation.PillowWriter(fps=fps)
+    if suffix == ".mp4":
+        if not animation.writers.is_available("ffmpeg"):
+            raise ParameterError(f"{path}: an MP4 needs ffmpeg on PATH; write a .gif instead")
+        return animation.FFMpegWriter(fps=fps)
+    raise ParameterError(f"{path}: the animation must be a .gif or an .mp4, got {suffix or 'no suffix'!r}")
+
+
+def animate(
+    model: Any,
+    t: np.ndarray,
+    q: np.ndarray,
+    path: str | Path,
+    *,
+    fps: int = 20,
+    max_frames: int = 200,
+    title: str = "",
+) -> Path:
+    """Write the animation of the backbone of ``model`` over the samples (t (N,), q (N, nq)).
+
+    Playback: the frames span the run evenly, at ``fps`` frames per second (the time-lapse
+    factor is shown in the title); returns the path written."""
+    path = Path(path)
+    writer = _writer(path, fps)
+    t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
+    if q.ndim != 2 or len(q) != len(t) or q.shape[1] != model.nq:
+        raise ParameterError(f"q must be ({len(t)}, {model.nq}) for this model, got {q.shape}")
+    idx = frame_indices(t, max_frames)
+    shapes = [np.asarray(model.backbone(q[i])) for i in idx]
+    dim = shapes[0].shape[1]
+    per = len(shapes[0]) // max(1, model.n)  # points per segment (the backbone's layout)
+    joints = [per * (s + 1) - 1 for s in range(model.n)]
+    allp = np.vstack(shapes)
+    lo, hi = allp.min(0), allp.max(0)
+    span = max(float((hi - lo).max()), 0.05) * 0.6
+    mid = (hi + lo) / 2
+    g = np.asarray(getattr(model.params, "g", np.zeros(dim)), dtype=float)[:dim]
+    speed = (t[idx[-1]] - t[idx[0]]) / max(1, len(idx) - 1) * fps
+    fig = plt.figure(figsize=(6, 6))
+    ax: Any = fig.add_subplot(projection="3d") if dim == 3 else fig.add_subplot()
+    for k, setter in enumerate((ax.set_xlim, ax.set_ylim) + ((ax.set_zlim,) if dim == 3 else ())):
+        setter(mid[k] - span, mid[k] + span)
+    labels = ("x [m]", "y [m]", "z [m]")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    if dim == 3:
+        ax.set_zlabel(labels[2])
+        ax.set_box_aspect((1, 1, 1))
+        if g[2] > 0:  # a hanging robot (gravity along +z): +z drawn downwards
+            ax.invert_zaxis()
+    else:
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    if np.linalg.norm(g) > 0:  # gravity: an arrow from a corner of the box
+        d = g / np.linalg.norm(g) * span * 0.3
+        corner = mid + np.where(d < 0, 0.8, -0.8) * span  # start on the side it points away from
+        if dim == 3:
+            ax.quiver(*corner, *d, color="0.4", arrow_length_ratio=0.3)
+        else:
+            ax.annotate("", corner + d, corner, arrowprops={"arrowstyle": "->", "color": "0.4"})
+        ax.text(*(corner + 1.15 * d), "g", color="0.4")
+
+    def pts(a: np.ndarray) -> list[np.ndarray]:
+        return [a[:, k] for k in range(dim)]
+
+    line: Any
+    trail: Any
+    joint: Any
+    tip: Any
+    (line,) = ax.plot(*pts(shapes[0]), color="C0", lw=2.5, label="backbone")
+    (trail,) = ax.plot(*pts(shapes[0][-1:]), color="C1", lw=0.8, alpha=0.7, label="tip path")
+    (joint,) = ax.plot(*pts(shapes[0][joints[:-1]]), "o", color="C2", ms=5, label="junctions")
+    (tip,) = ax.plot(*pts(shapes[0][-1:]), "o", color="C3", ms=7, label="tip")
+    ax.plot(*pts(shapes[0][:1]), "ks", ms=8, label="base")
+    ax.legend(loc="upper right", fontsize=7)
+    head = title + "\n" if title else ""
+    txt = fig.suptitle("")
+    tips = np.array([s[-1] for s in shapes])
+
+    def draw(f: int) -> None:
+        s = shapes[f]
+        for artist, a in ((line, s), (joint, s[joints[:-1]]), (tip, s[-1:]), (trail, tips[: f + 1])):
+            artist.set_data(a[:, 0], a[:, 1])
+            if dim == 3:
+                artist.set_3d_properties(a[:, 2])
+        txt.set_text(f"{head}t = {t[idx[f]]:.2f} s  (played at {speed:.3g}x)")
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(shapes), interval=1000 / fps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        anim.save(str(tmp), writer=writer)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
+    return path
+
+
+# -- from a result CSV ------------------------------------------------------------------------
+def _model_from_summary(csv: Path) -> tuple[Any, str]:
+    """The plant model of a run, from the summary beside its CSV: ``<stem>_summary.json``
+    (softfmu run: the plant FMU and the parameters set) or ``<stem>_metrics.json``
+    (softfmu scenario run: the scenario)."""
+    from .models import MODELS
+
+    run = csv.with_name(csv.stem + "_summary.json")
+    scen = csv.with_name(csv.stem + "_metrics.json")
+    if scen.is_file():
+        from .scenarios import load
+
+        s = json.loads(scen.read_text(encoding="utf-8"))
+        sc = load(s["scenario"], s.get("variants", []))
+        return sc.plant_model(), sc.title
+    if run.is_file():
+        from .fmu.spec import plant_spec
+
+        s = json.loads(run.read_text(encoding="utf-8"))
+        ident = str(s.get("components", {}).get("plant", {}).get("identifier", ""))
+        kind, n = _kind_of(ident)
+        if kind not in MODELS:
+            raise ParameterError(f"{run}: the plant {ident!r} is not a softfmu plant; give --model")
+        values = {**_starts(plant_spec(kind, n)), **(s.get("parameters", {}).get("plant", {}))}
+        cls = MODELS[kind]
+        params = {}
+        for f in cls.Params.FIELDS:
+            size = cls.Params.field_size(f, n)
+            params[f.name] = [float(values[f"{f.name}[{k + 1}]"]) for k in range(size)]
+        return cls(cls.Params(**params)), str(s.get("system", ""))
+    raise ParameterError(f"{csv}: no {run.name} or {scen.name} beside it to name the model; give --model")
+
+
+def _kind_of(identifier: str) -> tuple[str, int]:
+    """("robot3d", 4) from "Plant_robot3d_n4" (also a native twin's identifier)."""
+    body = identifier.removeprefix("Plant_").removesuffix("_native")
+    head, sep, n = body.rpartition("_n")
+    if sep and n.isdigit():
+        return head, int(n)
+    return body, 1
+
+
+def _starts(spec: Any) -> dict[str, float]:
+    return {name: float(v) for g in spec.groups for name, v in zip(g.names(), g.start, strict=True)}
+
+
+def model_for(kind: str, n: int) -> Any:
+    """The model ``kind`` with the default parameters of its plant FMU."""
+    from .fmu.spec import plant_spec
+    from .models import MODELS
+
+    if kind not in MODELS:
+        raise ParameterError(f"model must be one of {', '.join(MODELS)}, got {kind!r}")
+    cls = MODELS[kind]
+    values = _starts(plant_spec(kind, n))
+    fields = {
+        f.name: [values[f"{f.name}[{k + 1}]"] for k in range(cls.Params.field_size(f, n))]
+        for f in cls.Params.FIELDS
+    }
+    return cls(cls.Params(**fields))
+
+
+def animate_csv(
+    csv: str | Path,
+    out: str | Path | None = None,
+    model: Any = None,
+    signal: str = "plant.q_true",
+    **kw: Any,
+) -> Path:
+    """Animate a result CSV (``time`` and ``<signal>[k]`` columns); ``out`` defaults to the CSV's
+    name with ``.gif``."""
+    from .cosim.master import CosimResult
+
+    csv = Path(csv)
+    if not csv.is_file():
+        raise ParameterError(f"{csv}: no such result file")
+    res = CosimResult.from_csv(csv)
+    title = ""
+    if model is None:
+        model, title = _model_from_summary(csv)
+    if signal not in res:
+        raise ParameterError(f"{csv}: no {signal} columns to animate")
+    return animate(model, res.t, res[signal], out or csv.with_suffix(".gif"), title=title, **kw)
