@@ -96,3 +96,31 @@ def test_run_writes_an_animation_and_animate_reads_its_csv(ssps: Path, tmp_path:
         [*cmd, "animate", str(tmp_path / "nothing.csv")], capture_output=True, text=True, cwd=ROOT
     )
     assert r.returncode == 1 and "no such result file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "softfmu.cli",
+            "scenario",
+            "run",
+            "pendulum",
+            "--set",
+            "experiment.stop=2",
+            "--out",
+            str(tmp_path),
+            "--animate",
+            "--frames",
+            "4",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    gif = next(tmp_path.glob("*.gif"))
+    assert len(set(frames(gif))) == 4

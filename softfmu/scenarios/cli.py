@@ -35,6 +35,13 @@ def _run(args: argparse.Namespace) -> int:
         f"max ‖π̂‖ {m['pi_hat_max']:.4g}, max |τ| {m['tau_peak']:.4g}\n"
         f"  {s['t_end']:g} s simulated in {s['wall_s']:.2f} s: {s['real_time_factor']:.1f}x real time"
     )
+    if args.animate:
+        from ..animate import animate_csv
+
+        csv = next(f for f in s["files"] if f.endswith(".csv"))
+        if not args.quiet:
+            print(f"  writing the animation ({args.frames} frames at most) ...", flush=True)
+        s["files"].append(str(animate_csv(csv, fps=args.fps, max_frames=args.frames)))
     for f in s["files"]:
         print(f"  wrote {f}")
     return 0 if s["status"] == "ok" else 2
@@ -249,7 +256,11 @@ def add_commands(sub: Any) -> None:
         if name != "stability":
             c.add_argument("--out", default="out", help="output folder")
         if name == "run":
+            from ..cosim.cli import animation_options
+
             c.add_argument("--quiet", action="store_true", help="no progress bar")
+            c.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
+            animation_options(c)
         if name == "accuracy":
             c.add_argument(
                 "--point",
