@@ -438,7 +438,7 @@ def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)  # a relative --out
     assert r.returncode == 0, r.stderr
     assert "verdict: PASS" in r.stdout and "report:" in r.stdout
-    assert "eta" in r.stderr  # the progress bar
+    assert "not ok" not in r.stderr  # no progress bar when stderr is not a terminal (CI logs, pipes)
     assert rows(tmp_path / "c")[0][0] == "ok"
     bad = tmp_path / "bad.toml"
     bad.write_text('[target]\nscenario = "nowhere"\n')
@@ -512,3 +512,35 @@ t_transient = 5.0
         nominal = [r for r in st.records() if r.idx == -1][0].metrics
     for k in ("rms_e", "pi_hat_max", "tau_peak"):
         assert recs[-1].metrics[k] == pytest.approx(nominal[k], rel=1e-12), k
+
+
+def test_progress_bars_draw_on_a_terminal_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from softfmu.campaign.engine import Progress
+    from softfmu.progress import fraction_bar
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    for tty in (True, False):
+        err = Terminal() if tty else io.StringIO()
+        monkeypatch.setattr(sys, "stderr", err)
+        p = Progress("demo", 10, 4, err)
+        p.update("ok")
+        p.update("diverged")
+        p.close()
+        f = fraction_bar("run")
+        for x in (0.25, 0.5, 1.0):
+            f(x)
+        out = err.getvalue()
+        if tty:
+            assert "demo" in out and "6/10" in out and "1 not ok" in out and "100/100 %" in out
+        else:
+            assert out == ""
+    err = Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    Progress("quiet", 3, 0, None).update("ok")  # --quiet: nothing even on a terminal
+    fraction_bar("quiet", quiet=True)(1.0)
+    assert err.getvalue() == ""

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from ..progress import bar
 from .executors import DaskPool, LocalPool, make_executor
 from .lock import FolderLock
 from .sampling import NOMINAL
@@ -30,55 +31,25 @@ from .store import Store
 MAX_LOST = 3
 
 
-def _fmt(s: float) -> str:
-    s = max(0, int(round(s)))
-    h, rem = divmod(s, 3600)
-    m, sec = divmod(rem, 60)
-    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
-
-
 class Progress:
-    """``name [#####·····] 12/40 runs, 1 not ok | 0.8 runs/s | 0:15 elapsed | eta 0:35``."""
+    """The campaign's bar (tqdm, on a terminal only): runs stored of the total, how many are
+    not ok, the rate and the time left."""
 
     def __init__(self, label: str, total: int, stored: int, stream: TextIO | None) -> None:
-        self.label, self.total, self.stored = label, total, stored
-        self.stream = stream
-        self.start = time.perf_counter()
-        self.done = 0
         self.bad = 0
-        self._last = 0.0
-        self._tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        self._bar = bar(total, label, unit="run", quiet=stream is None, initial=stored)
+        self._bar.set_postfix_str("0 not ok")
 
     def update(self, status: str | None = None, force: bool = False) -> None:
         if status is not None:
-            self.done += 1
             self.bad += status != "ok"
-        if self.stream is None:
-            return
-        now = time.perf_counter()
-        if not force and status is None and now - self._last < 1.0:
-            return
-        if not self._tty and not force and status is None:
-            return
-        self._last = now
-        el = now - self.start
-        n = self.stored + self.done
-        frac = n / self.total if self.total else 1.0
-        bar = "#" * int(frac * 25)
-        todo = self.total - n
-        rate = self.done / el if el > 0 and self.done else 0.0
-        eta = _fmt(todo / rate) if rate > 0 else "--:--"
-        line = (
-            f"{self.label} [{bar:<25}] {n}/{self.total} runs, {self.bad} not ok | "
-            f"{rate:.2f} runs/s | {_fmt(el)} elapsed | eta {eta}"
-        )
-        self.stream.write(("\r" + line + "  ") if self._tty else line + "\n")
-        self.stream.flush()
+            self._bar.set_postfix_str(f"{self.bad} not ok", refresh=False)
+            self._bar.update(1)
+        elif force:
+            self._bar.refresh()
 
     def close(self) -> None:
-        if self.stream is not None and self._tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()
 
 
 @dataclass

@@ -101,12 +101,16 @@ def _json(o: Any) -> Any:
         return str(o)
 
 
-def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True) -> list[Path]:
+def write_outputs(
+    res: Any, out: Path, tag: str, title: str, plots: bool = True, quiet: bool = False
+) -> list[Path]:
     """CSV, summary JSON (info, metrics of the scenario) and the figures of a run."""
     from ..plotting import plot_closed_loop, plot_shape_trace
+    from ..progress import fraction_bar
 
     out.mkdir(parents=True, exist_ok=True)
-    files = [res.to_csv(out / f"{tag}.csv")]
+    big = len(res.t) * (len(res.names) + 1) > 2_000_000  # about a second of writing: show it
+    files = [res.to_csv(out / f"{tag}.csv", fraction_bar(f"writing {tag}.csv", quiet=quiet or not big))]
     summary: dict[str, Any] = {
         "status": res.status,
         "message": res.message,
@@ -142,7 +146,7 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..scenarios.report import progress_bar
+    from ..progress import fraction_bar
     from .master import run_ssp
 
     path = Path(args.ssp)
@@ -156,15 +160,13 @@ def _run(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         order=args.order.split(",") if args.order else None,
         overrides=_overrides(args.set),
-        progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm})"),
+        progress=None if args.quiet else fraction_bar(f"{label} ({args.algorithm})"),
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
         record=args.record or None,
         allow_external=args.allow_external,
         max_steps=args.max_steps,
     )
-    if not args.quiet and res.status != "ok":
-        sys.stderr.write("\n")  # the progress bar stopped short of 100 %
     name = res.info["system"] or label
     tag = args.tag or "_".join(
         x
@@ -181,7 +183,7 @@ def _run(args: argparse.Namespace) -> int:
 
         title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
     title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {args.algorithm}"
-    files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots)
+    files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots, quiet=args.quiet)
     i = res.info
     print(
         f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['steps_done']} of "

@@ -134,15 +134,25 @@ class CosimResult:
     def table(self) -> np.ndarray:
         return np.column_stack([self.t, self.data])
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write atomically; values as the shortest repr that reads back exactly."""
+    def to_csv(self, path: str | Path, progress: Callable[[float], None] | None = None) -> Path:
+        """Write atomically; values as the shortest repr that reads back exactly.  ``progress``
+        is called with the fraction written (a long run's CSV takes seconds)."""
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as fh:
-            fh.write(",".join(self.columns()) + "\n")
-            rep = float.__repr__
-            fh.writelines(",".join(map(rep, row)) + "\n" for row in self.table().tolist())
-        tmp.replace(path)
+        table = self.table()
+        chunk = 20_000
+        try:
+            with tmp.open("w", newline="", encoding="utf-8") as fh:
+                fh.write(",".join(self.columns()) + "\n")
+                rep = float.__repr__
+                for start in range(0, len(table), chunk):
+                    rows = table[start : start + chunk].tolist()
+                    fh.writelines(",".join(map(rep, row)) + "\n" for row in rows)
+                    if progress is not None:
+                        progress(min(1.0, (start + chunk) / len(table)))
+            tmp.replace(path)
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
 
     @classmethod

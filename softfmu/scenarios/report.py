@@ -3,35 +3,14 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ..plotting import plot_closed_loop, plot_shape_trace
+from ..progress import fraction_bar
 from .scenario import Scenario, load
-
-
-def progress_bar(label: str, stream: Any = sys.stderr) -> Any:
-    """A callback f(fraction) drawing ``label [#####     ] 42 % eta 3 s``."""
-    start = time.perf_counter()
-    last = [-1]
-
-    def update(frac: float) -> None:
-        pct = int(frac * 100)
-        if pct == last[0]:
-            return
-        last[0] = pct
-        el = time.perf_counter() - start
-        eta = el * (1 - frac) / frac if frac > 0 else 0.0
-        bar = "#" * (pct // 4)
-        stream.write(f"\r{label} [{bar:<25}] {pct:3d} % eta {eta:5.1f} s")
-        if pct >= 100:
-            stream.write(f"\r{label} [{'#' * 25}] 100 % in {el:.1f} s\n")
-        stream.flush()
-
-    return update
 
 
 def run_scenario(
@@ -48,7 +27,7 @@ def run_scenario(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    res = sc.run(progress=progress_bar(tag) if progress else None)
+    res = sc.run(progress=fraction_bar(tag) if progress else None)
     wall = time.perf_counter() - t0
     m = sc.metrics(res)
     summary: dict[str, Any] = {
