@@ -20,12 +20,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from softfmu.campaign.engine import run_campaign
+from softfmu import ParameterError, run_campaign
 from softfmu.campaign.report import summarize
 from softfmu.campaign.sampling import ScenarioPlan
 from softfmu.campaign.spec import load, parse
 from softfmu.campaign.store import Store
-from softfmu.errors import ParameterError
 from softfmu.scenarios import load as load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -544,3 +543,32 @@ def test_progress_bars_draw_on_a_terminal_only(monkeypatch: pytest.MonkeyPatch) 
     Progress("quiet", 3, 0, None).update("ok")  # --quiet: nothing even on a terminal
     fraction_bar("quiet", quiet=True)(1.0)
     assert err.getvalue() == ""
+
+
+def test_the_html_report_escapes_every_value(tmp_path: Path) -> None:
+    """A name, a description and a parameter value that are markup appear as text."""
+    p = tmp_path / "inject.toml"
+    p.write_text(
+        """
+name = "<b>inject</b>"
+description = "<script>alert('description')</script> & more"
+runs = 1
+[target]
+scenario = "planar"
+backend = "monolithic"
+stop_time = 0.1
+[overrides]
+"title" = "<script>alert('value')</script>"
+[parameters]
+"plant.params.m" = { grid = [0.01] }
+"""
+    )
+    out = run_campaign(load(p), tmp_path / "run", progress=None)
+    assert out.counts == {"ok": 1}
+    page = (tmp_path / "run" / "report.html").read_text()
+    assert "<script" not in page
+    assert "&lt;script&gt;alert(&#39;description&#39;)&lt;/script&gt; &amp; more" in page
+    assert "&lt;script&gt;alert(&#39;value&#39;)&lt;/script&gt;" in page
+    assert "<h1>Campaign &lt;b&gt;inject&lt;/b&gt;: no criteria</h1>" in page
+    md = (tmp_path / "run" / "report.md").read_text()
+    assert "<script>alert('description')</script>" in md  # Markdown is text: the description as written

@@ -7,15 +7,27 @@ import math
 import numpy as np
 import pytest
 
-from softfmu.control import ControllerOutput, PDPlus, Reference, SlotineLi
-from softfmu.control.slotine_li import Controller
-from softfmu.errors import ParameterError, StateError
-from softfmu.models import PCCPendulum, PlanarPCC
-from softfmu.params import PendulumParams, PlanarParams
-from softfmu.runtime.integrator import IntegratorSettings
-from softfmu.sim.closed_loop import metrics, simulate
-from softfmu.sim.plant import Disturbance, Noise, Plant
-from softfmu.sim.stability import loop_stability, max_stable_step
+from softfmu import (
+    Controller,
+    ControllerOutput,
+    Disturbance,
+    IntegratorSettings,
+    Noise,
+    ParameterError,
+    PCCPendulum,
+    PDPlus,
+    PendulumParams,
+    PlanarParams,
+    PlanarPCC,
+    Plant,
+    Reference,
+    SlotineLi,
+    StateError,
+    loop_stability,
+    max_stable_step,
+    metrics,
+    simulate,
+)
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +99,7 @@ def test_plant_rejects_bad_input(planar: PlanarPCC) -> None:
         plant.step(0.01, [0.0, 0.0], [0, 0, math.inf, 0])
     with pytest.raises(ParameterError, match="noise: q_std must be >= 0"):
         Noise(q_std=-1.0)
-    with pytest.raises(ParameterError, match="noise: seed must be a non-negative integer"):
+    with pytest.raises(ParameterError, match=r"noise: seed must be an integer in \[0, 2\^64\)"):
         Noise(seed=1.5)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="direction must be a finite non-zero vector"):
         Disturbance(1.0, (0.0, 0.0), 0.0)

@@ -26,7 +26,9 @@ import numpy as np
 from lxml import etree
 
 from .. import tempdirs
+from ..errors import BuildError
 from ..models.base import Model
+from ..runtime import driver
 from ..runtime.bundle import write_bundle
 from ..runtime.cache import KernelSet
 from .spec import FmuSpec, default_specs, readme
@@ -48,6 +50,7 @@ RUNTIME_FILES = (
     "runtime/cache.py",
     "runtime/integrator.py",
     "runtime/driver.py",
+    "runtime/noise.py",
     "runtime/bundle.py",
     "sim/__init__.py",
     "sim/plant.py",
@@ -114,6 +117,11 @@ def _stage_package(spec: FmuSpec, root: Path) -> Path:
         dst = pkg / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(_PKG / rel, dst)
+    # the runtime C library (noise, damped inverse, LQR gain) for every FMU, next to driver.py
+    lib = driver.cached_library()
+    if lib is None:
+        raise BuildError("no C compiler found: the runtime library cannot be compiled for the FMU")
+    shutil.copyfile(lib, pkg / "runtime" / driver.LIBRARY)
     kernels = needed_kernels(spec)
     meta = dict(spec.to_json(), kernels=kernels)
     (pkg / "fmu.json").write_text(json.dumps(meta, indent=1, ensure_ascii=False))
@@ -195,13 +203,13 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
     svs = root.find("ModelVariables").findall("ScalarVariable")
     scalars = [(g, k) for g in spec.groups for k in range(g.size)]
     if len(svs) != len(scalars):
-        raise RuntimeError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec")
+        raise BuildError(f"{spec.identifier}: {len(svs)} variables in the XML, {len(scalars)} in the spec.")
     units: dict[str, None] = {}
     outputs = []
     for index, (sv, (g, k)) in enumerate(zip(svs, scalars, strict=True), start=1):
         if sv.get("name") != g.names()[k]:
-            raise RuntimeError(
-                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}"
+            raise BuildError(
+                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}."
             )
         typ = sv[0]
         if g.type == "Real":

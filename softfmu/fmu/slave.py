@@ -32,7 +32,8 @@ from pythonfmu.enums import Fmi2Status
 from ..control.actuation import ActuationInverse
 from ..control.baselines import ComputedTorque, PDPlus
 from ..control.reference import Reference, ReferenceChannel
-from ..control.slotine_li import Controller, SlotineLi
+from ..control.slotine_li import Controller, ControllerState, SlotineLi
+from ..errors import FMUError, ParameterError
 from ..models import MODELS
 from ..models import base as _models_base
 from ..models.base import Model
@@ -171,7 +172,7 @@ class SoftSlave(Fmi2Slave):
         instead of one per group); the spec orders them so (checked here)."""
         slots = [self._slot[n] for n in names]
         if any(a.stop != b.start for a, b in zip(slots, slots[1:], strict=False)):
-            raise RuntimeError(f"{self.modelName}: variable groups {names} are not consecutive")
+            raise FMUError(f"{self.modelName}: the variable groups {names} are not consecutive.")
         return slice(slots[0].start, slots[-1].stop)
 
     def publish(self, name: str, values: Any) -> None:
@@ -337,7 +338,7 @@ def _model_params(kind: str, get: Values) -> Any:
 
 def _velocity_error(index: int) -> str:
     if not 0 <= index < len(VELOCITY_ERRORS):
-        raise ValueError(
+        raise ParameterError(
             "integrator_velocity_error must be "
             + " or ".join(f"{i} ({k})" for i, k in enumerate(VELOCITY_ERRORS))
             + f", got {index}"
@@ -387,7 +388,9 @@ def make_controller(sp: dict[str, Any], get: Values, factory: ModelFactory = bun
         return PDPlus(model, get.vec("Lambda"), get.vec("Kd"), act)
     if which == "computed_torque":
         return ComputedTorque(model, get.vec("Kp"), get.vec("Kv"), act)
-    raise ValueError(f"unknown controller {which!r}")
+    raise ParameterError(
+        f"controller must be one of lqr, slotine_li, pd_plus, computed_torque, got {which!r}."
+    )
 
 
 def make_reference(get: Values) -> Reference:
@@ -396,7 +399,7 @@ def make_reference(get: Values) -> Reference:
     chans = []
     for j, k in enumerate(kinds):
         if not (k == int(k) and 0 <= int(k) < len(REFERENCE_KINDS)):
-            raise ValueError(
+            raise ParameterError(
                 f"kind[{j + 1}] must be one of "
                 + ", ".join(f"{i} ({name})" for i, name in enumerate(REFERENCE_KINDS))
                 + f", got {k:g}"
@@ -408,7 +411,7 @@ def make_reference(get: Values) -> Reference:
         try:
             chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
         except ValueError as exc:
-            raise ValueError(f"channel {j + 1}: {exc}") from None
+            raise ParameterError(f"channel {j + 1}: {exc}") from None
     return Reference(chans)
 
 
@@ -434,29 +437,10 @@ class PlantSlave(SoftSlave):
         self._outputs()
 
     def _core_state(self) -> dict[str, Any]:
-        s = self.plant.get_state()
-        return {
-            "t": s.t,
-            "x": s.x.tolist(),
-            "h_next": s.h_next,
-            "rng": s.rng,
-            "y": s.y.tolist(),
-            "accepted": s.accepted,
-            "rejected": s.rejected,
-        }
+        return self.plant.get_state().to_dict()
 
     def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.plant.set_state(
-            PlantState(
-                s["t"],
-                np.array(s["x"]),
-                s["h_next"],
-                s["rng"],
-                np.array(s["y"]),
-                s["accepted"],
-                s["rejected"],
-            )
-        )
+        self.plant.set_state(PlantState.from_dict(s))
 
 
 class ControllerSlave(SoftSlave):
@@ -487,10 +471,10 @@ class ControllerSlave(SoftSlave):
             self.publish("pi_hat", c.pi_hat)
 
     def _core_state(self) -> dict[str, Any]:
-        return {"state": self.controller.state.tolist()}
+        return self.controller.get_state().to_dict()
 
     def _set_core_state(self, s: dict[str, Any]) -> None:
-        self.controller.set_state(np.array(s["state"], dtype=float))
+        self.controller.set_state(ControllerState.from_dict(s))
 
 
 class ReferenceSlave(SoftSlave):

@@ -5,8 +5,10 @@ Time is an integer communication-step counter k with t_k = t0 + k h chosen by th
 :meth:`Plant.step` advances over [t, t + h] with the inputs held.  Conventions:
 
 * **noise**: one Gaussian sample per communication point, drawn when the point is reached
-  (``q = q_true + N(0, noise_q_std²)``, likewise q̇), from a seeded PCG64 generator; the
-  sample at t0 is drawn at construction.
+  (``q = q_true + N(0, noise_q_std²)``, likewise q̇), from the seeded generator of
+  :mod:`softfmu.runtime.noise` (xoshiro256**, the same numbers in C and Python): 2 nq normals
+  per point, the q block then the q̇ block, both drawn even when a std is 0; the sample at t0 is
+  drawn at construction.
 * **disturbance**: a world-frame force ``magnitude · direction/|direction|`` on *every*
   segment tip, added to ``f_ext``, active on each interval whose start t satisfies
   t ≥ start − 1e-9 h (a sampled step: the same in the library and in co-simulation).
@@ -16,14 +18,15 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..errors import ParameterError, StateError
 from ..models.base import Model
-from ..runtime.integrator import IntegratorSettings
+from ..runtime.integrator import IntegratorSettings, IntegratorState
+from ..runtime.noise import NormalGenerator
 
 
 @dataclass(frozen=True)
@@ -39,8 +42,8 @@ class Noise:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"noise: {name} must be >= 0, got {v!r}")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise ParameterError(f"noise: seed must be a non-negative integer, got {self.seed!r}")
+        if int(self.seed) != self.seed or not 0 <= self.seed < 2**64:
+            raise ParameterError(f"noise: seed must be an integer in [0, 2^64), got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -76,18 +79,42 @@ class Disturbance:
         return t >= self.start - 1e-9 * h
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlantState:
-    """Everything that determines the plant's future: saved by getFMUstate."""
+    """Everything that determines the plant's future (saved by getFMUstate).
+
+    t [s]; x = (q, q̇) the true state; y = (q, q̇) measured at t (with noise); rng : the noise
+    generator's state, an opaque JSON-serializable value; integrator : its state.
+    """
 
     t: float
-    x: np.ndarray
-    h_next: float | None
-    rng: dict[str, Any]
-    y: np.ndarray  # the measured outputs at t (q, q̇ with noise)
-    accepted: int = 0
-    rejected: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    rng: Any
+    integrator: IntegratorState
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready and exact: ``from_dict(json.loads(json.dumps(s.to_dict()))) == s``."""
+        return {
+            "t": self.t,
+            "x": list(self.x),
+            "y": list(self.y),
+            "rng": copy.deepcopy(self.rng),
+            "integrator": self.integrator.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PlantState:
+        try:
+            return cls(
+                float(d["t"]),
+                tuple(float(v) for v in d["x"]),
+                tuple(float(v) for v in d["y"]),
+                copy.deepcopy(d["rng"]),
+                IntegratorState.from_dict(d["integrator"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StateError(f"not a plant state: {exc!r} in {sorted(d)}.") from None
 
 
 class Plant:
@@ -111,7 +138,7 @@ class Plant:
         self.x = model._x(q0, qd0)
         model.check_state(self.x)
         self._f_dist = self.disturbance.force(model.DIM, model.n_tips)
-        self._rng = np.random.Generator(np.random.PCG64(int(self.noise.seed)))
+        self._rng = NormalGenerator(int(self.noise.seed))
         n = model.nq
         self._noise_scale = np.r_[np.full(n, self.noise.q_std), np.full(n, self.noise.qd_std)]
         self.y = self._measure()
@@ -140,7 +167,7 @@ class Plant:
 
     def _measure(self) -> np.ndarray:
         # always draw both blocks so the stream does not depend on which std is zero
-        w = self._rng.standard_normal(2 * self.nq)
+        w = self._rng.normals(2 * self.nq)
         return self.x + self._noise_scale * w
 
     def step(self, h: float, tau: Any = None, f_ext: Any = None) -> None:
@@ -159,27 +186,17 @@ class Plant:
 
     # -- state save / restore (getFMUstate) -----------------------------------------------
     def get_state(self) -> PlantState:
-        integ = self.integrator
-        st = integ.stats
-        u_prev = None if integ.u_prev is None else integ.u_prev.copy()
         return PlantState(
             self.t,
-            self.x.copy(),
-            integ.h_next,
-            copy.deepcopy(dict(self._rng.bit_generator.state)),
-            self.y.copy(),
-            st.accepted,
-            st.rejected,
-            {"h_jump": integ.h_jump, "u_prev": u_prev},
+            tuple(self.x.tolist()),
+            tuple(self.y.tolist()),
+            self._rng.state,
+            self.integrator.get_state(),
         )
 
     def set_state(self, s: PlantState) -> None:
-        if s.x.shape != self.x.shape:
-            raise StateError(f"plant state has {s.x.size} entries, this plant {self.x.size}")
-        self.t, self.x, self.y = float(s.t), s.x.copy(), s.y.copy()
-        self.integrator.h_next = s.h_next
-        self.integrator.h_jump = s.extra.get("h_jump")
-        u_prev = s.extra.get("u_prev")
-        self.integrator.u_prev = None if u_prev is None else np.array(u_prev, dtype=float)
-        self.integrator.stats.accepted, self.integrator.stats.rejected = s.accepted, s.rejected
-        self._rng.bit_generator.state = copy.deepcopy(s.rng)
+        if len(s.x) != self.x.size or len(s.y) != self.y.size:
+            raise StateError(f"plant state has {len(s.x)} entries, this plant {self.x.size}.")
+        self.integrator.set_state(s.integrator)
+        self.t, self.x, self.y = float(s.t), np.array(s.x, dtype=float), np.array(s.y, dtype=float)
+        self._rng.state = copy.deepcopy(s.rng)
