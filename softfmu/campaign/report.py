@@ -227,6 +227,7 @@ def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
     """The numbers the report shows (also written as summary.json)."""
     with Store(folder) as store:
         recs, nominal = _records(spec, store)
+        rerun = int(store.meta("rerun_damaged") or 0)
     criteria, passed = _judge(spec, recs, nominal)
     counts: dict[str, int] = {}
     for r in recs:
@@ -251,7 +252,21 @@ def summarize(spec: CampaignSpec, folder: str | Path) -> dict[str, Any]:
         if nominal is None
         else {"status": nominal.status, "message": nominal.message, "metrics": nominal.metrics},
         "timings": timing,
+        "rerun_damaged": rerun,
     }
+
+
+def _strict_json(v: Any) -> Any:
+    """``v`` with every non-finite float as None (JSON has no NaN or infinity)."""
+    if isinstance(v, float | np.floating):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _strict_json(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_strict_json(x) for x in v]
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def _rank_metric(spec: CampaignSpec) -> str:
@@ -288,7 +303,8 @@ def write_report(spec: CampaignSpec, folder: str | Path) -> Path:
     for name, data in figs.items():
         write_atomic(folder / name, data)
     _write_csv(folder / "runs.csv", recs)
-    write_atomic(folder / "summary.json", json.dumps(s, indent=1, default=_jsonable).encode())
+    summary = json.dumps(_strict_json(s), indent=1, default=_jsonable, allow_nan=False)
+    write_atomic(folder / "summary.json", summary.encode())
 
     ctx = _context(spec, s, recs, worst, list(figs))
     write_atomic(folder / "report.md", page.markdown(ctx).encode())
@@ -399,6 +415,7 @@ def _context(
             for c in s["criteria"]
         ],
         "incomplete": s["runs"] - s["stored"] if s["criteria"] and s["stored"] < s["runs"] else 0,
+        "rerun_damaged": s.get("rerun_damaged", 0),
         "metrics": [
             [m, _g(nom.get(m)), str(q["n"]), *(_g(q[k]) for k in ("min", "p5", "median", "p95", "max"))]
             for m, q in s["metrics"].items()

@@ -18,7 +18,7 @@ from typing import Any
 from ..cliutil import parse_assignments
 from ..errors import SoftFMUError
 from ..variables import split_index
-from .ssp import SSPError
+from .ssp import MAX_STEPS, SSPError
 
 
 def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -102,12 +102,16 @@ def _json(o: Any) -> Any:
         return str(o)
 
 
-def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True) -> list[Path]:
+def write_outputs(
+    res: Any, out: Path, tag: str, title: str, plots: bool = True, quiet: bool = False
+) -> list[Path]:
     """CSV, summary JSON (info, metrics of the scenario) and the figures of a run."""
     from ..plotting import plot_closed_loop, plot_shape_trace
+    from ..progress import fraction_bar
 
     out.mkdir(parents=True, exist_ok=True)
-    files = [res.to_csv(out / f"{tag}.csv")]
+    big = len(res.t) * (len(res.names) + 1) > 2_000_000  # about a second of writing: show it
+    files = [res.to_csv(out / f"{tag}.csv", fraction_bar(f"writing {tag}.csv", quiet=quiet or not big))]
     summary: dict[str, Any] = {
         "status": res.status,
         "message": res.message,
@@ -116,6 +120,7 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
             c: {k: v for k, v in d.items() if k != "unzipped"}
             for c, d in res.info.get("components", {}).items()
         },
+        "parameters": res.parameters,
     }
     if res.info.get("scenario"):
         from ..scenarios import load
@@ -142,7 +147,7 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..scenarios.report import progress_bar
+    from ..progress import fraction_bar
     from .master import run_ssp
 
     path = Path(args.ssp)
@@ -156,13 +161,13 @@ def _run(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         order=args.order.split(",") if args.order else None,
         overrides=_overrides(args.set),
-        progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm})"),
+        progress=None if args.quiet else fraction_bar(f"{label} ({args.algorithm})"),
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
         record=args.record or None,
+        allow_external=args.allow_external,
+        max_steps=args.max_steps,
     )
-    if not args.quiet and res.status != "ok":
-        sys.stderr.write("\n")  # the progress bar stopped short of 100 %
     name = res.info["system"] or label
     tag = args.tag or "_".join(
         x
@@ -179,15 +184,59 @@ def _run(args: argparse.Namespace) -> int:
 
         title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
     title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {args.algorithm}"
-    files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots)
+    files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots, quiet=args.quiet)
     i = res.info
     print(
-        f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['n_steps']} steps of "
-        f"{i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s ({i['real_time_factor']:.1f}x real time)"
+        f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['steps_done']} of "
+        f"{i['n_steps']} steps of {i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s "
+        f"({i['real_time_factor']:.1f}x real time)"
     )
+    if args.animate:
+        from ..animate import animate
+
+        plant = res.info.get("components", {}).get("plant", {})
+        model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
+        if model is None or "plant.q_true" not in res:
+            print("no animation: it needs a softfmu plant named 'plant' with plant.q_true recorded")
+        else:
+            if not args.quiet:
+                print(f"writing {tag}.gif ({args.frames} frames at most) ...", flush=True)
+            gif = Path(args.out) / f"{tag}.gif"
+            files.append(
+                animate(
+                    model, res.t, res["plant.q_true"], gif, fps=args.fps, max_frames=args.frames, title=title
+                )
+            )
     for f in files:
         print(f"wrote {f}")
+    if res.status == "interrupted":  # the rows so far are written; the exit status says why
+        from .. import interrupts
+
+        return interrupts.EXIT_STATUS.get(interrupts.pending, 130)
     return 0 if res.status == "ok" else 2
+
+
+def animation_options(p: Any) -> None:
+    """The animation options of ``softfmu animate`` and of ``--animate`` on the run commands."""
+    p.add_argument("--fps", type=int, default=20, help="frames per second of the playback (default 20)")
+    p.add_argument(
+        "--frames", type=int, default=200, help="the most frames, spread evenly over the run (200)"
+    )
+
+
+def _animate(args: argparse.Namespace) -> int:
+    from ..animate import animate_csv, model_for
+
+    model = model_for(args.model, args.segments) if args.model else None
+    path = animate_csv(args.result, args.out, model, fps=args.fps, max_frames=args.frames)
+    print(f"wrote {path}")
+    return 0
+
+
+_EXTERNAL_HELP = (
+    "let the SSP use FMUs and parameter files outside its archive or folder (absolute paths, ..); "
+    "only for an SSP you trust: an FMU runs native code"
+)
 
 
 # -- validate ---------------------------------------------------------------------------------
@@ -200,7 +249,7 @@ def validate_fmu(path: Path) -> list[str]:
         return [f"cannot be read ({exc})"]
 
 
-def validate_ssp(path: Path) -> tuple[list[str], list[str]]:
+def validate_ssp(path: Path, allow_external: bool = False) -> tuple[list[str], list[str]]:
     """(problems, warnings) of an SSP: schema, structure against its FMUs, every parameter set,
     its FMUs; a softfmu-generated one also against the scenario data of now."""
     from .master import load_fmus
@@ -208,7 +257,7 @@ def validate_ssp(path: Path) -> tuple[list[str], list[str]]:
 
     warnings: list[str] = []
     try:
-        with open_ssp(path) as system:
+        with open_ssp(path, allow_external) as system:
             warnings += system.warnings
             fmus = load_fmus(system)
             problems = check(system, fmus)
@@ -253,14 +302,14 @@ def _validate(args: argparse.Namespace) -> int:
                 f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
             )
     bad = 0
-    for p in paths:
-        if not p.exists():
-            raise SSPError(f"{p}: no such file or folder")
+    for p in paths:  # every file is reported, whatever the ones before it were
         warnings: list[str] = []
-        if p.suffix.lower() == ".fmu":
+        if not p.exists():
+            problems = ["no such file or folder"]
+        elif p.suffix.lower() == ".fmu":
             problems = validate_fmu(p)
         else:
-            problems, warnings = validate_ssp(p)
+            problems, warnings = validate_ssp(p, args.allow_external)
         for w in warnings:
             print(f"{p}: warning: {w}")
         if problems:
@@ -382,6 +431,19 @@ def add_commands(sub: Any) -> None:
     )
     b.set_defaults(func=_guard(_build))
 
+    a = sub.add_parser(
+        "animate",
+        help="write a GIF (or MP4) of the backbone moving, from a run's result CSV",
+        description="Animate plant.q_true of a result CSV of `softfmu run` or `softfmu scenario run`. "
+        "The model comes from the summary written beside the CSV, or from --model/--segments.",
+    )
+    a.add_argument("result", help="result CSV (time and plant.q_true[k] columns)")
+    a.add_argument("--out", help="output .gif or .mp4 (default: the CSV's name with .gif)")
+    a.add_argument("--model", help="the plant model (robot3d, planar, pendulum_pcc, pendulum_affine)")
+    a.add_argument("--segments", type=int, default=1, help="segments of --model (default 1)")
+    animation_options(a)
+    a.set_defaults(func=_guard(_animate))
+
     r = sub.add_parser("run", help="run an SSP through the softfmu master; writes the CSV and the figures")
     r.add_argument("ssp", help="an .ssp archive, a folder with SystemStructure.ssd, or an .ssd file")
     r.add_argument("-p", "--parameter-set", help="the ParameterSet to apply (default: the first, nominal)")
@@ -403,13 +465,23 @@ def add_commands(sub: Any) -> None:
         "plant.q_true, reference.q_d, controller.tau and controller.pi_hat)",
     )
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
+    animation_options(r)
     r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")
+    r.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
+    r.add_argument(
+        "--max-steps",
+        type=int,
+        default=MAX_STEPS,
+        help=f"the most communication steps a run may take (default {MAX_STEPS}; rows are kept in memory)",
+    )
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     r.add_argument("-v", "--verbose", action="store_true", help="show the FMUs' informational messages too")
     r.set_defaults(func=_guard(_run))
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
     v.add_argument("paths", nargs="*", help="FMUs and SSPs (default: fmus/*.fmu and ssp/*.ssp)")
+    v.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
     v.add_argument("--fmu-dir", default="fmus")
     v.add_argument("--ssp-dir", default="ssp")
     v.set_defaults(func=_guard(_validate))

@@ -18,7 +18,6 @@ from __future__ import annotations
 import atexit
 import hashlib
 import shutil
-import tempfile
 from collections.abc import Callable, Sequence
 from ctypes import CFUNCTYPE, POINTER, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import tempdirs
 from ..errors import FMUCallError, FMUError
 from .ssp import FmuInfo
 
@@ -67,7 +67,7 @@ def extracted(path: Path) -> str:
 
     key = hashlib.sha256(path.read_bytes()).hexdigest()
     if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="softfmu_fmu_"))
+        _EXTRACTED[key] = extract(str(path), unzipdir=tempdirs.mkdtemp("fmu-"))
     return _EXTRACTED[key]
 
 

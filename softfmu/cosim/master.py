@@ -39,11 +39,12 @@ from typing import Any
 
 import numpy as np
 
+from .. import interrupts
 from ..errors import FMUError, SSPError
 from ..variables import convert
 from .instance import STATUS, Instance, Port
 from .result import CosimResult, LogMessage
-from .ssp import FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
+from .ssp import MAX_STEPS, FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 _log = logging.getLogger("softfmu.cosim")
@@ -133,6 +134,8 @@ def run_ssp(
     record: Sequence[str] | None = None,
     log: Callable[[LogMessage], None] | None = _default_log,
     allow_unconnected: bool = False,
+    allow_external: bool = False,
+    max_steps: int = MAX_STEPS,
 ) -> CosimResult:
     """Run an SSP (``.ssp`` archive, folder with SystemStructure.ssd, or ``.ssd``).
 
@@ -152,6 +155,13 @@ def run_ssp(
         in ``result.messages``
     allow_unconnected : run even if an input has no incoming connection (it keeps its start
         value); by default that is an error
+    allow_external : let the SSP's ``source`` attributes point outside its archive or folder
+        (refused by default: an SSP is closed; an FMU runs native code, so only for SSPs you trust)
+    max_steps : the most communication steps a run may take (its rows are kept in memory:
+        raise it explicitly for very long runs)
+
+    Ctrl-C and SIGTERM (in the main thread) stop the run between two steps: the result holds
+    the rows so far, with status ``"interrupted"`` (:mod:`softfmu.interrupts`).
 
     Raises :class:`~softfmu.errors.SSPError` (a ``ValueError``) for anything malformed,
     :class:`~softfmu.errors.FMUError` (a ``RuntimeError``; :class:`~softfmu.errors.FMUCallError`
@@ -162,7 +172,9 @@ def run_ssp(
     """
     if algorithm not in ALGORITHMS:
         raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    with open_ssp(path) as system:
+    # Ctrl-C / SIGTERM stop the run between two steps (rows so far, status "interrupted")
+    # instead of raising inside an FMU's callback
+    with interrupts.deferred(), open_ssp(path, allow_external) as system:
         settings = {
             "stop_time": stop_time,
             "step_size": step_size,
@@ -170,6 +182,7 @@ def run_ssp(
             "algorithm": algorithm,
             "order": order,
             "record": record,
+            "max_steps": max_steps,
         }
         return _run(
             system,
@@ -193,6 +206,7 @@ def _experiment(
     stop_time: float | None,
     step_size: float | None,
     start_time: float | None,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[float, float, int]:
     exp = system.set_experiments.get(set_name or "")
     h = step_size or (exp.step_size if exp else None) or system.step_size
@@ -204,7 +218,16 @@ def _experiment(
         raise SSPError("no stop time: give one (the SSD's DefaultExperiment has no stopTime)")
     if not (math.isfinite(h) and h > 0):
         raise SSPError(f"step size must be > 0 s, got {h!r}")
-    n = int(round((stop - t0) / h))
+    for what, v in (("stop time", stop), ("start time", t0)):
+        if not math.isfinite(v):
+            raise SSPError(f"{what} must be a finite number of seconds, got {v!r}")
+    steps = (stop - t0) / h
+    if steps > max_steps:
+        raise SSPError(
+            f"{stop - t0:g} s in steps of {h:g} s is {steps:.4g} communication steps, more than the "
+            f"limit of {max_steps} (allow it with max_steps, --max-steps on the command line)"
+        )
+    n = int(round(steps))
     if n < 1 or abs(n * h - (stop - t0)) > 1e-6 * h:
         raise SSPError(
             f"stop time {stop:g} s must be a whole number (>= 1) of steps of {h:g} s after the start {t0:g} s"
@@ -281,6 +304,7 @@ def _run(
             "start_time": loop.t0,
             "stop_time": stop,
             "n_steps": loop.n_steps,
+            "steps_done": len(rows) - 1,
             "loop_s": loop_s,
             "wall_s": time.perf_counter() - wall0,
             "real_time_factor": (float(t_grid[-1]) - loop.t0) / loop_s if loop_s > 0 else math.inf,
@@ -308,8 +332,9 @@ def _loop_settings(
     algorithm: str,
     order: Sequence[str] | str | None,
     record: Sequence[str] | None,
+    max_steps: int = MAX_STEPS,
 ) -> LoopSettings:
-    h, t0, n_steps = _experiment(system, set_name, stop_time, step_size, start_time)
+    h, t0, n_steps = _experiment(system, set_name, stop_time, step_size, start_time, max_steps)
     names = list(system.components)
     seq = names
     if order is not None:
@@ -453,6 +478,10 @@ def _step(
     loop0 = time.perf_counter()
     for k in range(loop.n_steps):
         t = loop.t0 + k * h
+        if interrupts.pending:  # Ctrl-C or SIGTERM, acted on between two steps
+            why = interrupts.describe(interrupts.pending)
+            message = f"{why} at step {k} of {loop.n_steps} (t = {t:.6g} s)"
+            return rows[: k + 1], "interrupted", message, time.perf_counter() - loop0
         if pending:
             pending.clear()
         done = True

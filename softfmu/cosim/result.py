@@ -4,7 +4,7 @@ communication grid) and the FMUs' :class:`LogMessage` s."""
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -85,13 +85,19 @@ class CosimResult:
     def table(self) -> np.ndarray:
         return np.column_stack([self.t, self.data])
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write atomically; values as the shortest repr that reads back exactly."""
+    def to_csv(self, path: str | Path, progress: Callable[[float], None] | None = None) -> Path:
+        """Write atomically; values as the shortest repr that reads back exactly.  ``progress``
+        is called with the fraction written (a long run's CSV takes seconds)."""
         path = Path(path)
+        table = self.table()
+        chunk = 20_000
         with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
             fh.write(",".join(self.columns()) + "\n")
             rep = float.__repr__
-            fh.writelines(",".join(map(rep, row)) + "\n" for row in self.table().tolist())
+            for start in range(0, len(table), chunk):
+                fh.writelines(",".join(map(rep, row)) + "\n" for row in table[start : start + chunk].tolist())
+                if progress is not None:
+                    progress(min(1.0, (start + chunk) / len(table)))
         return path
 
     @classmethod
