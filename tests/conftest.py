@@ -68,6 +68,18 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) ->
     return {p.stem: p for p in paths}
 
 
+@pytest.fixture(scope="session")
+def native_fmus(
+    tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec], fmus: dict[str, Path]
+) -> dict[str, Path]:
+    """The native twin of every FMU of ``fmus`` (tests/test_native.py)."""
+    from softfmu.native.build import build_all_native, supported
+
+    out = tmp_path_factory.mktemp("native")
+    paths = build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
+    return {p.stem: p for p in paths}
+
+
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
 def run_ecos_cli(args: list[str], tmp_path: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     """``ecos ARGS`` from the ecospy wheel, run with the environment of `softfmu env` (skips

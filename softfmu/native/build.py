@@ -45,7 +45,7 @@ RUNTIME = HERE.parent / "runtime"
 #: the hand-written sources of each role (beside fmi2_cs.c and sf_fmu.h)
 ROLE_SOURCES = {"plant": ("plant.c",), "controller": ("controller.c",), "reference": ("reference.c",)}
 #: flags of the hand-written C and of the whole link
-CFLAGS = ("-O2", "-fPIC", "-std=gnu11", "-Wall", "-Wextra")
+CFLAGS = ("-O2", "-fPIC", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra")
 #: the kernels: the cache's optimization level, symbols hidden
 KERNEL_CFLAGS = (*[f for f in kcache.CFLAGS if f != "-shared"], "-fvisibility=hidden")
 GENERATION_TOOL = "softfmu native (hand-written FMI 2.0 C layer, CasADi-generated kernels)"
@@ -77,6 +77,16 @@ def _needed_shared(spec: FmuSpec) -> list[str]:
             raise BuildError(f"{spec.identifier}: softfmu/runtime/{missing[0]}.c is missing")
         return out
     return []
+
+
+def supported(spec: FmuSpec) -> bool:
+    """Whether this checkout can build the native twin of ``spec`` (controllers need the
+    shared numerics sources of softfmu/runtime)."""
+    try:
+        _needed_shared(spec)
+    except BuildError:
+        return False
+    return spec.role != "controller" or (C_DIR / "controller.c").exists()
 
 
 def _c_string(s: str) -> str:
@@ -126,7 +136,9 @@ def _model_info(spec: FmuSpec) -> dict[str, Any]:
     return {"model": model, "params_cls": cls.Params}
 
 
-def generate_model(spec: FmuSpec, xml: bytes, guid: str, kernels: dict[str, str], shared: list[str]) -> tuple[str, str]:
+def generate_model(
+    spec: FmuSpec, xml: bytes, guid: str, kernels: dict[str, str], shared: list[str]
+) -> tuple[str, str]:
     """sf_model.h and sf_model.c of the FMU: constants, value references of each variable
     group, the variable table (from modelDescription.xml), the parameter fields, the kernels."""
     vars_ = _variables(xml)
@@ -160,7 +172,8 @@ def generate_model(spec: FmuSpec, xml: bytes, guid: str, kernels: dict[str, str]
     ]
     if spec.role == "controller":
         h.append(f"#define SF_CONTROLLER_{spec.controller.upper()} 1")
-        h.append(f"#define SF_NPI {spec.group('pi_hat').size if any(g.name == 'pi_hat' for g in spec.groups) else 0}")
+        npi = spec.group("pi_hat").size if any(g.name == "pi_hat" for g in spec.groups) else 0
+        h.append(f"#define SF_NPI {npi}")
     if spec.role != "reference":
         h.append(f"#define SF_N_FIELDS {len(pcls.FIELDS)}")
     else:
@@ -191,13 +204,18 @@ def generate_model(spec: FmuSpec, xml: bytes, guid: str, kernels: dict[str, str]
     caus = {"input": "SF_INPUT", "output": "SF_OUTPUT", "parameter": "SF_PARAMETER"}
     for v in vars_:
         if v["causality"] not in caus or v["type"] not in ("Real", "Integer"):
-            raise BuildError(f"{spec.identifier}: variable {v['name']} ({v['causality']} {v['type']}) unsupported")
-        c.append(
-            f"    {{{_c_string(v['name'])}, SF_{v['type'].upper()}, {caus[v['causality']]}, {_c_double(v['start'])}}},"
-        )
+            raise BuildError(
+                f"{spec.identifier}: variable {v['name']} ({v['causality']} {v['type']}) unsupported"
+            )
+        typ, start = f"SF_{v['type'].upper()}", _c_double(v["start"])
+        c.append(f"    {{{_c_string(v['name'])}, {typ}, {caus[v['causality']]}, {start}}},")
     c.append("};")
     if spec.role != "reference":
-        rules = {"positive": "SF_RULE_POSITIVE", "nonnegative": "SF_RULE_NONNEGATIVE", "finite": "SF_RULE_FINITE"}
+        rules = {
+            "positive": "SF_RULE_POSITIVE",
+            "nonnegative": "SF_RULE_NONNEGATIVE",
+            "finite": "SF_RULE_FINITE",
+        }
         per = {"segment": "SF_PER_SEGMENT", "coordinate": "SF_PER_COORDINATE", "axis": "SF_PER_AXIS"}
         c.append("const sf_field SF_FIELDS[SF_N_FIELDS] = {")
         for f, sl in pcls.layout(n):
@@ -260,7 +278,10 @@ def compile_binary(sources: Path, c_files: list[str], objects: list[Path], out: 
             o = Path(tmp) / (name + ".o")
             _run([cc, *CFLAGS, "-I", str(sources), "-c", "-o", str(o), str(sources / name)], name)
             objs.append(str(o))
-        _run([cc, "-shared", "-o", str(out), *objs, *map(str, objects), "-lm"], f"linking {out.name}")
+        _run(
+            [cc, "-shared", "-Wl,-Bsymbolic", "-o", str(out), *objs, *map(str, objects), "-lm"],
+            f"linking {out.name}",
+        )
 
 
 # -- the FMU --------------------------------------------------------------------------------

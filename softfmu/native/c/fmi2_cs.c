@@ -60,8 +60,16 @@ void sf_log(sf_instance *inst, fmi2Status status, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
-    /* the logger's message is a format: pass ours as an argument */
-    inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, category(status), "%s", buf);
+    /* the logger's message is a format: '%' escaped (hosts that format and hosts that do
+     * not both show the text) */
+    char esc[2 * sizeof buf];
+    size_t j = 0;
+    for (size_t i = 0; buf[i] != '\0' && j + 2 < sizeof esc; ++i) {
+        if (buf[i] == '%') esc[j++] = '%';
+        esc[j++] = buf[i];
+    }
+    esc[j] = '\0';
+    inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, category(status), esc);
 }
 
 int sf_fail(sf_instance *inst, const char *fmt, ...)
@@ -397,7 +405,9 @@ static fmi2Status set(fmi2Component c, const fmi2ValueReference vr[], size_t nvr
     const int running = inst->s.mode == SF_MODE_STEP;
     for (size_t i = 0; i < nvr; ++i) {
         const sf_var *var = &SF_VARS[vr[i]];
-        if (var->causality == SF_OUTPUT || (running && var->causality == SF_PARAMETER)) {
+        const double x = type == SF_REAL ? r[i] : (double)n[i];
+        if ((running && var->causality == SF_OUTPUT) ||
+            (running && var->causality == SF_PARAMETER && x != inst->s.v[vr[i]])) {
             sf_log(inst, fmi2Error, "%s: %s (%s) cannot be set in mode %s", fn, var->name,
                    var->causality == SF_OUTPUT ? "an output" : "a fixed parameter", mode_name(inst->s.mode));
             return fmi2Error;

@@ -14,6 +14,13 @@
 #include <stdint.h>
 
 #include "fmi2Functions.h"
+
+/* everything below is internal to the FMU's library: hidden, so that two FMUs loaded into
+ * one process (even with RTLD_GLOBAL) never bind to each other's functions or tables */
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility push(hidden)
+#endif
+
 #include "sf_model.h"
 
 /* -- the variable table (sf_model.c) ---------------------------------------------------- */
@@ -170,5 +177,9 @@ void sf_call_free(sf_call *c);
 /* validate the model's parameter fields and gather the parameter vector p (SF_NP);
  * 0 = ok, else the library's message in inst->msg */
 int sf_model_params(sf_instance *inst, double *p);
+
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility pop
+#endif
 
 #endif
