@@ -187,6 +187,9 @@ def generate_model(
     proto = "(const double **arg, double **res, long long *iw, double *w, int mem)"
     wproto = "(long long *sz_arg, long long *sz_res, long long *sz_iw, long long *sz_w)"
     for key, fname in kernels.items():
+        base = key.split("_")[0]  # law_text: also SF_LAW_* (the role calls its variant's law)
+        if base != key:
+            h += [f"#define SF_{base.upper()}_{x} SF_{key.upper()}_{x}" for x in ("FN", "WORK", "NAME")]
         h += [
             f"int {fname}{proto};",
             f"int {fname}_work{wproto};",
