@@ -212,6 +212,20 @@ def task_closed_loop(job: dict[str, Any]) -> dict[str, Any]:
     return {"rows": rows}
 
 
+def task_simulate_twice(job: dict[str, Any]) -> dict[str, Any]:
+    """fmpy.simulate_fmu twice on one FMU in this process (each call unpacks it anew)."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    out = []
+    for _ in range(2):
+        r = simulate_fmu(
+            job["fmu"], stop_time=job["stop"], output_interval=job["h"], start_values=job.get("params", {})
+        )
+        out.append(np.array([r[n] for n in r.dtype.names]).T.tolist())
+    return {"rows": out}
+
+
 # -- libcosim ---------------------------------------------------------------------------------
 def task_libcosim(job: dict[str, Any]) -> dict[str, Any]:
     """Each of ``runs`` (fmu, params, steps) alone, or connected components (``fmus`` +

@@ -9,8 +9,10 @@ through fmpy (``tests.fmu_host.Fmu``) or ctypes.
 from __future__ import annotations
 
 import ctypes
+import json
 import shutil
 import subprocess
+import sys
 import threading
 import zipfile
 from pathlib import Path
@@ -26,7 +28,7 @@ from lxml import etree
 from softfmu.control.reference import Reference, ReferenceChannel
 from softfmu.fmu.spec import FmuSpec
 
-from .fmu_host import Fmu, task_run, task_state
+from .fmu_host import Fmu, task_run, task_simulate_twice, task_state
 from .test_fmus import BAD, _library_plant, _plant_job, host, named
 
 QUIET = {"noise_q_std": 0.0, "noise_qd_std": 0.0}
@@ -354,3 +356,73 @@ def test_native_rebuilt_from_its_sources_gives_identical_results(
     shutil.make_archive(str(out.with_suffix("")), "zip", d)
     out.with_suffix(".zip").rename(out)
     assert _native_run(out, rjob)["rows"] == _native_run(ref, rjob)["rows"]
+
+
+@pytest.mark.parametrize("name", ["Plant_pendulum_pcc", "SlotineLi_pendulum_pcc", "Reference_planar_n4"])
+def test_simulate_fmu_twice_gives_identical_results_for_both_kinds(
+    name: str, fmus: dict[str, Path], native_fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    job = {"task": "simulate_twice", "stop": 0.05, "h": 1e-3, "params": QUIET if "Plant" in name else {}}
+    runs = {"pythonfmu": host(dict(job, fmu=str(fmus[name])), tmp_path)["rows"]}
+    if name in native_fmus:
+        runs["native"] = task_simulate_twice(dict(job, fmu=str(native_fmus[name])))["rows"]
+    for kind, (a, b) in runs.items():
+        assert np.isfinite(a).all() and np.array_equal(a, b), kind
+    if len(runs) == 2:
+        np.testing.assert_allclose(runs["native"][0], runs["pythonfmu"][0], rtol=1e-12, atol=1e-300)
+
+
+# -- a host with nothing but fmpy ----------------------------------------------------------------
+_FMPY_ONLY = """
+import json, sys
+import numpy as np
+from fmpy import simulate_fmu
+out = {}
+for path, params in json.loads(sys.argv[1]):
+    r = simulate_fmu(path, stop_time=0.02, output_interval=1e-3, start_values=params)
+    out[path] = np.array([r[n] for n in r.dtype.names]).T.tolist()
+mods = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'casadi', 'softfmu', 'pythonfmu'))
+print(json.dumps({"rows": out, "modules": mods}))
+"""
+
+
+@pytest.fixture(scope="session")
+def fmpy_only_python(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A venv holding only ``pip install fmpy`` (and what fmpy needs), once per session."""
+    venv = tmp_path_factory.mktemp("fmpy_only") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "--quiet", "fmpy"], check=True, capture_output=True)
+    return py
+
+
+@pytest.mark.slow
+def test_native_fmus_run_in_a_venv_with_only_fmpy(
+    fmpy_only_python: Path, native_fmus: dict[str, Path]
+) -> None:
+    have = subprocess.run(
+        [
+            str(fmpy_only_python),
+            "-c",
+            "import importlib.util as u; print([m for m in "
+            "('scipy', 'casadi', 'softfmu', 'pythonfmu') if u.find_spec(m)])",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=fmpy_only_python.parent,  # not the checkout (softfmu importable from there)
+    )
+    assert have.stdout.strip() == "[]"
+    jobs = [[str(p), QUIET if name.startswith("Plant") else {}] for name, p in native_fmus.items()]
+    proc = subprocess.run(
+        [str(fmpy_only_python), "-c", _FMPY_ONLY, json.dumps(jobs)],
+        capture_output=True,
+        text=True,
+        cwd=fmpy_only_python.parent,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert res["modules"] == []
+    for path, params in jobs:
+        here = task_simulate_twice({"fmu": path, "stop": 0.02, "h": 1e-3, "params": params})["rows"][0]
+        assert res["rows"][path] == here, path

@@ -60,6 +60,16 @@ def _build(args: argparse.Namespace) -> int:
     print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
     ssps = build_ssps(args.ssp_dir, args.out)
     print(f"{len(ssps)} SSP systems: {', '.join(str(p) for p in ssps)} (folders beside them)")
+    if args.kind == "both":  # the native twins of the same FMUs and systems (softfmu.native)
+        from ..fmu.spec import default_specs
+        from ..native.build import build_all_native
+        from ..native.ssp import build_native_ssps
+
+        twins = {p.stem: p for p in paths}
+        native = build_all_native(twins, Path(args.out) / "native", default_specs())
+        print(f"{len(native)} native FMUs in {Path(args.out) / 'native'}")
+        ssps = build_native_ssps(args.ssp_dir, Path(args.out) / "native")
+        print(f"{len(ssps)} native SSP systems: {', '.join(str(p) for p in ssps)}")
     return 0
 
 
@@ -374,6 +384,13 @@ def add_commands(sub: Any) -> None:
     b = sub.add_parser("build", help="build every FMU (fmus/) and the SSP systems of the scenarios (ssp/)")
     b.add_argument("--out", default="fmus", help="folder of the FMUs (default fmus)")
     b.add_argument("--ssp-dir", default="ssp", help="folder of the SSP systems (default ssp)")
+    b.add_argument(
+        "--kind",
+        choices=("both", "pythonfmu"),
+        default="both",
+        help="both (default): the pythonfmu FMUs and SSPs and their native twins (<out>/native, "
+        "<ssp-dir>/native); pythonfmu: only the former",
+    )
     b.add_argument(
         "--sources-only",
         action="store_true",

@@ -82,10 +82,10 @@ def spec() -> dict[str, Any]:
     return _SPEC
 
 
-def bundled_model(kind: str, n: int, params: Any) -> Model:
-    """The model ``kind`` with its kernels from this FMU's bundle (a kernel set of its own per
-    instance: no buffers shared between instances)."""
-    ks = BundledKernelSet(_PKG / "kernels" / f"{kind}-n{n}")
+def bundled_model(kind: str, n: int, params: Any, root: Path = _PKG) -> Model:
+    """The model ``kind`` with its kernels from this FMU's bundle under ``root`` (a kernel set
+    of its own per instance: no buffers shared between instances)."""
+    ks = BundledKernelSet(root / "kernels" / f"{kind}-n{n}")
     # Model.__init__ takes its kernels from the models' registry: this package's registry is
     # private to this FMU (the package name is unique), so the bundle is registered there
     _models_base._KERNEL_SETS[(kind, n, "auto")] = ks
@@ -133,10 +133,19 @@ class SoftSlave(Fmi2Slave):
                     kw["setter"] = self._setter(vr)
                 self.register_variable((Real if real else Integer)(name, **kw))
             self._slot[g["name"]] = slice(first, len(self._v))
+        # this instance's copy of the bundle: the resources folder the host unpacked it to now
+        # (the module, cached by the host process, may have been imported from an earlier
+        # unpacking that is gone: fmpy.simulate_fmu unpacks to a new folder at every call)
+        res = getattr(self, "resources", None)
+        here = Path(res) / _PKG.name if res else _PKG
+        self._pkg = here if (here / "kernels").is_dir() or not (_PKG / "kernels").is_dir() else _PKG
         self._t0 = 0.0
         self._t = 0.0
         self._error = ""  # set when initialization failed: every step refuses with it
         self._initialized = False
+
+    def _model(self, kind: str, n: int, params: Any) -> Model:
+        return bundled_model(kind, n, params, self._pkg)
 
     def log(
         self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None
@@ -418,7 +427,7 @@ class PlantSlave(SoftSlave):
     plant: Plant
 
     def _initialize(self) -> None:
-        self.plant = make_plant(spec(), self, self._t0)
+        self.plant = make_plant(spec(), self, self._t0, self._model)
         self.plant.model.kernels.build_all()
         self.log(f"{self.modelName}: kernels {getattr(self.plant.model.kernels, 'backends', {})}")
         self._out = self.span("q", "qd", "q_true", "qd_true")
@@ -466,7 +475,7 @@ class ControllerSlave(SoftSlave):
     _warned = False
 
     def _initialize(self) -> None:
-        self.controller = c = make_controller(spec(), self)
+        self.controller = c = make_controller(spec(), self, self._model)
         if self.has("pi_hat"):
             self.publish("pi_hat", c.pi_hat)
         self._in = self.span("q", "qd", "q_d", "qd_d", "qdd_d")

@@ -21,6 +21,7 @@ the hand-written C is compiled per build).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -381,6 +382,8 @@ def build_native(spec: FmuSpec, twin: str | Path, out_dir: str | Path) -> Path:
                 z.write(binary, f"binaries/linux64/{binary.name}")
                 for f in sorted(sources.iterdir()):
                     z.write(f, f"sources/{f.name}")
+                # the spec as data (softfmu's tools read it, e.g. for the shape figures)
+                z.writestr("resources/softfmu_native/fmu.json", json.dumps(spec.to_json(), indent=1))
             os.replace(tmp_fmu, target)
         except BaseException:
             Path(tmp_fmu).unlink(missing_ok=True)
