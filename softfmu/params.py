@@ -175,6 +175,8 @@ class ModelParams:
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in self.FIELDS}
 
 
+
+
 @dataclass(frozen=True, eq=False)
 class Robot3DParams(ModelParams):
     """Parameters of the 3D PCC robot of n segments (model.md §1–3).

@@ -45,10 +45,10 @@ C_DIR = HERE / "c"
 RUNTIME = HERE.parent / "runtime"
 #: the hand-written sources of each role (beside fmi2_cs.c and sf_fmu.h)
 ROLE_SOURCES = {"plant": ("plant.c",), "controller": ("controller.c",), "reference": ("reference.c",)}
-#: flags of the hand-written C and of the whole link
-CFLAGS = ("-O2", "-fPIC", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra")
+#: flags of the hand-written C (-ffp-contract=off: no fused multiply-add, rounding as the library)
+CFLAGS = ("-O2", "-fPIC", "-std=gnu11", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
 #: the kernels: the cache's optimization level, symbols hidden
-KERNEL_CFLAGS = (*[f for f in kcache.CFLAGS if f != "-shared"], "-fvisibility=hidden")
+KERNEL_CFLAGS = (*[f for f in kcache.CFLAGS if f != "-shared"], "-ffp-contract=off", "-fvisibility=hidden")
 GENERATION_TOOL = "softfmu native (hand-written FMI 2.0 C layer, CasADi-generated kernels)"
 
 
