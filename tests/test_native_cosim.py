@@ -1,0 +1,120 @@
+"""The native SSP systems (ssp/native/*.ssp): every scenario through the native FMUs and the
+softfmu master equals the library and the pythonfmu systems; libcosim and ECOS (in-process
+and its command line, without any environment lines for the FMUs) run them alike."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from softfmu.cosim.generate import SYSTEMS, build_ssps
+from softfmu.cosim.master import run_ssp
+from softfmu.native.ssp import build_native_ssps
+from softfmu.scenarios import load
+
+from .test_cosim import _record, host, master
+
+
+@pytest.fixture(scope="module")
+def systems(
+    tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path], native_fmus: dict[str, Path]
+) -> Path:
+    """``<dir>/<system>.ssp`` (pythonfmu) and ``<dir>/native/<system>.ssp``."""
+    out = tmp_path_factory.mktemp("systems")
+    build_ssps(out, next(iter(fmus.values())).parent, log=None)
+    build_native_ssps(out, next(iter(native_fmus.values())).parent, log=None)
+    return out
+
+
+def _rel(res: Any, signals: dict[str, np.ndarray], rows: Any = slice(None)) -> float:
+    """Largest |a − b| relative to each signal's range + 1 (as tests/test_cosim.py)."""
+    return max(
+        float(np.abs(res[k][rows] - v[rows]).max() / (np.abs(v).max() + 1.0)) for k, v in signals.items()
+    )
+
+
+FULL = {"planar": True, "pendulum_affine": True, "pendulum_pcc": True, "robot3d": False}
+
+
+@pytest.mark.parametrize("name", [s.name for s in SYSTEMS])
+def test_native_system_equals_the_library(name: str, systems: Path) -> None:
+    """Whole runs (robot3d: 10 s here, the 100 s run in the slow test below)."""
+    spec = next(s for s in SYSTEMS if s.name == name)
+    over = {} if FULL[name] else {"experiment.stop": 10.0}
+    lib = load(spec.scenario, spec.variants, over).run("jacobi")
+    res = run_ssp(systems / "native" / f"{name}.ssp", stop_time=lib.t[-1])
+    assert res.status == "ok", res.message
+    np.testing.assert_array_equal(res.t, lib.t)
+    assert _rel(res, lib.signals) < 1e-12
+
+
+@pytest.mark.slow
+def test_native_robot3d_100s_equals_library_and_pythonfmu(systems: Path, tmp_path: Path) -> None:
+    lib = load("robot3d").run("jacobi")
+    res = run_ssp(systems / "native" / "robot3d.ssp")
+    assert res.status == "ok" and res.t[-1] == 100.0
+    assert _rel(res, lib.signals) < 1e-12
+    twin, _ = master(tmp_path, systems / "robot3d.ssp")
+    assert _rel(res, {k: twin[k] for k in res.names}) < 1e-12
+
+
+@pytest.mark.parametrize("name", [s.name for s in SYSTEMS])
+def test_native_system_equals_the_pythonfmu_system(name: str, systems: Path, tmp_path: Path) -> None:
+    twin, _ = master(tmp_path, systems / f"{name}.ssp", stop_time=0.5)
+    res = run_ssp(systems / "native" / f"{name}.ssp", stop_time=0.5)
+    assert res.status == twin.status == "ok" and res.names == twin.names
+    assert _rel(res, {k: twin[k] for k in res.names}) < 1e-12
+
+
+def test_native_ssp_in_libcosim_and_ecos(systems: Path, tmp_path: Path) -> None:
+    """robot3d, 400 steps: libcosim and ECOS (in-process) = the master on the native system."""
+    path, h, steps = systems / "native" / "robot3d.ssp", 0.005, 400
+    res = run_ssp(path, stop_time=steps * h)
+    rec = _record(res)
+    want = res.data[:, [res.names.index(f"{c}.{v}") for c, v in rec]]
+    lc, ec = tmp_path / "lc.npz", tmp_path / "ec.npz"
+    job = {"ssp": str(path), "h": h, "steps": steps, "record": rec}
+    host({"task": "libcosim", **job, "npz": str(lc)}, tmp_path)
+    host({"task": "ecos", **job, "npz": str(ec), "parameter_set": "nominal"}, tmp_path)
+    scale = np.abs(want).max(axis=0) + 1.0
+    assert np.abs((np.load(lc)["rows"] - want[1:]) / scale).max() < 1e-12
+    assert np.abs((np.load(ec)["rows"] - want) / scale).max() < 1e-12
+
+
+def test_ecos_command_line_runs_the_native_ssp_without_environment_lines(
+    systems: Path, tmp_path: Path
+) -> None:
+    """ECOS's C++ executable with the caller's environment minus every PYTHON* variable and
+    without softfmu's env lines (no LD_PRELOAD, no PYTHONHOME): only ECOS's own libtbb path."""
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or spec.origin is None:
+        pytest.skip("ecospy not installed")
+    bindir = tmp_path / "ecosbin"
+    bindir.mkdir()
+    for exe in ("ecos", "proxyfmu"):
+        shutil.copy(Path(spec.origin).parent / "binaries" / exe, bindir / exe)
+        (bindir / exe).chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "LD_PRELOAD"))}
+    env["LD_LIBRARY_PATH"] = os.path.join(sys.prefix, "lib")  # ECOS's own libtbb.so.12 (PyPI 'tbb')
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    args = ["simulate", "--path", str(systems / "native" / "robot3d.ssp"), "--stepSize", "0.005"]
+    args += ["--stopTime", "1.0025", "--parameterSet", "nominal", "--noParallel"]
+    proc = subprocess.run(
+        [str(bindir / "ecos"), *args], cwd=run_dir, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = [[c.strip() for c in ln.split(",")] for ln in (run_dir / "robot3d.csv").read_text().splitlines()]
+    col = rows[0].index("plant::q_true[1][REAL]")
+    res = run_ssp(systems / "native" / "robot3d.ssp", stop_time=1.0)
+    assert len(rows) - 1 == len(res.t)
+    got = np.array([float(r[col]) for r in rows[1:]])
+    np.testing.assert_allclose(got, res["plant.q_true[1]"], rtol=0, atol=1e-6)
