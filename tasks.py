@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The project's two entry points, usable on a fresh machine with only Python 3.11 and pip.
 
-    python3 tasks.py main    # set up, build the FMUs and SSPs, run scenario 3 through them (plots in out/)
+    python3 tasks.py main    # set up, build the FMUs and SSPs, run scenario 3 through the native ones (out/)
     python3 tasks.py test    # set up, then lint, type-check and run the test suite
     python3 tasks.py bench   # set up, then run the benchmark
     python3 tasks.py validate  # set up, then the long batch validation (campaigns/paper_*.toml)
@@ -47,9 +47,9 @@ def main() -> int:
     env_bin = VENV / "bin"
     os.environ["PATH"] = f"{env_bin}{os.pathsep}{os.environ.get('PATH', '')}"
     try:
-        if task == "main":  # build fmus/ and ssp/, then ssp/robot3d.ssp through the FMUs and the master
+        if task == "main":  # build fmus/ and ssp/ (both kinds), then scenario 3 through the native FMUs
             run(env_bin / "softfmu", "build")
-            run(env_bin / "softfmu", "run", Path("ssp") / "robot3d.ssp", "--out", "out", *args)
+            run(env_bin / "softfmu", "run", Path("ssp") / "native" / "robot3d.ssp", "--out", "out", *args)
         elif task == "bench":
             run(env_bin / "softfmu", "bench", *args)
         elif task == "validate":  # every campaign, then the verdict (a failed one does not stop the rest)

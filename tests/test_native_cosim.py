@@ -118,3 +118,30 @@ def test_ecos_command_line_runs_the_native_ssp_without_environment_lines(
     assert len(rows) - 1 == len(res.t)
     got = np.array([float(r[col]) for r in rows[1:]])
     np.testing.assert_allclose(got, res["plant.q_true[1]"], rtol=0, atol=1e-6)
+
+
+def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> None:
+    """Campaign back-end ``native``: the short planar campaign's runs (nominal and 2 sampled)
+    through the native FMUs = the library's closed loop."""
+    from softfmu.campaign.engine import run_campaign
+    from softfmu.campaign.spec import load as load_campaign
+    from softfmu.campaign.store import Store
+
+    from .test_campaign import series, short_spec
+
+    a = run_campaign(
+        load_campaign(short_spec(tmp_path, "native")).with_runs(2), tmp_path / "n", progress=None
+    )
+    b = run_campaign(
+        load_campaign(short_spec(tmp_path, "monolithic")).with_runs(2), tmp_path / "lib", progress=None
+    )
+    assert a.counts == b.counts == {"ok": 2}
+    assert (tmp_path / "n" / "system-native" / "fmus.json").is_file()
+    sa, sb = series(tmp_path / "n"), series(tmp_path / "lib")
+    with Store(tmp_path / "n") as fa, Store(tmp_path / "lib") as fb:
+        ma = {r.idx: r.metrics for r in fa.records()}
+        mb = {r.idx: r.metrics for r in fb.records()}
+    for i in (-1, 0, 1):
+        for k, v in ma[i].items():
+            assert v == pytest.approx(mb[i][k], rel=1e-12, abs=1e-14, nan_ok=True), (i, k)
+        np.testing.assert_allclose(sa[i]["controller.tau"], sb[i]["controller.tau"], rtol=1e-12, atol=1e-14)

@@ -23,7 +23,9 @@ def add_commands(sub: Any) -> None:
     c.add_argument("--out", help="campaign folder (default: out/campaigns/<name>)")
     c.add_argument("--workers", type=int, help="local pool processes (default: every core)")
     c.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask.distributed scheduler instead")
-    c.add_argument("--backend", choices=("fmu", "monolithic", "ssp"), help="override the file's back-end")
+    c.add_argument(
+        "--backend", choices=("fmu", "native", "monolithic", "ssp"), help="override the file's back-end"
+    )
     c.add_argument("--runs", type=int, help="override the file's number of runs (per grid point)")
     c.add_argument(
         "--restart",

@@ -111,7 +111,7 @@ def _check_code(store: Store, folder: Path, backend: str, n_stored: int) -> None
     fingerprint covers the definition and the data, not softfmu itself)."""
     old, new = store.meta("code"), code_digest()
     if old is not None and old != new and n_stored:
-        keep = " (the fmu back-end keeps the FMUs it started with)" if backend == "fmu" else ""
+        keep = " (the fmu back-end keeps the FMUs it started with)" if backend in ("fmu", "native") else ""
         print(
             f"warning: {folder}: its {n_stored} stored runs were made by other softfmu code "
             f"({old}, this is {new}); the remaining runs use this code{keep}. "

@@ -134,13 +134,14 @@ class ScenarioPlan:
     def prepare(self, folder: Path) -> str | None:
         """The FMU back-end's system (the base scenario's FMUs), written once per campaign
         folder: a resumed campaign keeps running the FMUs it started with."""
-        if self.spec.target.backend != "fmu":
+        backend = self.spec.target.backend
+        if backend not in ("fmu", "native"):
             return None
         from .system import FMUS_JSON, write_system
 
-        system = folder / "system"
+        system = folder / ("system" if backend == "fmu" else "system-native")
         if not (system / FMUS_JSON).is_file():
-            write_system(self.scenario_name, self.variants, system)
+            write_system(self.scenario_name, self.variants, system, native=backend == "native")
         return str(system.resolve())
 
 

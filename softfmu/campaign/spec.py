@@ -69,7 +69,7 @@ import numpy as np
 from ..cliutil import read_toml
 from ..errors import ParameterError
 
-BACKENDS = ("fmu", "monolithic", "ssp")
+BACKENDS = ("fmu", "native", "monolithic", "ssp")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice", "index", "grid")
 #: softfmu.sim.closed_loop.Metrics, plus pi_hat_rel = pi_hat_max / ‖π(true plant)‖ (scenario targets)
 METRICS = ("rms_e", "rms_e_dist", "e_dist_peak", "pi_hat_max", "pi_hat_rel", "tau_peak", "diverged")
@@ -404,7 +404,9 @@ def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None)
     if "ssp" in tgt and backend != "ssp":
         raise _fail(where, 'an SSP target runs with backend = "ssp"')
     if "scenario" in tgt and backend == "ssp":
-        raise _fail(where, 'backend "ssp" needs an ssp target; a scenario runs with "fmu" or "monolithic"')
+        raise _fail(
+            where, 'backend "ssp" needs an ssp target; a scenario runs with "fmu", "native" or "monolithic"'
+        )
     variants = tgt.get("variants", [])
     if not (isinstance(variants, list) and all(isinstance(v, str) for v in variants)):
         raise _fail(where, "[target] variants must be a list of names")

@@ -25,8 +25,9 @@ from ..errors import ParameterError
 FMUS_JSON = "fmus.json"
 
 
-def write_system(scenario: str, variants: Sequence[str], folder: str | Path) -> Path:
-    """Write the scenario's system into ``folder`` (built FMUs included), atomically."""
+def write_system(scenario: str, variants: Sequence[str], folder: str | Path, native: bool = False) -> Path:
+    """Write the scenario's system into ``folder`` (built FMUs included; ``native``: the
+    native twins of the pythonfmu FMUs), atomically."""
     from ..cosim.generate import SystemSpec, generate
     from ..fmu.build import build_fmu
 
@@ -39,7 +40,14 @@ def write_system(scenario: str, variants: Sequence[str], folder: str | Path) -> 
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(data)
     for spec in g.fmus.values():
-        build_fmu(spec, tmp / "resources")
+        if native:
+            from ..native.build import build_native
+
+            twin = build_fmu(spec, tmp / "twins")
+            build_native(spec, twin, tmp / "resources")
+        else:
+            build_fmu(spec, tmp / "resources")
+    shutil.rmtree(tmp / "twins", ignore_errors=True)
     (tmp / FMUS_JSON).write_text(json.dumps({r: s.identifier for r, s in g.fmus.items()}))
     if folder.exists():
         shutil.rmtree(folder)
@@ -51,14 +59,17 @@ def _ready(folder: Path) -> bool:
     return (folder / FMUS_JSON).is_file()
 
 
-def ensure_system(scenario: str, variants: Sequence[str], preferred: str | None = None) -> str:
+def ensure_system(
+    scenario: str, variants: Sequence[str], preferred: str | None = None, native: bool = False
+) -> str:
     """The system folder to run: ``preferred`` (the campaign's) when this machine sees it,
     else one written once per machine into the softfmu cache (under a file lock)."""
     if preferred and _ready(Path(preferred)):
         return str(Path(preferred).resolve())
     from ..runtime.cache import cache_root, source_hash
 
-    key = hashlib.sha256(json.dumps([str(scenario), list(variants), source_hash()]).encode()).hexdigest()[:16]
+    what = [str(scenario), list(variants), source_hash()] + (["native"] if native else [])
+    key = hashlib.sha256(json.dumps(what).encode()).hexdigest()[:16]
     root = cache_root() / "campaign-systems"
     root.mkdir(parents=True, exist_ok=True)
     folder = root / key
@@ -66,7 +77,7 @@ def ensure_system(scenario: str, variants: Sequence[str], preferred: str | None 
         with open(root / f"{key}.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not _ready(folder):
-                write_system(scenario, variants, folder)
+                write_system(scenario, variants, folder, native)
     return str(folder)
 
 

@@ -6,6 +6,7 @@
   :mod:`.system`) under the co-simulation master :func:`softfmu.cosim.run_ssp`, in a process
   of its own (``python -m softfmu.campaign.child``; fmi.md: pythonfmu can break the process
   that hosts it);
+* ``native``: the same with the native twins of those FMUs (:mod:`softfmu.native`);
 * ``ssp``: an SSP through the same master, in a process of its own as well;
 * ``monolithic``: the library's closed loop (:mod:`softfmu.sim.closed_loop`) in this process.
 
@@ -44,7 +45,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     try:
         if task["backend"] == "monolithic":
             out = _monolithic(task)
-        elif task["backend"] == "fmu":
+        elif task["backend"] in ("fmu", "native"):
             out = _in_child(_fmu_job(task), task)
         elif task["backend"] == "ssp":
             out = _in_child({**task, "kind": "ssp"}, task)
@@ -136,7 +137,8 @@ def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
     from .system import ensure_system, run_overrides
 
     sc = load(task["scenario"], task["variants"], task["overrides"])
-    system = ensure_system(task["scenario"], task["variants"], task.get("system"))
+    native = task["backend"] == "native"
+    system = ensure_system(task["scenario"], task["variants"], task.get("system"), native)
     return {
         "kind": "ssp",
         "ssp": system,
