@@ -128,6 +128,11 @@ def main_planar_pendulum(args: argparse.Namespace) -> None:
 def main(args: argparse.Namespace) -> int:
     from .cosim.bench import main_cosim  # the scenarios' SSPs through the FMUs and the master
 
+    if getattr(args, "native", False):
+        from .native.bench import main_native
+
+        main_native(args)
+        return 0
     if getattr(args, "cosim_only", False):
         main_cosim(args)
         return 0

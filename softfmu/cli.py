@@ -78,6 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--fmus-only", action="store_true", help="only the FMU step through fmpy")
     b.add_argument("--cosim-only", action="store_true", help="only the scenarios' SSPs through the master")
     b.add_argument(
+        "--native",
+        action="store_true",
+        help="only the native FMUs beside the pythonfmu ones and the library (needs softfmu build)",
+    )
+    b.add_argument(
         "--runs", type=int, default=3, help="co-simulation runs per system (fresh processes; best and median)"
     )
     b.add_argument(
