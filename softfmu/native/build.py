@@ -72,7 +72,7 @@ def _needed_shared(spec: FmuSpec) -> list[str]:
     if spec.role == "plant":
         return ["noise"] if _shared("noise.c") else []
     if spec.role == "controller":
-        out = ["actuation"] if spec.controller != "lqr" else ["lqr"]
+        out = ["actuation"] if spec.controller != "lqr" else ["actuation", "lqr"]
         missing = [n for n in out if _shared(f"{n}.c") is None]
         if missing:
             raise BuildError(f"{spec.identifier}: softfmu/runtime/{missing[0]}.c is missing")

@@ -16,10 +16,9 @@
 
 #include "sf_fmu.h"
 
+#include "actuation.h"
 #if defined(SF_CONTROLLER_LQR)
 #include "lqr.h"
-#else
-#include "actuation.h"
 #endif
 
 #define NQ SF_NQ
@@ -170,7 +169,7 @@ static int solve(sf_instance *inst, const double *A, const double *v, double *ta
     for (int i = 0; i < NQ; ++i)
         for (int j = 0; j < NU; ++j) w->Arow[i * NU + j] = A[j * NQ + i];
     const int rc = sf_actuation_solve(NQ, w->Arow, v, inst->s.r.eps, inst->s.r.mu_max, tau, w->scratch);
-    if (rc < 0) return sf_fail(inst, "actuation: A(q) or v is not finite");
+    if (rc < 0) return sf_fail(inst, "actuation: A(q) or the right-hand side v is not finite (A or the model diverged)");
     return 0;
 }
 #endif
@@ -278,36 +277,40 @@ int sf_role_step(sf_instance *inst, double t, double h)
 
 /* -- LQR ------------------------------------------------------------------------------------ */
 #else
-/* x = M⁻¹ b by Gaussian elimination with partial pivoting (M n × n row-major, overwritten);
- * 0 ok, 1 singular */
-static int lu_solve(int n, double *M, double *b)
+/* u* with A u* = G + K q* (the library's baselines.static_input): every sum in index order,
+ * then the damped inverse with eps = mu_max = 1e-12 of A, or of the normal equations
+ * AᵀA u* = Aᵀv when A has fewer columns than rows */
+static int static_input(sf_instance *inst)
 {
-    for (int k = 0; k < n; ++k) {
-        int p = k;
-        for (int i = k + 1; i < n; ++i)
-            if (fabs(M[i * n + k]) > fabs(M[p * n + k])) p = i;
-        if (M[p * n + k] == 0.0) return 1;
-        if (p != k) {
-            for (int j = 0; j < n; ++j) {
-                const double tmp = M[k * n + j];
-                M[k * n + j] = M[p * n + j];
-                M[p * n + j] = tmp;
+    sf_work *w = inst->work;
+    sf_role_state *r = &inst->s.r;
+    double v[NQ], N[NU * NU], b[NU];
+    for (int i = 0; i < NQ; ++i) {
+        double s = 0.0;
+        for (int j = 0; j < NQ; ++j) s += w->K[j * NQ + i] * r->q_star[j]; /* K column-major */
+        v[i] = w->G[i] + s;
+    }
+    if (NQ == NU) {
+        for (int i = 0; i < NQ; ++i)
+            for (int j = 0; j < NU; ++j) N[i * NU + j] = w->A[j * NQ + i];
+        memcpy(b, v, sizeof b);
+    } else {
+        for (int k = 0; k < NU; ++k) {
+            for (int l = 0; l < NU; ++l) {
+                double s = 0.0;
+                for (int i = 0; i < NQ; ++i) s += w->A[k * NQ + i] * w->A[l * NQ + i];
+                N[k * NU + l] = s;
             }
-            const double tmp = b[k];
-            b[k] = b[p];
-            b[p] = tmp;
-        }
-        for (int i = k + 1; i < n; ++i) {
-            const double f = M[i * n + k] / M[k * n + k];
-            for (int j = k; j < n; ++j) M[i * n + j] -= f * M[k * n + j];
-            b[i] -= f * b[k];
+            double s = 0.0;
+            for (int i = 0; i < NQ; ++i) s += w->A[k * NQ + i] * v[i];
+            b[k] = s;
         }
     }
-    for (int k = n - 1; k >= 0; --k) {
-        double s = b[k];
-        for (int j = k + 1; j < n; ++j) s -= M[k * n + j] * b[j];
-        b[k] = s / M[k * n + k];
-    }
+    double *work = calloc((size_t)sf_actuation_work(NU) + 1, sizeof(double));
+    if (work == NULL) return sf_fail(inst, "out of memory");
+    const int rc = sf_actuation_solve(NU, N, b, 1e-12, 1e-12, r->u_star, work);
+    free(work);
+    if (rc < 0) return sf_fail(inst, "LQR: A(q_star) or G + K q_star is not finite");
     return 0;
 }
 
@@ -341,15 +344,7 @@ int sf_role_init(sf_instance *inst)
     }
     if (w->terms.fn(w->terms.arg, w->terms.res, w->terms.iw, w->terms.w, 0) != 0)
         return sf_fail(inst, "%s failed", SF_TERMS_NAME);
-    double M[NQ * NU], rhs[NQ];
-    for (int i = 0; i < NQ; ++i) {
-        double Kq = 0;
-        for (int j = 0; j < NQ; ++j) Kq += w->K[j * NQ + i] * r->q_star[j];
-        rhs[i] = w->G[i] + Kq;
-        for (int j = 0; j < NU; ++j) M[i * NU + j] = w->A[j * NQ + i];
-    }
-    if (NQ != NU || lu_solve(NQ, M, rhs)) return sf_fail(inst, "LQR: A(q_star) is singular");
-    memcpy(r->u_star, rhs, sizeof r->u_star);
+    if (static_input(inst)) return 1;
     double x0[NX], F[NX * NX], G[NX * NU], fp[NX], fm[NX], xp[NX], xm[NX], up[NU], um[NU];
     const double eps = 1e-6;
     for (int i = 0; i < NQ; ++i) {

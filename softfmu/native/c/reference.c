@@ -31,7 +31,7 @@ static void sample(sf_instance *inst, double t)
         if (kind == KIND_SMOOTH_STEP) {
             double s = (t - t0) / T;
             s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
-            q = c + a * pow(s, 3.0) * (10 - 15 * s + 6 * s * s);
+            q = c + a * (s * s * s) * (10 - 15 * s + 6 * s * s);
             qd = a * 30 * s * s * ((1 - s) * (1 - s)) / T;
             qdd = a * 60 * s * (1 - s) * (1 - 2 * s) / (T * T);
         } else {
