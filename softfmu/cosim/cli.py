@@ -256,7 +256,12 @@ def _stale(system: Any) -> list[str]:
 def _validate(args: argparse.Namespace) -> int:
     paths = [Path(p) for p in args.paths]
     if not paths:
-        paths = sorted(Path(args.fmu_dir).glob("*.fmu")) + sorted(Path(args.ssp_dir).glob("*.ssp"))
+        paths = [
+            *sorted(Path(args.fmu_dir).glob("*.fmu")),
+            *sorted(Path(args.fmu_dir).glob("native/*.fmu")),  # the native twins (softfmu.native)
+            *sorted(Path(args.ssp_dir).glob("*.ssp")),
+            *sorted(Path(args.ssp_dir).glob("native/*.ssp")),
+        ]
         if not paths:
             raise SSPError(
                 f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
@@ -425,7 +430,11 @@ def add_commands(sub: Any) -> None:
     r.set_defaults(func=_guard(_run))
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
-    v.add_argument("paths", nargs="*", help="FMUs and SSPs (default: fmus/*.fmu and ssp/*.ssp)")
+    v.add_argument(
+        "paths",
+        nargs="*",
+        help="FMUs and SSPs (default: fmus/*.fmu, fmus/native/*.fmu, ssp/*.ssp, ssp/native/*.ssp)",
+    )
     v.add_argument("--fmu-dir", default="fmus")
     v.add_argument("--ssp-dir", default="ssp")
     v.set_defaults(func=_guard(_validate))
