@@ -228,6 +228,38 @@ def test_native_nan_input_and_divergence_discard_and_recover(native_fmus: dict[s
     g.close()
 
 
+def test_native_controller_and_reference_checks(native_fmus: dict[str, Path]) -> None:
+    c = Fmu(str(native_fmus["SlotineLi_robot3d_n4"]))
+    c.fmu.setupExperiment(startTime=0.0)
+    c.fmu.enterInitializationMode()
+    c.set({"Lambda[2]": -1.0})
+    assert _raises(c.fmu.exitInitializationMode) == ERROR
+    assert any("Lambda[2] must be > 0, got -1" in m for s, m in c.messages if s == "error"), c.messages
+    c.fmu.reset()
+    c.init({})
+    c.set({"qd_d[1]": float("nan")})
+    assert c.step(0.0, 1e-3) == "discard"
+    assert any("controller input qd_d[1] is not finite (nan)" in m for _, m in c.messages)
+    c.fmu.reset()
+    c.init({})
+    assert c.step(0.0, 1e-3) == "ok"
+    c.close()
+    lqr = Fmu(str(native_fmus["LQR_planar_n4"]))
+    lqr.init({})
+    assert lqr.step(0.0, 2e-3) == "ok"  # designed for 1 ms: a warning, once
+    assert lqr.step(2e-3, 2e-3) == "ok"
+    warned = [m for s, m in lqr.messages if s == "warning"]
+    assert len(warned) == 1 and "LQR designed for h = 0.001 s, stepped with h = 0.002 s" in warned[0]
+    lqr.close()
+    r = Fmu(str(native_fmus["Reference_planar_n4"]))
+    r.fmu.setupExperiment(startTime=0.0)
+    r.fmu.enterInitializationMode()
+    r.set({"kind[3]": 2, "duration[3]": 0.0})
+    assert _raises(r.fmu.exitInitializationMode) == ERROR
+    assert any("channel 3: reference: duration must be > 0 s, got 0.0" in m for _, m in r.messages)
+    r.close()
+
+
 def test_native_wrong_calls_are_refused_with_a_reason(
     native_fmus: dict[str, Path], specs: dict[str, FmuSpec]
 ) -> None:
