@@ -61,6 +61,16 @@ def _build(args: argparse.Namespace) -> int:
     print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
     ssps = build_ssps(args.ssp_dir, args.out)
     print(f"{len(ssps)} SSP systems: {', '.join(str(p) for p in ssps)} (folders beside them)")
+    if args.kind == "both":  # the native twins of the same FMUs and systems (softfmu.native)
+        from ..fmu.spec import default_specs
+        from ..native.build import build_all_native
+        from ..native.ssp import build_native_ssps
+
+        twins = {p.stem: p for p in paths}
+        native = build_all_native(twins, Path(args.out) / "native", default_specs())
+        print(f"{len(native)} native FMUs in {Path(args.out) / 'native'}")
+        ssps = build_native_ssps(args.ssp_dir, Path(args.out) / "native")
+        print(f"{len(ssps)} native SSP systems: {', '.join(str(p) for p in ssps)}")
     return 0
 
 
@@ -296,7 +306,12 @@ def _stale(system: Any) -> list[str]:
 def _validate(args: argparse.Namespace) -> int:
     paths = [Path(p) for p in args.paths]
     if not paths:
-        paths = sorted(Path(args.fmu_dir).glob("*.fmu")) + sorted(Path(args.ssp_dir).glob("*.ssp"))
+        paths = [
+            *sorted(Path(args.fmu_dir).glob("*.fmu")),
+            *sorted(Path(args.fmu_dir).glob("native/*.fmu")),  # the native twins (softfmu.native)
+            *sorted(Path(args.ssp_dir).glob("*.ssp")),
+            *sorted(Path(args.ssp_dir).glob("native/*.ssp")),
+        ]
         if not paths:
             raise SSPError(
                 f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
@@ -425,6 +440,13 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--out", default="fmus", help="folder of the FMUs (default fmus)")
     b.add_argument("--ssp-dir", default="ssp", help="folder of the SSP systems (default ssp)")
     b.add_argument(
+        "--kind",
+        choices=("both", "pythonfmu"),
+        default="both",
+        help="both (default): the pythonfmu FMUs and SSPs and their native twins (<out>/native, "
+        "<ssp-dir>/native); pythonfmu: only the former",
+    )
+    b.add_argument(
         "--sources-only",
         action="store_true",
         help="only regenerate the .ssd/.ssv sources from the scenario data (no FMUs, no archives)",
@@ -480,7 +502,11 @@ def add_commands(sub: Any) -> None:
     r.set_defaults(func=_guard(_run))
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
-    v.add_argument("paths", nargs="*", help="FMUs and SSPs (default: fmus/*.fmu and ssp/*.ssp)")
+    v.add_argument(
+        "paths",
+        nargs="*",
+        help="FMUs and SSPs (default: fmus/*.fmu, fmus/native/*.fmu, ssp/*.ssp, ssp/native/*.ssp)",
+    )
     v.add_argument("--allow-external", action="store_true", help=_EXTERNAL_HELP)
     v.add_argument("--fmu-dir", default="fmus")
     v.add_argument("--ssp-dir", default="ssp")
