@@ -475,7 +475,8 @@ def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path:
     assert summary["status"] == "ok" and summary["parameter_set"] == "k4" and "rms_e" in summary["metrics"]
     assert (
         info_ssp["rc"] == 0
-        and "parameter set 'paper_gains' variants: paper_gains step 0.0002 s" in info_ssp["stdout"]
+        and "parameter set 'paper' variants: paper step 0.00025 s algorithm gauss-seidel"
+        in info_ssp["stdout"]
     )
     assert "controller.tau[1..12] -> plant.tau[1..12]" in info_ssp["stdout"]
     assert info_fmu["rc"] == 0 and "f_ext[1..8]" in info_fmu["stdout"]

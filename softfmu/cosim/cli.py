@@ -128,9 +128,10 @@ def write_outputs(res: Any, out: Path, tag: str, title: str, plots: bool = True)
     if plots and not all(s in res for s in need):
         print(f"no figures: they need {', '.join(s for s in need if s not in res)} recorded")
     elif plots:
-        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title))
         plant = res.info.get("components", {}).get("plant", {})
         model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
+        names = model.coordinate_names() if model is not None else None
+        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title, names=names))
         if model is not None:
             files.append(plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title))
     summary["files"] = [str(f) for f in files]
@@ -155,7 +156,7 @@ def _run(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         order=args.order.split(",") if args.order else None,
         overrides=_overrides(args.set),
-        progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm})"),
+        progress=None if args.quiet else progress_bar(f"{label} ({args.algorithm or 'the set’s algorithm'})"),
         log=_printer(args.verbose),
         allow_unconnected=args.allow_unconnected,
         record=args.record or None,
@@ -177,7 +178,8 @@ def _run(args: argparse.Namespace) -> int:
         from ..scenarios import load
 
         title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
-    title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {args.algorithm}"
+    algorithm = res.info.get("algorithm", args.algorithm)
+    title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {algorithm}"
     files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots)
     i = res.info
     print(
@@ -341,6 +343,7 @@ def _info(args: argparse.Namespace) -> int:
                         f"variants: {' '.join(e.variants)}" if e.variants else "",
                         f"step {e.step_size:g} s" if e.step_size else "",
                         f"stop {e.stop_time:g} s" if e.stop_time else "",
+                        f"algorithm {e.algorithm}" if e.algorithm else "",
                     )
                     if x
                 )
@@ -387,7 +390,12 @@ def add_commands(sub: Any) -> None:
     r.add_argument("--stop-time", type=float, help="default: the SSP's (its parameter set's) stop time")
     r.add_argument("--step-size", type=float, help="default: the SSP's (its parameter set's) step size")
     r.add_argument("--start-time", type=float)
-    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi")
+    r.add_argument(
+        "--algorithm",
+        choices=("jacobi", "gauss-seidel"),
+        default=None,
+        help="default: the parameter set's (softfmu annotation), else jacobi",
+    )
     r.add_argument("--order", help="Gauss–Seidel order, comma-separated (default: the SSD's element order)")
     r.add_argument(
         "--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter"

@@ -55,6 +55,8 @@ STRUCTURAL = (
     "controller.kind",
     "controller.variant",
 )
+#: scenario keys only the library's loop has (a variant setting them has no SSP parameter set)
+MONOLITHIC = ("experiment.loop", "experiment.loop_rtol", "experiment.loop_atol")
 
 
 class GenerationError(SoftFMUError):
@@ -90,7 +92,7 @@ def parameter_sets(spec: SystemSpec) -> dict[str, tuple[str, ...]]:
     variants = load(spec.scenario).data.get("variants", {})
     out = {"nominal": spec.variants}
     for v, keys in variants.items():
-        if v in spec.variants or any(k in STRUCTURAL for k in keys):
+        if v in spec.variants or any(k in STRUCTURAL or k in MONOLITHIC for k in keys):
             continue
         out[v] = (*spec.variants, v)
     return out
@@ -402,8 +404,19 @@ def ssd(
             attrs["stepSize"] = repr(sc.h)
         if sc.t_end != nominal.t_end:
             attrs["stopTime"] = repr(sc.t_end)
+        scheme = sc.experiment.get("scheme", "jacobi")
+        if scheme != nominal.experiment.get("scheme", "jacobi"):
+            attrs["algorithm"] = str(scheme)
         etree.SubElement(sf, f"{{{SOFTFMU_NS}}}ParameterSet", attrs)
     return _tostring(root)
+
+
+def _set_note(s: Scenario, nominal: Scenario) -> str:
+    """`` (step …, gauss-seidel)`` where a set's experiment differs from the nominal one."""
+    scheme = s.experiment.get("scheme", "jacobi")
+    parts = [f"step {s.h:g} s"] if s.h != nominal.h else []
+    parts += [str(scheme)] if scheme != nominal.experiment.get("scheme", "jacobi") else []
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def readme(gens: list[Generated]) -> bytes:
@@ -423,8 +436,9 @@ def readme(gens: list[Generated]) -> bytes:
     ]
     for g in gens:
         sc = load(g.spec.scenario, g.spec.variants)
-        steps = {n: load(g.spec.scenario, v).h for n, v in g.sets.items()}
-        sets = ", ".join(f"`{n}`" + (f" (step {h:g} s)" if h != sc.h else "") for n, h in steps.items())
+        loaded = {n: load(g.spec.scenario, v) for n, v in g.sets.items()}
+
+        sets = ", ".join(f"`{n}`{_set_note(s, sc)}" for n, s in loaded.items())
         what = " ".join((g.spec.scenario, *g.spec.variants))
         lines.append(
             f"| `{g.spec.name}` | {what} "

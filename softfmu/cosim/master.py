@@ -369,7 +369,7 @@ def run_ssp(
     stop_time: float | None = None,
     step_size: float | None = None,
     start_time: float | None = None,
-    algorithm: str = "jacobi",
+    algorithm: str | None = "jacobi",
     order: Sequence[str] | None = None,
     overrides: dict[str, Any] | None = None,
     progress: Callable[[float], None] | None = None,
@@ -385,7 +385,8 @@ def run_ssp(
     stop_time, step_size, start_time : default: the set's entry in the softfmu annotation, then
         the SSD's DefaultExperiment (stop, start) and OSP ``baseStepSize`` (step); the stop must
         be a whole number of steps after the start
-    algorithm : "jacobi" or "gauss-seidel"; order : component names, Gauss–Seidel order
+    algorithm : "jacobi" or "gauss-seidel"; None: the set's (softfmu annotation), else
+        jacobi; order : component names, Gauss–Seidel order
         (default: the SSD's element order)
     overrides : ``{"plant.m[1]": 1.2, ...}``, applied after the parameter set
     progress : called with the fraction done (at most ~200 times)
@@ -401,9 +402,12 @@ def run_ssp(
     status ``"diverged"``.  pythonfmu FMUs leak memory per instance and may corrupt the heap at
     exit after many instances: run many simulations in worker processes (ending with os._exit).
     """
-    if algorithm not in ALGORITHMS:
+    if algorithm is not None and algorithm not in ALGORITHMS:
         raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     with open_ssp(path) as system:
+        if algorithm is None:
+            exp = system.set_experiments.get(parameter_set or "nominal")
+            algorithm = (exp.algorithm if exp else None) or "jacobi"
         return _run(
             system,
             str(path),

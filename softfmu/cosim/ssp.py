@@ -169,6 +169,7 @@ class SetExperiment:
     variants: tuple[str, ...] = ()
     step_size: float | None = None
     stop_time: float | None = None
+    algorithm: str | None = None
 
 
 @dataclass
@@ -412,6 +413,7 @@ def read_ssd(ssd: str | Path, shown: str | None = None) -> SystemStructure:
                 tuple(ps.get("variants", "").split()),
                 _float(ps.get("stepSize"), f"{shown}: softfmu stepSize"),
                 _float(ps.get("stopTime"), f"{shown}: softfmu stopTime"),
+                ps.get("algorithm"),
             )
     return out
 
