@@ -75,32 +75,44 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def plot_closed_loop(res: Any, path: Path, title: str = "", max_channels: int = 12) -> Path:
-    """Figs. 3–5 style: q (true) against q_d, the tracking error q_d − q, π̂ and τ over time.
-    ``res`` is a :class:`softfmu.sim.closed_loop.ClosedLoopResult`."""
+def plot_closed_loop(
+    res: Any,
+    path: Path,
+    title: str = "",
+    max_channels: int = 12,
+    names: list[str] | None = None,
+) -> Path:
+    """Figs. 3–5 style: q (true) against q_d, the tracking error q_d − q, its total ‖e(t)‖₂
+    (the paper's Fig. 5), π̂ and τ over time.  ``res`` is a
+    :class:`softfmu.sim.closed_loop.ClosedLoopResult`; ``names`` the coordinates' names
+    (default q[1], q[2], …)."""
     t = res.t
     q_d = res["reference.q_d"][:, :max_channels]
     nc = q_d.shape[1]
     q = res["plant.q_true"][:, :nc]
-    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    names = list(names or [f"q[{j + 1}]" for j in range(nc)])[:nc]
+    fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
     cmap = plt.get_cmap("tab20" if nc > 10 else "tab10")
     for j in range(nc):
         c = cmap(j % cmap.N)
-        axes[0].plot(t, q[:, j], color=c, lw=1.0, label=f"q[{j + 1}]")
+        axes[0].plot(t, q[:, j], color=c, lw=1.0, label=names[j])
         axes[0].plot(t, q_d[:, j], color=c, lw=0.8, ls="--")
         axes[1].plot(t, q_d[:, j] - q[:, j], color=c, lw=0.8)
-    axes[0].set_ylabel("q (solid), q_d (dashed)")
+    axes[0].set_ylabel("q (solid), q_d (dashed)\n[rad or m]")
     axes[0].legend(ncol=6, fontsize=7, loc="upper right")
-    axes[1].set_ylabel("e = q_d − q")
+    axes[1].set_ylabel("e = q_d − q [rad or m]")
+    e_all = res["reference.q_d"] - res["plant.q_true"][:, : res["reference.q_d"].shape[1]]
+    axes[2].plot(t, np.linalg.norm(e_all, axis=1), "k", lw=0.8)
+    axes[2].set_ylabel("‖e(t)‖₂ [rad or m]")
     pi = res["controller.pi_hat"]
     if pi.shape[1]:
-        axes[2].plot(t, pi, lw=0.7)
-        axes[2].plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.5, label="‖π̂‖")
-        axes[2].legend(fontsize=8, loc="upper left")
-    axes[2].set_ylabel("π̂")
-    axes[3].plot(t, res["controller.tau"], lw=0.7)
-    axes[3].set_ylabel("τ")
-    axes[3].set_xlabel("t [s]")
+        axes[3].plot(t, pi, lw=0.7)
+        axes[3].plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.5, label="‖π̂‖")
+        axes[3].legend(fontsize=8, loc="upper left")
+    axes[3].set_ylabel("π̂ (SI units of each product)")
+    axes[4].plot(t, res["controller.tau"], lw=0.7)
+    axes[4].set_ylabel("τ [N·m or N]")
+    axes[4].set_xlabel("t [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
     if title:
@@ -162,4 +174,42 @@ def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None)
         fontsize=9,
     )
     ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+def plot_singularity(runs: dict[float, dict[str, Any]], path: Path, title: str = "") -> Path:
+    """The straight-configuration crossing in both parameterizations (:func:`softfmu.models.
+    classical.straight_crossing`), one colour per distance ε of the pass."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
+    cmap = plt.get_cmap("viridis")
+    for i, (eps, r) in enumerate(sorted(runs.items(), reverse=True)):
+        c = cmap(i / max(1, len(runs) - 1))
+        t, lab = r["t"], f"ε = {eps:g} rad"
+        axes[0, 0].plot(t, r["q_d"][:, 0], color=c, lw=1.2, label=f"Δx_1, {lab}")
+        axes[0, 0].plot(t, r["q_d"][:, 1], color=c, lw=1.0, ls="--", label=f"Δy_1, {lab}")
+        axes[0, 1].plot(t, r["qc_d"][:, 0], color=c, lw=1.2, label=f"φ_1, {lab}")
+        axes[0, 1].plot(t, r["qc_d"][:, 1], color=c, lw=1.0, ls="--", label=f"θ_1, {lab}")
+        axes[1, 0].semilogy(t, np.abs(r["qcd_d"][:, 0]), color=c, lw=1.2, label=f"|φ̇_1,d|, {lab}")
+        axes[1, 0].semilogy(t, np.abs(r["qcdd_d"][:, 0]), color=c, lw=1.0, ls="--", label=f"|φ̈_1,d|, {lab}")
+        axes[1, 1].semilogy(t, r["condB_c"], color=c, lw=1.2, label=f"cond B_c, {lab}")
+        axes[1, 1].semilogy(t, r["condB"], color=c, lw=1.0, ls=":", label=f"cond B, {lab}")
+        axes[2, 0].semilogy(t, np.abs(r["detA_c"]), color=c, lw=1.2, label=f"|det A_c,1|, {lab}")
+        axes[2, 0].semilogy(t, np.abs(r["detA"]), color=c, lw=1.0, ls=":", label=f"|det A_1|, {lab}")
+        axes[2, 1].semilogy(t, np.abs(r["tau_c"]).max(axis=1), color=c, lw=1.2, label=f"(φ, θ, δL), {lab}")
+        axes[2, 1].semilogy(
+            t, np.abs(r["tau"]).max(axis=1), color=c, lw=1.0, ls=":", label=f"(Δx, Δy, δL), {lab}"
+        )
+    axes[0, 0].set_ylabel("reference, (Δx, Δy, δL) [rad]")
+    axes[0, 1].set_ylabel("the same reference, (φ, θ, δL) [rad]")
+    axes[1, 0].set_ylabel("classical rates [rad/s, rad/s²]")
+    axes[1, 1].set_ylabel("condition number of B")
+    axes[2, 0].set_ylabel("|det| of segment 1's actuation")
+    axes[2, 1].set_ylabel("max |τ| of the Slotine–Li law [N·m or N]")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    for ax in axes[2]:
+        ax.set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
     return _save(fig, path)

@@ -67,6 +67,10 @@ class Model:
     def n_tips(self) -> int:
         return self.n
 
+    def coordinate_names(self) -> list[str]:
+        """The names of q's entries in the paper's notation (figures' legends)."""
+        return [f"q[{i + 1}]" for i in range(self.nq)]
+
     def with_params(self, params: ModelParams) -> Model:
         """The same model (sharing kernels) with other parameters."""
         other = object.__new__(type(self))

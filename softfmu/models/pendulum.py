@@ -19,6 +19,9 @@ from .base import Model
 class _SoftPendulum(Model):
     DIM: ClassVar[int] = 2
 
+    def coordinate_names(self) -> list[str]:
+        return [f"θ{i}" for i in range(self.nq)]
+
     def forward_kinematics(self, q: Any) -> dict[str, Any]:
         """tip (2,) [m] and tip_angle [rad] (tangent angle, counter-clockwise from +y)."""
         tip, angle = self.kernels["fk"](self._vec(q, self.nq, "q"), self.p)

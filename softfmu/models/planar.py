@@ -24,6 +24,9 @@ class PlanarPCC(Model):
     params: PlanarParams
 
     # -- kinematics --------------------------------------------------------------------
+    def coordinate_names(self) -> list[str]:
+        return [f"θ_{i + 1}" for i in range(self.n)]
+
     def _frames(self, tips: np.ndarray, angles: np.ndarray, masses: np.ndarray) -> dict[str, np.ndarray]:
         n = self.n
         return {"tips": tips.reshape(2, n).T, "tip_angles": angles, "masses": masses.reshape(2, n).T}

@@ -23,6 +23,9 @@ class SoftRobot3D(Model):
 
     params: Robot3DParams
 
+    def coordinate_names(self) -> list[str]:
+        return [f"{c}_{i + 1}" for i in range(self.n) for c in ("Δx", "Δy", "δL")]
+
     def domain_lower(self) -> np.ndarray:
         """Segment lengths L0 + δL > 0."""
         lower = np.full(2 * self.nq, -np.inf)

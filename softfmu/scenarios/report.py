@@ -40,15 +40,17 @@ def run_scenario(
     out_dir: str | Path = "out",
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
+    loop: str | None = None,
 ) -> dict[str, Any]:
     """Run, write ``<tag>.csv``, ``<tag>_metrics.json``, ``<tag>.png`` and ``<tag>_shape.png``;
     return the summary (metrics, wall time, real-time factor, paths)."""
     sc: Scenario = load(name, variants, overrides)
-    tag = "_".join([sc.name, *variants])
+    loop = loop or sc.loop
+    tag = "_".join([sc.name, *variants, *(["continuous"] if loop != sc.loop else [])])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    res = sc.run(progress=progress_bar(tag) if progress else None)
+    res = sc.run(progress=progress_bar(tag) if progress else None, loop=loop)
     wall = time.perf_counter() - t0
     m = sc.metrics(res)
     summary: dict[str, Any] = {
@@ -58,13 +60,17 @@ def run_scenario(
         "message": res.message,
         "t_end": float(res.t[-1]),
         "h": sc.h,
+        "loop": loop,
+        "integrator": {k: res.info[k] for k in ("substeps", "rejected") if k in res.info},
         "wall_s": wall,
         "real_time_factor": float(res.t[-1]) / wall,
         "metrics": m.as_dict(),
     }
     csv = res.to_csv(out / f"{tag}.csv")
-    fig = plot_closed_loop(res, out / f"{tag}.png", title=f"{sc.title} {' '.join(variants)}")
-    shape = plot_shape_trace(sc.plant_model(), res, out / f"{tag}_shape.png", title=sc.title)
+    model = sc.plant_model()
+    title = f"{sc.title} {' '.join(variants)}" + (" (continuous loop)" if loop == "continuous" else "")
+    fig = plot_closed_loop(res, out / f"{tag}.png", title=title, names=model.coordinate_names())
+    shape = plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title)
     summary["files"] = [str(csv), str(fig), str(shape)]
     tmp = out / f"{tag}_metrics.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2, default=float))

@@ -151,7 +151,10 @@ def simulate(
 class Metrics:
     """rms_e : RMS of q_d − q_true over [t_transient, t_dist) (the whole tail without a
     disturbance) [rad or m]; rms_e_dist : over [t_dist + t_recover, end]; e_dist_peak : max
-    |e| after t_dist; pi_hat_max : max ‖π̂‖; tau_peak : max |τ|; diverged."""
+    |e| after t_dist; pi_hat_max : max ‖π̂‖; tau_peak : max |τ|; diverged.
+    The paper's Fig. 5 metric, the total error ‖e(t)‖₂ (:func:`error_norm`): e_norm its mean
+    over the first window, e_norm_dist over the second, e_norm_end its value at the last
+    sample.  (‖e‖₂ = √nc × the per-sample RMS over the nc channels.)"""
 
     rms_e: float
     rms_e_dist: float
@@ -159,18 +162,32 @@ class Metrics:
     pi_hat_max: float
     tau_peak: float
     diverged: bool
+    e_norm: float = math.nan
+    e_norm_dist: float = math.nan
+    e_norm_end: float = math.nan
 
     def as_dict(self) -> dict[str, float | bool]:
         return dict(self.__dict__)
+
+
+def tracking_error(res: ClosedLoopResult) -> np.ndarray:
+    """e = q_d − q_true on the controlled coordinates, (N+1, nc)."""
+    nc = res["reference.q_d"].shape[1]
+    return np.asarray(res["reference.q_d"] - res["plant.q_true"][:, :nc])
+
+
+def error_norm(res: ClosedLoopResult) -> np.ndarray:
+    """The paper's Fig. 5 signal: ‖e(t)‖₂ over the controlled coordinates at every sample."""
+    return np.asarray(np.linalg.norm(tracking_error(res), axis=1))
 
 
 def metrics(
     res: ClosedLoopResult, t_transient: float, t_dist: float = math.inf, t_recover: float = 0.0
 ) -> Metrics:
     t = res.t
-    nc = res["reference.q_d"].shape[1]
-    e = res["reference.q_d"] - res["plant.q_true"][:, :nc]
+    e = tracking_error(res)
     en = np.sqrt(np.mean(e**2, axis=1))  # RMS over channels at each sample
+    e2 = error_norm(res)
 
     def rms(mask: np.ndarray) -> float:
         return float(np.sqrt(np.mean(en[mask] ** 2))) if mask.any() else math.nan
@@ -186,4 +203,7 @@ def metrics(
         pi_hat_max=float(np.linalg.norm(pi, axis=1).max()) if pi.shape[1] else 0.0,
         tau_peak=float(np.nanmax(np.abs(res["controller.tau"]))),
         diverged=res.status != "ok",
+        e_norm=float(e2[pre].mean()) if pre.any() else math.nan,
+        e_norm_dist=float(e2[post].mean()) if post.any() else math.nan,
+        e_norm_end=float(e2[-1]),
     )
