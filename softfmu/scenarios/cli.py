@@ -27,11 +27,14 @@ def _list(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .report import run_scenario
 
-    s = run_scenario(args.name, args.variant, args.out, _overrides(args.set), progress=not args.quiet)
+    s = run_scenario(
+        args.name, args.variant, args.out, _overrides(args.set), progress=not args.quiet, loop=args.loop
+    )
     m = s["metrics"]
     print(
         f"{s['scenario']} {' '.join(s['variants'])}: {s['status']} {s['message']}\n"
         f"  RMS error {m['rms_e']:.4g} (after the disturbance {m['rms_e_dist']:.4g}), "
+        f"mean ‖e‖₂ {m['e_norm']:.4g} ({m['e_norm_dist']:.4g}), "
         f"max ‖π̂‖ {m['pi_hat_max']:.4g}, max |τ| {m['tau_peak']:.4g}\n"
         f"  {s['t_end']:g} s simulated in {s['wall_s']:.2f} s: {s['real_time_factor']:.1f}x real time"
     )
@@ -183,6 +186,41 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _singularity(args: argparse.Namespace) -> int:
+    """The straight-configuration crossing in (φ, θ, δL) against (Δx, Δy, δL) (issue 13, item 4)."""
+    import numpy as np
+
+    from ..models.classical import straight_crossing
+    from ..models.robot3d import SoftRobot3D
+    from ..plotting import plot_singularity
+    from .scenario import load
+
+    model = load("robot3d").plant_model()
+    assert isinstance(model, SoftRobot3D)
+    t = np.linspace(args.t0, args.t1, args.points)
+    runs = {eps: straight_crossing(model, eps, t) for eps in args.eps}
+    print(
+        "| ε [rad] | max abs τ (Δx, Δy, δL) | max abs τ (φ, θ, δL) | min abs det A_c,1 | max cond B_c "
+        "| max cond B | max abs φ̇_d | max abs φ̈_d |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for eps, r in runs.items():
+        print(
+            f"| {eps:g} | {np.abs(r['tau']).max():.4g} | {np.abs(r['tau_c']).max():.4g} | "
+            f"{np.abs(r['detA_c']).min():.3g} | {r['condB_c'].max():.3g} | {r['condB'].max():.3g} | "
+            f"{np.abs(r['qcd_d'][:, 0]).max():.4g} | {np.abs(r['qcdd_d'][:, 0]).max():.4g} |"
+        )
+    out = Path(args.out)
+    path = plot_singularity(
+        runs,
+        out / "singularity.png",
+        "Segment 1 passing the straight shape at ε: Slotine–Li (Λ = 7, K_d = 13, exact model),\n"
+        "robot 0.01 rad behind on every Δx; (φ, θ, δL) of [10] against the paper's (Δx, Δy, δL)",
+    )
+    print(f"wrote {path}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     """Real-time factor of each scenario's monolithic run (best of --repeat)."""
     import time
@@ -217,6 +255,17 @@ def add_commands(sub: Any) -> None:
     pp.add_argument("--error", type=float, default=1.5)
     pp.add_argument("--quiet", action="store_true")
     pp.set_defaults(func=_paper)
+    sg = ss.add_parser(
+        "singularity", help="the classical (φ, θ, δL) model against (Δx, Δy, δL) through the straight shape"
+    )
+    sg.add_argument("--out", default="out")
+    sg.add_argument(
+        "--eps", type=float, nargs="+", default=[0.05, 0.01, 0.002], help="distances of the pass [rad]"
+    )
+    sg.add_argument("--t0", type=float, default=4.5)
+    sg.add_argument("--t1", type=float, default=8.0)
+    sg.add_argument("--points", type=int, default=351)
+    sg.set_defaults(func=_singularity)
     bb = ss.add_parser("bench", help="real-time factor of the monolithic scenario runs")
     bb.add_argument(
         "runs",
@@ -250,6 +299,13 @@ def add_commands(sub: Any) -> None:
             c.add_argument("--out", default="out", help="output folder")
         if name == "run":
             c.add_argument("--quiet", action="store_true", help="no progress bar")
+            c.add_argument(
+                "--loop",
+                choices=("sampled", "continuous"),
+                default=None,
+                help="sampled (co-simulation) or continuous (controller inside the ODE); "
+                "default: the scenario's",
+            )
         if name == "accuracy":
             c.add_argument(
                 "--point",

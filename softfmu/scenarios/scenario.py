@@ -23,6 +23,7 @@ from ..sim.plant import Disturbance, Noise, Plant
 
 DATA = Path(__file__).with_name("data")
 CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
+LOOPS = ("sampled", "continuous")
 
 
 def available() -> list[str]:
@@ -130,6 +131,24 @@ class Scenario:
             if not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}")
         return exp
+
+    @property
+    def loop(self) -> str:
+        """``sampled`` (the co-simulation loop, the default) or ``continuous`` (Theorem 1:
+        controller inside the right-hand side; ``experiment.step`` is then the output interval)."""
+        loop = self.experiment.get("loop", "sampled")
+        if loop not in LOOPS:
+            raise ParameterError(
+                f"scenario {self.name!r}: experiment.loop must be one of {LOOPS}, got {loop!r}"
+            )
+        return str(loop)
+
+    def loop_settings(self) -> IntegratorSettings:
+        """The continuous loop's integrator: the plant's settings with ``experiment.loop_rtol``,
+        ``experiment.loop_atol`` where given (velocity errors absolute)."""
+        exp = self.experiment
+        kw = {k: exp[f"loop_{k}"] for k in ("rtol", "atol") if f"loop_{k}" in exp}
+        return self.integrator_settings().with_(velocity_error="absolute", **kw)
 
     @property
     def h(self) -> float:
@@ -257,9 +276,30 @@ class Scenario:
 
     # -- running -------------------------------------------------------------------------
     def run(
-        self, scheme: str | None = None, progress: Callable[[float], None] | None = None
+        self,
+        scheme: str | None = None,
+        progress: Callable[[float], None] | None = None,
+        loop: str | None = None,
     ) -> ClosedLoopResult:
+        """The closed loop: sampled (``scheme`` or the scenario's) or continuous (``loop``, or the
+        scenario's ``experiment.loop``)."""
         exp = self.experiment
+        loop = loop or self.loop
+        if loop not in LOOPS:
+            raise ParameterError(f"loop must be one of {LOOPS}, got {loop!r}")
+        if loop == "continuous":
+            from ..sim.continuous import simulate_continuous
+
+            ctrl = self.controller()
+            if not isinstance(ctrl, SlotineLi):
+                raise ParameterError(
+                    f"scenario {self.name!r}: the continuous loop needs controller.kind slotine_li or pd"
+                )
+            res = simulate_continuous(
+                self.plant(), ctrl, self.reference(), self.h, self.t_end, self.loop_settings(), progress
+            )
+            res.info.update(scenario=self.name, variants=list(self.variants), loop="continuous")
+            return res
         res = simulate(
             self.plant(),
             self.controller(),
@@ -269,7 +309,7 @@ class Scenario:
             scheme or exp.get("scheme", "jacobi"),
             progress,
         )
-        res.info.update(scenario=self.name, variants=list(self.variants))
+        res.info.update(scenario=self.name, variants=list(self.variants), loop="sampled")
         return res
 
     def metrics(self, res: ClosedLoopResult) -> Metrics:

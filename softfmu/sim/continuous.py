@@ -1,0 +1,169 @@
+"""The continuous-time closed loop (Theorem 1 as stated): plant, control law and adaptation law
+integrated together as one stiff ODE (:mod:`.continuous_kernel`), no sampling of τ.
+
+Rows are recorded every output interval h at t_k = t0 + k h, with the same names and meaning as
+the sampled loop's (:mod:`.closed_loop`), so the metrics and figures are shared.  Measurement
+noise is the plant's (one sample per output point, the same stream as the sampled loop at the
+same h), held over the interval: the controller inside the right-hand side sees
+q + n_k, q̇ + n′_k on [t_k, t_{k+1}).  The payload is the plant's disturbance, applied on the
+intervals the sampled loop applies it on.  ``controller.tau`` at row k is τ(t_k).
+
+Only the Slotine–Li law (and its model-free form, π̂ ≡ 0 with K_π = 0) is offered, with sine
+and constant reference channels; A_c(q) is inverted exactly (the sampled controller damps it
+near a singular A).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ..control.reference import Reference
+from ..control.slotine_li import SlotineLi
+from ..errors import ParameterError, StateError
+from ..runtime.integrator import Integrator, IntegratorSettings
+from .closed_loop import ClosedLoopResult
+from .continuous_kernel import LoopKernelSet
+from .plant import Plant
+
+_KERNELS: dict[tuple[str, int, str, int, str, str], LoopKernelSet] = {}
+
+
+def loop_kernels(plant: Plant, controller: SlotineLi) -> LoopKernelSet:
+    pk, ck = plant.model.kernels, controller.model.kernels
+    key = (pk.kind, pk.n, ck.kind, ck.n, controller.variant, pk.requested)
+    if key not in _KERNELS:
+        _KERNELS[key] = LoopKernelSet(pk, ck, controller.variant)
+    return _KERNELS[key]
+
+
+def _reference_coefficients(reference: Reference) -> np.ndarray:
+    """(c, a, ω, φ) per channel, column-major (the kernel's layout)."""
+    rows = []
+    for j, ch in enumerate(reference.channels):
+        if ch.kind == "constant":
+            rows.append((ch.offset, 0.0, 0.0, 0.0))
+        elif ch.kind == "sine":
+            rows.append((ch.offset, ch.amplitude, ch.omega, ch.phase))
+        else:
+            raise ParameterError(
+                f"continuous loop: reference channel {j + 1} has kind {ch.kind!r}; "
+                "it supports 'sine' and 'constant'"
+            )
+    return np.asarray(rows, dtype=float).T.reshape(-1)
+
+
+def simulate_continuous(
+    plant: Plant,
+    controller: SlotineLi,
+    reference: Reference,
+    h: float,
+    t_end: float,
+    settings: IntegratorSettings | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ClosedLoopResult:
+    """Integrate the closed loop from the plant's and the controller's current state, recording
+    every h up to t_end (settings: the loop integrator's tolerances; default the plant's)."""
+    if not isinstance(controller, SlotineLi):
+        raise ParameterError(
+            "continuous loop: the controller must be Slotine–Li (kind slotine_li or pd), "
+            f"got {type(controller).__name__}"
+        )
+    if not (math.isfinite(h) and h > 0):
+        raise ParameterError(f"output interval h must be > 0 s, got {h!r}")
+    n_steps = int(round(t_end / h))
+    if n_steps < 1:
+        raise ParameterError(f"stop time must be at least one interval h = {h:g} s, got {t_end!r}")
+    model = plant.model
+    n, nc, nu = model.nq, controller.nq, controller.nu
+    if reference.n != nc:
+        raise ParameterError(f"reference has {reference.n} channels, the controller {nc} coordinates")
+    if nc > n or nu != model.nu:
+        raise ParameterError(
+            f"controller ({nc} coordinates, {nu} inputs) does not fit the plant "
+            f"({n} coordinates, {model.nu} inputs)"
+        )
+    ks = loop_kernels(plant, controller)
+    lay = ks.layout
+    c = np.concatenate(
+        [
+            model.p,
+            controller.Lambda,
+            controller.Kd,
+            controller.K_pi,
+            controller.model.gravity_direction,
+            controller.model.p,
+            _reference_coefficients(reference),
+        ]
+    )
+    if c.size != lay.n_const:
+        raise ParameterError(f"continuous loop: {c.size} constants for a kernel of {lay.n_const}")
+    settings = (settings or plant.integrator.settings).with_(velocity_error="absolute")
+    lower = model.domain_lower()
+    z_lower = None if lower is None else np.r_[lower, np.full(lay.n_pi + 1, -np.inf)]
+
+    def check(z: np.ndarray) -> None:
+        model.check_domain(z[: 2 * n])
+
+    integ = Integrator(
+        ks["step"].clone(),
+        c,
+        settings,
+        check if lower is not None else None,
+        z_lower,
+        ks.driver(),
+    )
+    out_fn = ks["tau"].clone()
+    t0 = plant.t
+    z = np.concatenate([plant.x, controller.pi_hat, [t0]])
+    N1 = n_steps + 1
+    sig = {
+        "plant.q": np.full((N1, n), np.nan),
+        "plant.qd": np.full((N1, n), np.nan),
+        "plant.q_true": np.full((N1, n), np.nan),
+        "plant.qd_true": np.full((N1, n), np.nan),
+        "reference.q_d": np.full((N1, nc), np.nan),
+        "reference.qd_d": np.full((N1, nc), np.nan),
+        "reference.qdd_d": np.full((N1, nc), np.nan),
+        "controller.tau": np.full((N1, nu), np.nan),
+        "controller.pi_hat": np.full((N1, lay.n_pi), np.nan),
+        "controller.e": np.full((N1, nc), np.nan),
+    }
+    w = np.zeros(lay.nw)
+    status, message, k_last = "ok", "", n_steps
+    for k in range(N1):
+        t = t0 + k * h
+        y = plant.y  # the measurement at t_k (drawn when the plant reached t_k)
+        w[:nc] = y[:nc] - plant.x[:nc]
+        w[nc : 2 * nc] = y[n : n + nc] - plant.x[n : n + nc]
+        w[2 * nc :] = plant._f_dist if plant.disturbance.active(t, h) else 0.0
+        tau, e, q_d, qd_d, qdd_d = out_fn(z, w, c)
+        sig["plant.q"][k], sig["plant.qd"][k] = y[:n], y[n:]
+        sig["plant.q_true"][k], sig["plant.qd_true"][k] = plant.x[:n], plant.x[n:]
+        sig["reference.q_d"][k], sig["reference.qd_d"][k], sig["reference.qdd_d"][k] = q_d, qd_d, qdd_d
+        sig["controller.tau"][k], sig["controller.pi_hat"][k], sig["controller.e"][k] = tau, z[2 * n : -1], e
+        if k == n_steps:
+            break
+        try:
+            if not np.isfinite(tau).all():
+                raise StateError("τ is not finite (A(q) singular)")
+            z = integ.advance(z, w, h)
+        except StateError as exc:
+            status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", k
+            break
+        z[-1] = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
+        plant.x = z[: 2 * n].copy()
+        plant.t = t0 + (k + 1) * h
+        plant.y = plant._measure()
+        controller.set_state(z[2 * n : -1])
+        if progress is not None:
+            progress((k + 1) / n_steps)
+    t_grid = t0 + h * np.arange(N1)
+    if status != "ok":
+        t_grid = t_grid[: k_last + 1]
+        sig = {key: v[: k_last + 1] for key, v in sig.items()}
+    st = integ.stats
+    info = {"h": h, "scheme": "continuous", "substeps": st.accepted, "rejected": st.rejected}
+    return ClosedLoopResult(t_grid, sig, status, message, info)
