@@ -181,3 +181,14 @@ def test_max_stable_step_brackets_the_boundary(planar: PlanarPCC) -> None:
     assert 0 < h_max < 1.0
     assert loop_stability(planar, ctrl, 0.9 * h_max, scheme="gauss-seidel").stable
     assert not loop_stability(planar, ctrl, 1.2 * h_max, scheme="gauss-seidel").stable
+
+
+def test_record_every_keeps_every_kth_row_and_the_last() -> None:
+    from softfmu.scenarios import load
+
+    full = load("pendulum", [], {"experiment.stop": 1.0}).run()
+    thin = load("pendulum", [], {"experiment.stop": 1.0, "experiment.record_every": 7}).run()
+    idx = np.unique(np.r_[np.arange(0, len(full.t), 7), len(full.t) - 1])
+    assert np.array_equal(full.t[idx], thin.t)
+    for key, v in full.signals.items():
+        assert np.array_equal(v[idx], thin[key]), key

@@ -270,6 +270,16 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
     assert out["parameters"]["plant"]["noise_q_std"] == 0.032  # the system binding is of set 'high'
 
 
+def test_robot3d_paper_set_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> None:
+    """Set ``paper`` (the paper's gains, 0.25 ms): its step and Gauss–Seidel come from the
+    set's annotation; 0.1 s (400 steps) = the library's run with every row recorded."""
+    res, out = master(tmp_path, ssps / "robot3d.ssp", parameter_set="paper", stop_time=0.1)
+    assert res.status == "ok" and out["info"]["n_steps"] == 400 and out["info"]["algorithm"] == "gauss-seidel"
+    lib = library("robot3d", ("paper",), **{"experiment.stop": 0.1, "experiment.record_every": 1})
+    np.testing.assert_array_equal(res.t, lib.t)
+    assert max_rel_error(res, lib) < 1e-9
+
+
 def test_a_discarded_step_ends_the_run_like_the_library(ssps: Path, tmp_path: Path) -> None:
     """robot3d with point masses diverges (model.md §3): the plant FMU discards the step, the
     run ends with status "diverged", the rows up to the last good point (= the library's) and

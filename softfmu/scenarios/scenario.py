@@ -308,6 +308,7 @@ class Scenario:
             self.t_end,
             scheme or exp.get("scheme", "jacobi"),
             progress,
+            int(exp.get("record_every", 1)),
         )
         res.info.update(scenario=self.name, variants=list(self.variants), loop="sampled")
         return res

@@ -82,8 +82,10 @@ def simulate(
     t_end: float,
     scheme: str = "jacobi",
     progress: Callable[[float], None] | None = None,
+    record_every: int = 1,
 ) -> ClosedLoopResult:
-    """Run the loop from the plant's current time for round(t_end/h) steps of h."""
+    """Run the loop from the plant's current time for round(t_end/h) steps of h, recording the
+    outputs at every ``record_every``-th communication point (and the last)."""
     if scheme not in SCHEMES:
         raise ParameterError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     if not (math.isfinite(h) and h > 0):
@@ -91,6 +93,9 @@ def simulate(
     n_steps = int(round(t_end / h))
     if n_steps < 1:
         raise ParameterError(f"stop time must be at least one step h = {h:g} s, got {t_end!r}")
+    if int(record_every) != record_every or record_every < 1:
+        raise ParameterError(f"record_every must be a positive integer, got {record_every!r}")
+    every = int(record_every)
     nc = controller.nq
     if reference.n != nc:
         raise ParameterError(f"reference has {reference.n} channels, the controller {nc} coordinates")
@@ -100,7 +105,8 @@ def simulate(
             f"({plant.nq} coordinates, {plant.model.nu} inputs)"
         )
     t0 = plant.t
-    N1 = n_steps + 1
+    rows = np.unique(np.r_[np.arange(0, n_steps + 1, every), n_steps])  # recorded steps
+    N1 = rows.size
     n, nu, npi = plant.nq, controller.nu, controller.n_pi
     sig = {
         "plant.q": np.full((N1, n), np.nan),
@@ -116,35 +122,38 @@ def simulate(
     }
     tau_out = np.zeros(nu)  # the controller's outputs before its first step
     e_out = np.zeros(nc)
-    status, message, k_last = "ok", "", n_steps
-    for k in range(N1):
+    status, message, k_last = "ok", "", N1 - 1
+    row = 0
+    for k in range(n_steps + 1):
         t = t0 + k * h
         r = reference.sample(t)
-        sig["plant.q"][k], sig["plant.qd"][k] = plant.q, plant.qd
-        sig["plant.q_true"][k], sig["plant.qd_true"][k] = plant.q_true, plant.qd_true
-        sig["reference.q_d"][k], sig["reference.qd_d"][k], sig["reference.qdd_d"][k] = r
-        sig["controller.tau"][k], sig["controller.pi_hat"][k], sig["controller.e"][k] = (
-            tau_out,
-            controller.pi_hat,
-            e_out,
-        )
+        if k == rows[row]:
+            sig["plant.q"][row], sig["plant.qd"][row] = plant.q, plant.qd
+            sig["plant.q_true"][row], sig["plant.qd_true"][row] = plant.q_true, plant.qd_true
+            sig["reference.q_d"][row], sig["reference.qd_d"][row], sig["reference.qdd_d"][row] = r
+            sig["controller.tau"][row], sig["controller.pi_hat"][row], sig["controller.e"][row] = (
+                tau_out,
+                controller.pi_hat,
+                e_out,
+            )
+            row += 1
         if k == n_steps:
             break
         try:
             out = controller.step(plant.q[:nc], plant.qd[:nc], *r, h)
             plant.step(h, out.tau if scheme == "gauss-seidel" else tau_out)
         except StateError as exc:
-            status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", k
+            status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", row - 1
             break
         tau_out, e_out = out.tau, out.e
         plant.t = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
         if progress is not None:
             progress((k + 1) / n_steps)
-    t_grid = t0 + h * np.arange(N1)
+    t_grid = t0 + h * rows
     if status != "ok":
         t_grid = t_grid[: k_last + 1]
         sig = {key: v[: k_last + 1] for key, v in sig.items()}
-    return ClosedLoopResult(t_grid, sig, status, message, {"h": h, "scheme": scheme})
+    return ClosedLoopResult(t_grid, sig, status, message, {"h": h, "scheme": scheme, "record_every": every})
 
 
 @dataclass(frozen=True)

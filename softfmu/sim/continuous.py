@@ -107,15 +107,18 @@ def simulate_continuous(
     def check(z: np.ndarray) -> None:
         model.check_domain(z[: 2 * n])
 
+    nq2 = n * n
+    cw = np.concatenate([c, np.zeros(3 * nq2)])  # the step's p: constants, then W's B, ∂F/∂q, ∂F/∂q̇
     integ = Integrator(
         ks["step"].clone(),
-        c,
+        cw,
         settings,
         check if lower is not None else None,
         z_lower,
         ks.driver(),
     )
     out_fn = ks["tau"].clone()
+    jac = ks["W"].clone()
     t0 = plant.t
     z = np.concatenate([plant.x, controller.pi_hat, [t0]])
     N1 = n_steps + 1
@@ -149,6 +152,10 @@ def simulate_continuous(
         try:
             if not np.isfinite(tau).all():
                 raise StateError("τ is not finite (A(q) singular)")
+            jac(z, w, c)  # W for every substep of this interval
+            for i, m in enumerate(jac.outputs):
+                cw[c.size + i * nq2 : c.size + (i + 1) * nq2] = m
+            integ.set_parameters(cw)
             z = integ.advance(z, w, h)
         except StateError as exc:
             status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", k

@@ -11,10 +11,12 @@ and the reference q_d,j(t) = c_j + a_j sin(ω_j t + φ_j) evaluated inside the r
     ż = (q̇, B(q)⁻¹ F, K_π Yᵀσ, 1)
 
 The step is the plant's ROS34PW2 W-method (:mod:`softfmu.symbolic.kernels`) on z, with
-W = [[0, I, 0, 0], [B⁻¹ ∂F/∂q, B⁻¹ ∂F/∂q̇, 0, 0], 0, 0] taken at the step start: ∂F/∂q, ∂F/∂q̇
-are exact (CasADi's algorithmic derivatives), so they contain the law's K_d, K_d Λ and B̂ Λ
+W = [[0, I, 0, 0], [B⁻¹ ∂F/∂q, B⁻¹ ∂F/∂q̇, 0, 0], 0, 0]: ∂F/∂q, ∂F/∂q̇ are exact (CasADi's
+algorithmic derivatives, kernel ``W``), so they contain the law's K_d, K_d Λ and B̂ Λ
 feedback that makes the loop stiff with point masses; the slow adaptation and time rows stay
-explicit (a W-method keeps order 3 for any W).  A stage (I/(hγ) − W) u = r reduces to
+explicit.  A W-method keeps order 3 for any W, so W is evaluated once per output interval (at
+its start) and reused by every substep (the Jacobian is the expensive part).  A stage
+(I/(hγ) − W) u = r reduces to
 
     (B − hγ ∂F/∂q̇ − h²γ² ∂F/∂q) u_v = hγ (B r_v + hγ ∂F/∂q r_q),   u_q = hγ (r_q + u_v),
     u_π = hγ r_π,  u_t = hγ r_t
@@ -138,15 +140,27 @@ def build(
         cse,
     )
 
-    # -- the ROS34PW2 step, as in symbolic/kernels.py: a start (f, factor), f, a stage solve
+    fns["W"] = ca.Function(f"{name}_W", [z, w, c], [B, F_q, F_v], ["z", "w", "c"], ["B", "F_q", "F_v"], cse)
+
+    # -- the ROS34PW2 step, as in symbolic/kernels.py: a start (f, factor), f, a stage solve.
+    # W's matrices come in behind the constants (p = (c, B, ∂F/∂q, ∂F/∂q̇), column-major): the
+    # caller evaluates ``W`` once per output interval and every substep of it reuses them
     h = SX.sym("h")
     hg = h * tab.GAMMA
-    M = B - hg * F_v - hg**2 * F_q
-    Qm, Rm = ca.qr(M)
+    cw = SX.sym("cw", lay.n_const + 3 * nq * nq)
+    c0, Bw, Fqw, Fvw = (
+        cw[: lay.n_const],
+        *(
+            ca.reshape(cw[lay.n_const + k * nq * nq : lay.n_const + (k + 1) * nq * nq], nq, nq)
+            for k in range(3)
+        ),
+    )
+    Qm, Rm = ca.qr(Bw - hg * Fvw - hg**2 * Fqw)
     qdd_c = chol_solve(B, F)
     f_c = ca.vertcat(qd, qdd_c, kpi * ysig, SX(1))
-    start = ca.Function(f"{name}_step_start", [z, w, c, h], [f_c, Qm, Rm, B, F_q], cse)
-    dyn = ca.Function(f"{name}_step_dyn", [z, w, c], [f_c], cse)
+    f_cw = ca.Function("f", [z, w, c], [f_c])(z, w, c0)
+    start = ca.Function(f"{name}_step_start", [z, w, cw, h], [f_cw, Qm, Rm, Bw, Fqw], cse)
+    dyn = ca.Function(f"{name}_step_dyn", [z, w, cw], [f_cw], cse)
     r, Qs, Rs, Bs, Fqs = (
         SX.sym("r", lay.nz),
         SX.sym("Q", nq, nq),
@@ -159,7 +173,7 @@ def build(
     stage = ca.Function(
         f"{name}_step_stage", [r, Qs, Rs, Bs, Fqs, h], [ca.vertcat(hg * (rq + uv), uv, hg * rrest)], cse
     )
-    Z, W, C, H = (ca.MX.sym(s, k) for s, k in (("z", lay.nz), ("w", lay.nw), ("c", lay.n_const), ("h", 1)))
+    Z, W, C, H = (ca.MX.sym(s, k) for s, k in (("z", lay.nz), ("w", lay.nw), ("p", cw.numel()), ("h", 1)))
     f0, Qv, Rv, Bv, Fqv = start(Z, W, C, H)
     U: list[ca.MX] = []
     for i in range(tab.STAGES):
@@ -190,7 +204,7 @@ def _file_hash() -> str:
 
 
 class LoopKernelSet(KernelSet):
-    """The loop's kernels (``rhs``, ``tau``, ``step``) for one plant model and one controller
+    """The loop's kernels (``rhs``, ``tau``, ``W``, ``step``) for one plant model and one controller
     model with its regressor variant, cached and compiled like a model's."""
 
     def __init__(self, plant: KernelSet, controller: KernelSet, variant: str = "auto") -> None:
