@@ -136,6 +136,13 @@ PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("pendulum", ("consistent", "k4")),
     ("pendulum", ("consistent", "k4", "pcc")),
     ("robot3d", ()),
+    ("robot3d", ("paper",)),
+    ("robot3d", ("paper_continuous",)),
+    ("planar", ("continuous",)),
+    ("planar", ("high", "continuous")),
+    ("planar", ("uniform",)),
+    ("pendulum", ("continuous",)),
+    ("pendulum", ("k4", "continuous")),
 )
 PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("planar", ()),
@@ -159,16 +166,17 @@ def _paper(args: argparse.Namespace) -> int:
         "",
         "## Runs",
         "",
-        "| scenario | variants | status | RMS e | RMS e after dist. | peak e after dist. | max ‖π̂‖ "
-        "| max abs τ | real time × |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| scenario | variants | loop | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
+        "| peak e after dist. | max ‖π̂‖ | max abs τ | real time × |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variants in PAPER_RUNS:
         s = run_scenario(name, variants, out, progress=not args.quiet)
         m = s["metrics"]
-        cells = [name, " ".join(variants) or "–", s["status"]]
-        cells += [f"{m[k]:.4g}" for k in ("rms_e", "rms_e_dist", "e_dist_peak", "pi_hat_max", "tau_peak")]
-        cells.append(f"{s['real_time_factor']:.0f}")
+        cells = [name, " ".join(variants) or "–", s["loop"], s["status"]]
+        keys = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
+        cells += [f"{m[k]:.4g}" for k in keys]
+        cells.append(f"{s['real_time_factor']:.3g}")
         lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
     lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
@@ -250,7 +258,9 @@ def add_commands(sub: Any) -> None:
     ss = p.add_subparsers(dest="scenario_command", required=True)
     ls = ss.add_parser("list", help="the shipped scenarios and their variants")
     ls.set_defaults(func=_list)
-    pp = ss.add_parser("paper", help="every run and comparison of the README's tables (a few minutes)")
+    pp = ss.add_parser(
+        "paper", help="every run and comparison of the README's tables (slow: the continuous rows)"
+    )
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)
     pp.add_argument("--quiet", action="store_true")
