@@ -161,3 +161,28 @@ def test_accuracy_study_measures_what_it_says(tmp_path) -> None:  # type: ignore
     with pytest.raises(ParameterError, match="accuracy: rtol must be > 0, got -1"):
         accuracy("planar", (), [(-1.0, 1e-6)], overrides=over)
     assert cli_main(["scenario", "accuracy", "planar", "--point", "1e-6"]) == 1
+
+
+def test_scenario3_paper_gains_run_stably_short() -> None:
+    # the paper's Λ, K_d, K_π on the rod-inertia plant, Gauss–Seidel at 0.25 ms, first 2 s
+    # (measured RMS e over [1, 2) s: 0.065 with noise 0.032; ‖π̂‖ 23 at 4 s)
+    sc = load("robot3d", ["paper"], {"experiment.stop": 2.0})
+    res = sc.run()
+    assert res.status == "ok" and res.info["scheme"] == "gauss-seidel" and res.info["h"] == 0.00025
+    assert np.allclose(np.diff(res.t), 0.005)  # rows every 20 steps
+    assert _tail(res, 1, 2) < 0.1
+    assert sc.metrics(res).pi_hat_max < 50
+
+
+@pytest.mark.slow
+def test_scenario1_uniform_adaptation_gain_tracks_all_segments_in_the_continuous_loop() -> None:
+    # K_π = 0.1 on every column (no knowledge of the parameters' magnitudes), K_d = 0.5 > β:
+    # measured RMS 0.049 / 0.028, per-segment max |e| over [15, 25) s 0.10, 0.05, 0.08, 0.10
+    sc = load("planar", ["uniform"])
+    res = sc.run()
+    m = sc.metrics(res)
+    assert res.status == "ok" and res.info["loop"] == "continuous"
+    assert m.rms_e < 0.07 and m.rms_e_dist < 0.05
+    e = res["reference.q_d"] - res["plant.q_true"]
+    sel = (res.t >= 15) & (res.t < 25)
+    assert np.abs(e[sel]).max(axis=0).max() < 0.16
