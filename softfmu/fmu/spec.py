@@ -325,7 +325,10 @@ def plant_spec(kind: str, n: int = 4) -> FmuSpec:
             noise.get("qd_std", 0.0),
         ),
         _scalar(
-            "noise_seed", "seed of the noise generator (xoshiro256** seeded by splitmix64), >= 0", noise.get("seed", 0), typ="Integer"
+            "noise_seed",
+            "seed of the noise generator (xoshiro256** seeded by splitmix64), >= 0",
+            noise.get("seed", 0),
+            typ="Integer",
         ),
         _scalar(
             "dist_magnitude",
