@@ -186,3 +186,16 @@ def test_scenario1_uniform_adaptation_gain_tracks_all_segments_in_the_continuous
     e = res["reference.q_d"] - res["plant.q_true"]
     sel = (res.t >= 15) & (res.t < 25)
     assert np.abs(e[sel]).max(axis=0).max() < 0.16
+
+
+@pytest.mark.slow
+def test_scenario3_paper_gains_full_run() -> None:
+    # 100 s, 400 000 steps of 0.25 ms; measured RMS e 0.0117 over [20, 50), 0.0111 over
+    # [70, 100] s; mean ‖e‖₂ 0.038 and 0.038; max ‖π̂‖ 67 (still creeping up at 100 s)
+    sc = load("robot3d", ["paper"])
+    res = sc.run()
+    m = sc.metrics(res)
+    assert res.status == "ok"
+    assert m.rms_e < 0.016 and m.rms_e_dist < 0.016
+    assert m.e_norm < 0.055 and m.pi_hat_max < 120
+    assert m.rms_e < 0.5 * load("robot3d").metrics(load("robot3d").run()).rms_e  # ~4x the default's
