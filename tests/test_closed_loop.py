@@ -192,3 +192,5 @@ def test_record_every_keeps_every_kth_row_and_the_last() -> None:
     assert np.array_equal(full.t[idx], thin.t)
     for key, v in full.signals.items():
         assert np.array_equal(v[idx], thin[key]), key
+    with pytest.raises(ParameterError, match="experiment.record_every must be a positive integer"):
+        load("pendulum", [], {"experiment.record_every": 0}).run()

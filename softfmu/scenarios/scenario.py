@@ -151,6 +151,16 @@ class Scenario:
         return self.integrator_settings().with_(velocity_error="absolute", **kw)
 
     @property
+    def record_every(self) -> int:
+        """``experiment.record_every``: rows at every k-th step of the sampled loop (default 1)."""
+        v = self.experiment.get("record_every", 1)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ParameterError(
+                f"scenario {self.name!r}: experiment.record_every must be a positive integer, got {v!r}"
+            )
+        return v
+
+    @property
     def h(self) -> float:
         return float(self.experiment["step"])
 
@@ -308,7 +318,7 @@ class Scenario:
             self.t_end,
             scheme or exp.get("scheme", "jacobi"),
             progress,
-            int(exp.get("record_every", 1)),
+            self.record_every,
         )
         res.info.update(scenario=self.name, variants=list(self.variants), loop="sampled")
         return res
