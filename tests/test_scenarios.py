@@ -199,3 +199,14 @@ def test_scenario3_paper_gains_full_run() -> None:
     assert m.rms_e < 0.016 and m.rms_e_dist < 0.016
     assert m.e_norm < 0.055 and m.pi_hat_max < 120
     assert m.rms_e < 0.5 * load("robot3d").metrics(load("robot3d").run()).rms_e  # ~4x the default's
+
+
+@pytest.mark.slow
+def test_scenario3_paper_plant_and_gains_track_in_the_continuous_loop() -> None:
+    # point masses + Λ = 7, K_d = 13, K_π = 2: the sampled loop is unstable down to 1 µs; the
+    # continuous one tracks (measured over 10 s: RMS 0.050 over [0, 1), 0.029 over [8, 10))
+    sc = load("robot3d", ["paper_continuous"], {"experiment.stop": 10.0})
+    res = sc.run()
+    assert res.status == "ok" and res.info["loop"] == "continuous"
+    assert _tail(res, 8, 10.001) < 0.045 and _tail(res, 8, 10.001) < 0.7 * _tail(res, 1, 2)
+    assert sc.metrics(res).pi_hat_max < 50
