@@ -13,7 +13,8 @@ _LOOP_TIGHT = {"experiment.loop_rtol": 1e-9, "experiment.loop_atol": 1e-11}
 
 
 def _sampled_minus_continuous(name, variants, over, steps, t_out):  # type: ignore[no-untyped-def]
-    cont = load(name, variants, {**over, **_TIGHT, **_LOOP_TIGHT}).run(loop="continuous")
+    cont = load(name, variants, {**over, **_TIGHT, **_LOOP_TIGHT, "experiment.step": t_out})
+    cont = cont.run(loop="continuous")
     assert cont.status == "ok", cont.message
     out = []
     for h in steps:
@@ -54,5 +55,5 @@ def test_continuous_loop_refuses_what_it_cannot_run() -> None:
 def test_continuous_equals_sampled_as_h_goes_to_zero_robot3d_paper() -> None:
     # scenario 3 with the paper's gains on the rod-inertia plant (sampled stable below 0.73 ms)
     over = {"plant.noise.q_std": 0.0, "experiment.stop": 0.5, "experiment.record_every": 1}
-    d, _ = _sampled_minus_continuous("robot3d", ["paper"], over, (2e-4, 1e-4), 0.005)
+    d, _ = _sampled_minus_continuous("robot3d", ["paper"], over, (2.5e-4, 1.25e-4), 0.005)
     assert d[-1] < 2e-3 and d[1] / d[0] == pytest.approx(0.5, abs=0.1)
