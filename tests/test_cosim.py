@@ -271,9 +271,10 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
 
 
 def test_robot3d_paper_set_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> None:
-    """Set ``paper`` (the paper's gains, 0.25 ms): its step and Gauss–Seidel come from the
-    set's annotation; 0.1 s (400 steps) = the library's run with every row recorded."""
-    res, out = master(tmp_path, ssps / "robot3d.ssp", parameter_set="paper", stop_time=0.1)
+    """Set ``paper`` (the paper's gains, 0.25 ms): its step and, with ``algorithm=None`` (what
+    ``softfmu run`` passes), Gauss–Seidel come from the set's annotation; 0.1 s (400 steps) = the
+    library's run with every row recorded."""
+    res, out = master(tmp_path, ssps / "robot3d.ssp", parameter_set="paper", stop_time=0.1, algorithm=None)
     assert res.status == "ok" and out["info"]["n_steps"] == 400 and out["info"]["algorithm"] == "gauss-seidel"
     lib = library("robot3d", ("paper",), **{"experiment.stop": 0.1, "experiment.record_every": 1})
     np.testing.assert_array_equal(res.t, lib.t)
