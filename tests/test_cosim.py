@@ -276,7 +276,9 @@ def test_robot3d_paper_set_through_fmus_equals_the_library(ssps: Path, tmp_path:
     library's run with every row recorded."""
     res, out = master(tmp_path, ssps / "robot3d.ssp", parameter_set="paper", stop_time=0.1, algorithm=None)
     assert res.status == "ok" and out["info"]["n_steps"] == 400 and out["info"]["algorithm"] == "gauss-seidel"
-    lib = library("robot3d", ("paper",), **{"experiment.stop": 0.1, "experiment.record_every": 1})
+    lib = library(
+        "robot3d", ("paper",), "gauss-seidel", **{"experiment.stop": 0.1, "experiment.record_every": 1}
+    )
     np.testing.assert_array_equal(res.t, lib.t)
     assert max_rel_error(res, lib) < 1e-9
 
