@@ -177,7 +177,7 @@ def test_scenario3_paper_gains_run_stably_short() -> None:
 @pytest.mark.slow
 def test_scenario1_uniform_adaptation_gain_tracks_all_segments_in_the_continuous_loop() -> None:
     # K_π = 0.1 on every column (no knowledge of the parameters' magnitudes), K_d = 0.5 > β:
-    # measured RMS 0.049 / 0.028, per-segment max |e| over [15, 25) s 0.10, 0.05, 0.08, 0.10
+    # measured RMS 0.051 / 0.028, per-segment max |e| over [15, 25) s 0.10, 0.06, 0.09, 0.11
     sc = load("planar", ["uniform"])
     res = sc.run()
     m = sc.metrics(res)
