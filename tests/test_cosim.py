@@ -265,6 +265,19 @@ def test_parameter_sets_select_the_variant(ssps: Path, tmp_path: Path) -> None:
     assert out["parameters"]["plant"]["noise_q_std"] == 0.032  # the system binding is of set 'high'
 
 
+def test_robot3d_paper_set_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> None:
+    """Set ``paper`` (the paper's gains, 0.25 ms): its step and, with ``algorithm=None`` (what
+    ``softfmu run`` passes), Gauss–Seidel come from the set's annotation; 0.1 s (400 steps) = the
+    library's run with every row recorded."""
+    res, out = master(tmp_path, ssps / "robot3d.ssp", parameter_set="paper", stop_time=0.1, algorithm=None)
+    assert res.status == "ok" and out["info"]["n_steps"] == 400 and out["info"]["algorithm"] == "gauss-seidel"
+    lib = library(
+        "robot3d", ("paper",), "gauss-seidel", **{"experiment.stop": 0.1, "experiment.record_every": 1}
+    )
+    np.testing.assert_array_equal(res.t, lib.t)
+    assert max_rel_error(res, lib) < 1e-9
+
+
 def test_a_discarded_step_ends_the_run_like_the_library(ssps: Path, tmp_path: Path) -> None:
     """robot3d with point masses diverges (model.md §3): the plant FMU discards the step, the
     run ends with status "diverged", the rows up to the last good point (= the library's) and
@@ -471,7 +484,8 @@ def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path:
     assert summary["status"] == "ok" and summary["parameter_set"] == "k4" and "rms_e" in summary["metrics"]
     assert (
         info_ssp["rc"] == 0
-        and "parameter set 'paper_gains' variants: paper_gains step 0.0002 s" in info_ssp["stdout"]
+        and "parameter set 'paper' variants: paper step 0.00025 s algorithm gauss-seidel"
+        in info_ssp["stdout"]
     )
     assert "controller.tau[1..12] -> plant.tau[1..12]" in info_ssp["stdout"]
     assert info_fmu["rc"] == 0 and "f_ext[1..8]" in info_fmu["stdout"]

@@ -27,6 +27,9 @@ class _SoftPendulum(Model):
     def input_labels(self) -> tuple[str, ...]:
         return ("bending torque",) * self.nu
 
+    def coordinate_names(self) -> list[str]:
+        return [f"θ{i}" for i in range(self.nq)]
+
     def forward_kinematics(self, q: Any) -> dict[str, Any]:
         """tip (2,) [m] and tip_angle [rad] (tangent angle, counter-clockwise from +y)."""
         tip, angle = self.kernels["fk"](self._vec(q, self.nq, "q"), self.p)

@@ -24,11 +24,14 @@ def _run(args: argparse.Namespace) -> int:
     from .report import run_scenario
     from .scenario import parse_overrides
 
-    s = run_scenario(args.name, args.variant, args.out, parse_overrides(args.set), progress=not args.quiet)
+    s = run_scenario(
+        args.name, args.variant, args.out, parse_overrides(args.set), progress=not args.quiet, loop=args.loop
+    )
     m = s["metrics"]
     print(
         f"{s['scenario']} {' '.join(s['variants'])}: {s['status']} {s['message']}\n"
         f"  RMS error {m['rms_e']:.4g} (after the disturbance {m['rms_e_dist']:.4g}), "
+        f"mean ‖e‖₂ {m['e_norm']:.4g} ({m['e_norm_dist']:.4g}), "
         f"max ‖π̂‖ {m['pi_hat_max']:.4g}, max |τ| {m['tau_peak']:.4g}\n"
         f"  {s['t_end']:g} s simulated in {s['wall_s']:.2f} s: {s['real_time_factor']:.1f}x real time"
     )
@@ -136,6 +139,13 @@ PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("pendulum", ("consistent", "k4")),
     ("pendulum", ("consistent", "k4", "pcc")),
     ("robot3d", ()),
+    ("robot3d", ("paper",)),
+    ("robot3d", ("paper_continuous",)),
+    ("planar", ("continuous",)),
+    ("planar", ("high", "continuous")),
+    ("planar", ("uniform",)),
+    ("pendulum", ("continuous",)),
+    ("pendulum", ("k4", "continuous")),
 )
 PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("planar", ()),
@@ -159,16 +169,17 @@ def _paper(args: argparse.Namespace) -> int:
         "",
         "## Runs",
         "",
-        "| scenario | variants | status | RMS e | RMS e after dist. | peak e after dist. | max ‖π̂‖ "
-        "| max abs τ | real time × |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| scenario | variants | loop | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
+        "| peak e after dist. | max ‖π̂‖ | max abs τ | real time × |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variants in PAPER_RUNS:
         s = run_scenario(name, variants, out, progress=not args.quiet)
         m = s["metrics"]
-        cells = [name, " ".join(variants) or "–", s["status"]]
-        cells += [f"{m[k]:.4g}" for k in ("rms_e", "rms_e_dist", "e_dist_peak", "pi_hat_max", "tau_peak")]
-        cells.append(f"{s['real_time_factor']:.0f}")
+        cells = [name, " ".join(variants) or "–", s["loop"], s["status"]]
+        keys = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
+        cells += [f"{m[k]:.4g}" for k in keys]
+        cells.append(f"{s['real_time_factor']:.3g}")
         lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
     lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
@@ -183,6 +194,41 @@ def _paper(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {out / 'summary.md'} and the plots next to it")
+    return 0
+
+
+def _singularity(args: argparse.Namespace) -> int:
+    """The straight-configuration crossing in (φ, θ, δL) against (Δx, Δy, δL) (issue 13, item 4)."""
+    import numpy as np
+
+    from ..models.classical import straight_crossing
+    from ..models.robot3d import SoftRobot3D
+    from ..plotting import plot_singularity
+    from .scenario import load
+
+    model = load("robot3d").plant_model()
+    assert isinstance(model, SoftRobot3D)
+    t = np.linspace(args.t0, args.t1, args.points)
+    runs = {eps: straight_crossing(model, eps, t) for eps in args.eps}
+    print(
+        "| ε [rad] | max abs τ (Δx, Δy, δL) | max abs τ (φ, θ, δL) | min abs det A_c,1 | max cond B_c "
+        "| max cond B | max abs φ̇_d | max abs φ̈_d |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for eps, r in runs.items():
+        print(
+            f"| {eps:g} | {np.abs(r['tau']).max():.4g} | {np.abs(r['tau_c']).max():.4g} | "
+            f"{np.abs(r['detA_c']).min():.3g} | {r['condB_c'].max():.3g} | {r['condB'].max():.3g} | "
+            f"{np.abs(r['qcd_d'][:, 0]).max():.4g} | {np.abs(r['qcdd_d'][:, 0]).max():.4g} |"
+        )
+    out = Path(args.out)
+    path = plot_singularity(
+        runs,
+        out / "singularity.png",
+        "Segment 1 passing the straight shape at ε: Slotine–Li (Λ = 7, K_d = 13, exact model),\n"
+        "robot 0.01 rad behind on every Δx; (φ, θ, δL) of [10] against the paper's (Δx, Δy, δL)",
+    )
+    print(f"wrote {path}")
     return 0
 
 
@@ -215,11 +261,24 @@ def add_commands(sub: Any) -> None:
     ss = p.add_subparsers(dest="scenario_command", required=True)
     ls = ss.add_parser("list", help="the shipped scenarios and their variants")
     ls.set_defaults(func=_list)
-    pp = ss.add_parser("paper", help="every run and comparison of the README's tables (a few minutes)")
+    pp = ss.add_parser(
+        "paper", help="every run and comparison of the README's tables (slow: the continuous rows)"
+    )
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)
     pp.add_argument("--quiet", action="store_true")
     pp.set_defaults(func=_paper)
+    sg = ss.add_parser(
+        "singularity", help="the classical (φ, θ, δL) model against (Δx, Δy, δL) through the straight shape"
+    )
+    sg.add_argument("--out", default="out")
+    sg.add_argument(
+        "--eps", type=float, nargs="+", default=[0.05, 0.01, 0.002], help="distances of the pass [rad]"
+    )
+    sg.add_argument("--t0", type=float, default=4.5)
+    sg.add_argument("--t1", type=float, default=8.0)
+    sg.add_argument("--points", type=int, default=351)
+    sg.set_defaults(func=_singularity)
     bb = ss.add_parser("bench", help="real-time factor of the monolithic scenario runs")
     bb.add_argument(
         "runs",
@@ -257,6 +316,13 @@ def add_commands(sub: Any) -> None:
             c.add_argument("--quiet", action="store_true", help="no progress bar")
             c.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
             animation_options(c)
+            c.add_argument(
+                "--loop",
+                choices=("sampled", "continuous"),
+                default=None,
+                help="sampled (co-simulation) or continuous (controller inside the ODE); "
+                "default: the scenario's",
+            )
         if name == "accuracy":
             c.add_argument(
                 "--point",
