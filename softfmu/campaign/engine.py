@@ -11,6 +11,7 @@ the executor (a killed worker) is given to the executor again, up to ``max_lost`
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import sys
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from .. import interrupts
 from ..progress import bar
 from .executors import DaskPool, LocalPool, make_executor
 from .lock import FolderLock
@@ -149,13 +151,19 @@ def _run_campaign(
         if todo:
             ex = executor or make_executor(workers, scheduler)
         inflight: dict[Any, int] = {}
+        stack = contextlib.ExitStack()
         lost = dict.fromkeys(todo, 0)
         crashed = dict.fromkeys(todo, 0)
         try:
             if ex is not None:
                 window = 2 * ex.slots
                 prog.update(force=True)
+                # Ctrl-C / SIGTERM are acted on here, between two results (a signal raised
+                # at any bytecode can land in a finalizer, where Python ignores it)
+                stack.enter_context(interrupts.deferred())
                 while todo or inflight:
+                    if interrupts.pending:
+                        raise KeyboardInterrupt
                     while todo and len(inflight) < window:
                         i = todo.popleft()
                         task = plan.task(i)
@@ -207,6 +215,7 @@ def _run_campaign(
             interrupted = True  # stop the workers at once, then let the error through
             raise
         finally:
+            stack.close()  # the signal handlers as they were
             prog.close()
             if ex is not None and executor is None:
                 ex.close(abort=interrupted)
