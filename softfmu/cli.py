@@ -121,9 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("softfmu: interrupted", file=sys.stderr)
         return 130
-    finally:
+    finally:  # the process's temporary folder goes at exit (unpacked FMUs are reused until then)
         signal.signal(signal.SIGTERM, old)
-        tempdirs.cleanup()
 
 
 class Terminated(KeyboardInterrupt):

@@ -63,14 +63,6 @@ def _cleanup(path: Path, pid: int) -> None:
         shutil.rmtree(path, ignore_errors=True)
 
 
-def cleanup() -> None:
-    """Remove this process's temporary folder now (it is made again if needed)."""
-    global _MINE
-    if _MINE is not None and _OWNER == os.getpid():
-        shutil.rmtree(_MINE, ignore_errors=True)
-        _MINE = None
-
-
 def sweep(root: str | Path | None = None) -> list[Path]:
     """Remove the folders of softfmu processes that no longer run; the folders removed."""
     base = Path(root or tempfile.gettempdir())
