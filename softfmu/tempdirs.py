@@ -29,12 +29,15 @@ _OWNER: int | None = None
 
 
 def _start_ticks(pid: int) -> int | None:
-    """The process's start time (clock ticks since boot; /proc/<pid>/stat field 22), or None."""
+    """The running process's start time (clock ticks since boot; /proc/<pid>/stat field 22), or
+    None when there is no such process or it is a zombie."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
     except OSError:
         return None
     fields = stat[stat.rfind(")") + 2 :].split()  # after "pid (comm) "
+    if not fields or fields[0] in ("Z", "X"):  # a zombie (nobody reaped it) or dead: gone
+        return None
     try:
         return int(fields[19])
     except (IndexError, ValueError):

@@ -245,7 +245,7 @@ def test_native_controller_and_reference_checks(native_fmus: dict[str, Path]) ->
     assert c.step(0.0, 1e-3) == "ok"
     c.close()
     lqr = Fmu(str(native_fmus["LQR_planar_n4"]))
-    lqr.init({})
+    lqr.init({"h": 1e-3})
     assert lqr.step(0.0, 2e-3) == "ok"  # designed for 1 ms: a warning, once
     assert lqr.step(2e-3, 2e-3) == "ok"
     warned = [m for s, m in lqr.messages if s == "warning"]
