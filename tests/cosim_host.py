@@ -1,6 +1,6 @@
 """Host side of the co-simulation tests: runs SSPs in the softfmu master, libcosim and ECOS, in
 a process of its own (pythonfmu can break the process that hosts it, and libcosim aborts the
-process when an FMU fails to initialize; fmi.md).
+process when an FMU fails to initialize; docs/fmus.md).
 
 ``python tests/cosim_host.py JOB.json`` prints one JSON line last; series go to ``job["npz"]``.
 A job is ``{"task": name, ...}``, see the ``task_*`` functions.  Ends with ``os._exit``.

@@ -1,9 +1,9 @@
 """Host side of the FMU tests: runs FMUs in fmpy, libcosim and ECOS, in a process of its own.
 
-Instantiating pythonfmu FMUs can break the process that does it (fmi.md), so the tests run
+Instantiating pythonfmu FMUs can break the process that does it (docs/fmus.md), so the tests run
 ``python tests/fmu_host.py JOB.json`` and read a JSON result from stdout's last line.  A job is
 ``{"task": name, ...}``; see the ``task_*`` functions.  The process ends with ``os._exit`` after
-flushing (pythonfmu's exit-time heap corruption, fmi.md).
+flushing (pythonfmu's exit-time heap corruption, docs/fmus.md).
 """
 
 from __future__ import annotations

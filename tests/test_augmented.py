@@ -1,4 +1,4 @@
-"""The paper's augmented rigid robot (model.md §2, eqs. (4)–(6)) as a cross-check of the
+"""The paper's augmented rigid robot (docs/model.md §2, eqs. (4)–(6)) as a cross-check of the
 production 3D model, and the generic rigid chain (RNE, CRBA) it is built on.
 
 Measured agreement (seeded draws below; the asserted tolerances leave a margin of ≥ 5×):
@@ -70,7 +70,7 @@ def test_chain_end_frames_and_mass_links_equal_pcc(n: int, delta: float | None) 
 
 def test_segment_map_closed_forms_and_series() -> None:
     """η, b of the smooth forms equal the paper's arccos form / b = Lγ/Δ, and the series of
-    model.md §2 near Δ = 0; the joint values add up to Δ/2 per half and ±φ cancel."""
+    docs/model.md §2 near Δ = 0; the joint values add up to Δ/2 per half and ±φ cancel."""
     rng = np.random.default_rng(7)
     r = robot(1, "casadi", random_params(1, rng))
     L0 = float(r.params.L0[0])

@@ -451,7 +451,7 @@ def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None
 
 
 # -- the paper's claim (long) -----------------------------------------------------------------------
-# Found by these campaigns (README, "Batch validation"); strict: a fix makes them fail as XPASS
+# Found by these campaigns (docs/campaigns.md, "The paper's claim"); strict: a fix makes them fail as XPASS
 _KNOWN = {
     "robot3d": "4 of 50 runs diverge (δL → −L0), all with segments 1–3 at most 0.78 m long "
     "against the controller's L0 = 1 m in A(q)",

@@ -279,7 +279,7 @@ def test_robot3d_paper_set_through_fmus_equals_the_library(ssps: Path, tmp_path:
 
 
 def test_a_discarded_step_ends_the_run_like_the_library(ssps: Path, tmp_path: Path) -> None:
-    """robot3d with point masses diverges (model.md §3): the plant FMU discards the step, the
+    """robot3d with point masses diverges (docs/model.md §3): the plant FMU discards the step, the
     run ends with status "diverged", the rows up to the last good point (= the library's) and
     the plant's reason; the instances are freed and a next run in the same process works."""
     lib = library("robot3d", ("point_mass",), **{"experiment.stop": 5.0})

@@ -2,7 +2,7 @@
 
 Every FMU is built once per session (``fmus`` fixture) into a temporary folder.  Instances run
 in subprocesses (``tests/fmu_host.py``): a pythonfmu FMU can break the process that
-instantiates it (fmi.md), and the host then is a process of its own as in practice.
+instantiates it (docs/fmus.md), and the host then is a process of its own as in practice.
 """
 
 from __future__ import annotations
@@ -145,8 +145,8 @@ def test_readmes_list_every_fmu(fmus: dict[str, Path], specs: dict[str, FmuSpec]
         for g in s.groups:
             assert f"`{g.names()[0] if g.scalar else g.name + '[1..' + str(g.size) + ']'}`" in text
     assert "numpy and scipy" in text
-    # the top-level README's FMU table is the generated one
-    assert fmu_table(default_specs()) in (ROOT / "README.md").read_text(encoding="utf-8")
+    # docs/fmus.md's FMU table is the generated one
+    assert fmu_table(default_specs()) in (ROOT / "docs" / "fmus.md").read_text(encoding="utf-8")
 
 
 def test_model_description_rewrite_keeps_values_exact(

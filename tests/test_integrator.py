@@ -93,7 +93,7 @@ def test_compiled_step_converges_at_order_3() -> None:
     ],
 )
 def test_free_response_matches_radau(inertia: float, H: float, rtol: float, bound: float) -> None:
-    """4 segments released from a bent state, hanging, β = 0.1; 1 s (model.md §3: the point-mass
+    """4 segments released from a bent state, hanging, β = 0.1; 1 s (docs/model.md §3: the point-mass
     robot whips and stays predictable for about 1.5 s). Max |q − q_ref| over all samples."""
     r = robot(4, "c", Robot3DParams.uniform(4, inertia=inertia, g=(0, 0, 9.81)))
     u = np.zeros(24)

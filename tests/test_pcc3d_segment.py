@@ -1,4 +1,4 @@
-"""One segment's closed forms (model.md §1): exponential map, arc CoM, actuation matrix."""
+"""One segment's closed forms (docs/model.md §1): exponential map, arc CoM, actuation matrix."""
 
 from __future__ import annotations
 

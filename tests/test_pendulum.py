@@ -1,4 +1,4 @@
-"""The soft inverted pendulum of [18] (scenario 2; model.md §4): the affine-curvature plant,
+"""The soft inverted pendulum of [18] (scenario 2; docs/model.md §4): the affine-curvature plant,
 its constant-curvature special case, closed forms, quadrature, stability of the upright."""
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ def test_mass_model_with_high_order_jacobian() -> None:
 
 # -- closed forms ---------------------------------------------------------------------------
 def test_pcc_terms_equal_closed_forms() -> None:
-    """x = θ0/2, S = sinc: tip = L S (−sin x, cos x), so (model.md §5, plus the thickness term)
+    """x = θ0/2, S = sinc: tip = L S (−sin x, cos x), so (docs/model.md §5, plus the thickness term)
     B = m L² (S′² + S²)/4 + m D²/12 and G = (m g L / 2)(S′ cos x − S sin x)."""
     rng = np.random.default_rng(220)
     for th0 in [0.0, 1e-9, 1e-4, *rng.uniform(-6, 6, 8)]:

@@ -1,4 +1,4 @@
-"""The planar PCC robot (scenario 1; model.md §4): kinematics against the arc, structural
+"""The planar PCC robot (scenario 1; docs/model.md §4): kinematics against the arc, structural
 properties of the dynamics, the augmented-chain formulation against the direct one."""
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def test_tip_frame_equals_arc_end_for_any_theta(n: int) -> None:
         for fk in (r.forward_kinematics(theta), r.chain_forward_kinematics(theta)):
             assert np.abs(fk["tips"] - tips).max() < 1e-15 + 1e-13 * p.L0.sum()
             assert np.abs(fk["tip_angles"] - angles).max() < 1e-14
-            # model.md §4: the mass sits at the chord midpoint (not the arc's centre of mass)
+            # docs/model.md §4: the mass sits at the chord midpoint (not the arc's centre of mass)
             bases = np.vstack([np.zeros(2), fk["tips"][:-1]])
             assert np.abs(fk["masses"] - (bases + fk["tips"]) / 2).max() < 1e-16 + 1e-14 * p.L0.sum()
         pts = r.backbone(theta)
@@ -91,7 +91,7 @@ def test_B_symmetric_positive_definite(n: int) -> None:
 
 
 def test_B_at_straight_configuration_scenario_values() -> None:
-    """model.md §3: 4 × 10 g, 0.1 m, chord-midpoint masses: eigenvalues 2e-8 … 2e-3."""
+    """docs/model.md §3: 4 × 10 g, 0.1 m, chord-midpoint masses: eigenvalues 2e-8 … 2e-3."""
     ev = np.linalg.eigvalsh(planar(4).B(np.zeros(4)))
     assert 1.5e-8 < ev[0] < 2.5e-8 and 1.5e-3 < ev[-1] < 2.5e-3
 

@@ -114,7 +114,7 @@ def _point_mass(columns: list[str]) -> list[int]:
     return [i for i, c in enumerate(columns) if not (c.startswith("inertia") or "*D[" in c)]
 
 
-#: (kind, n): columns, rank, point-mass columns, their rank (README "Regressor")
+#: (kind, n): columns, rank, point-mass columns, their rank (docs/model.md, "Regressor")
 RANKS = {
     ("robot3d", 1): (12, 12, 11, 11),
     ("robot3d", 2): (28, 28, 26, 26),
@@ -200,7 +200,7 @@ def _pendulum_states(rng: np.random.Generator, k: int) -> np.ndarray:
 
 
 def consistent_pendulum_regressor(th: float, thd: float, thdr: float, thddr: float) -> np.ndarray:
-    """model.md §5: x = θ0/2, b = (S′² + S²)/4, y1 = b θ̈_r + ½ b′ θ̇ θ̇_r, y2 = ½(S′ cos x − S sin x),
+    """docs/model.md §5: x = θ0/2, b = (S′² + S²)/4, y1 = b θ̈_r + ½ b′ θ̇ θ̇_r, y2 = ½(S′ cos x − S sin x),
     (y1, y2, θ0, θ̇_{0,r}) for π = (mL², mgL, k, β)."""
     x = th / 2
     S, S1, S2 = _sinc_derivatives(np.array(x))
@@ -219,7 +219,7 @@ def text_pendulum_regressor(th: float, thd: float, thdr: float, thddr: float) ->
 
 
 def test_pcc_pendulum_automatic_regressor_is_the_consistent_one() -> None:
-    """Y_auto = (y1, y2, θ̈_r/12, θ0, θ̇_{0,r}) with model.md's consistent y1, y2 for π = (mL², m|g|L,
+    """Y_auto = (y1, y2, θ̈_r/12, θ0, θ̇_{0,r}) with docs/model.md's consistent y1, y2 for π = (mL², m|g|L,
     m D², k, β): the consistent 4-column regressor plus the tip body's column; with D = 0 the two
     give the same Y π."""
     r = model("pendulum_pcc", 1)

@@ -1,4 +1,4 @@
-"""Structural properties of the 3D model's dynamics (model.md §3) on random states."""
+"""Structural properties of the 3D model's dynamics (docs/model.md §3) on random states."""
 
 from __future__ import annotations
 

@@ -102,7 +102,7 @@ def test_scenario1_higher_gains_converge_faster() -> None:
 def test_scenario2_pendulum_reaches_upright(variants: tuple[str, ...], final: float) -> None:
     """From (θ0, θ1) = (−π/4, π/4) the pendulum falls, whips and comes back upright (θ_d = 0):
     RMS θ0 small before the disturbance at 125 s and again after it.  (The k = 1 PCC plant with
-    the paper's gains is still recovering at 200 s — see the README — and is not asserted.)"""
+    the paper's gains is still recovering at 200 s — see docs/scenarios.md — and is not asserted.)"""
     sc = load("pendulum", list(variants))
     res = sc.run()
     assert res.status == "ok"
@@ -130,7 +130,7 @@ def test_adaptive_beats_the_baselines_with_50_percent_error_planar() -> None:
     ],
 )
 def test_scenario_tolerances_are_accurate(name: str, variants: tuple[str, ...], bound: float) -> None:
-    """The plant tolerances of the scenario data (chosen from an accuracy study, README
+    """The plant tolerances of the scenario data (chosen from an accuracy study, docs/scenarios.md
     "Scenario choices") against a run at rtol 1e-9, atol 1e-11: the true state within
     ``bound`` (rad or m; the noise is 0.032) over the whole run, every metric within 1 %."""
     study = accuracy(name, variants)

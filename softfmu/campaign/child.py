@@ -2,7 +2,7 @@
 
 It dies with its parent (``PR_SET_PDEATHSIG``: a killed worker leaves no orphan FMU host),
 runs the job, writes the series file, prints one JSON line and ends with ``os._exit`` after
-flushing (pythonfmu's intermittent exit-time heap corruption, fmi.md).  Timings: ``spawn_s``
+flushing (pythonfmu's intermittent exit-time heap corruption, docs/fmus.md).  Timings: ``spawn_s``
 (interpreter start until here), ``import_s``, ``load_s`` (reading the SSP, FMU extract,
 instantiate, initialize: until the master's first progress report), ``sim_s`` (the stepping
 loop), ``post_s`` (metrics, series).

@@ -4,7 +4,7 @@
 
 * ``fmu``: the scenario's plant, controller and reference FMUs (the campaign's system,
   :mod:`.system`) under the co-simulation master :func:`softfmu.cosim.run_ssp`, in a process
-  of its own (``python -m softfmu.campaign.child``; fmi.md: pythonfmu can break the process
+  of its own (``python -m softfmu.campaign.child``; docs/fmus.md: pythonfmu can break the process
   that hosts it);
 * ``native``: the same with the native twins of those FMUs (:mod:`softfmu.native`);
 * ``ssp``: an SSP through the same master, in a process of its own as well;

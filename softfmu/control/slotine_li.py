@@ -1,4 +1,4 @@
-"""The Slotine–Li adaptive controller of Theorem 1 (model.md §5), sampled.
+"""The Slotine–Li adaptive controller of Theorem 1 (docs/model.md §5), sampled.
 
     e = q_d − q,  q̇_r = q̇_d + Λ e,  q̈_r = q̈_d + Λ (q̇_d − q̇),  σ = q̇_r − q̇
     τ = A(q)⁻¹ (Y(q, q̇, q̇_r, q̈_r) π̂ + K_d σ),   dπ̂/dt = K_π Yᵀ σ,   π̂(0) = 0

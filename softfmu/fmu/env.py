@@ -1,5 +1,5 @@
 """The environment a non-Python host (C/C++ tools: ECOS's CLI, libcosim's C API, fmuCheck, …)
-needs to run the FMUs with the current Python environment (fmi.md).
+needs to run the FMUs with the current Python environment (docs/fmus.md).
 
 pythonfmu's binary starts an embedded interpreter but does not link libpython (``undefined
 symbol: _Py_NoneStruct``): the host must preload the environment's libpython, and the embedded

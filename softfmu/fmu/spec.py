@@ -3,7 +3,7 @@ descriptions), the library objects it wraps and the kernels it bundles.
 
 The same :class:`FmuSpec` writes the JSON the FMU's slave registers its variables from
 (:meth:`FmuSpec.to_json`), the units of modelDescription.xml (:mod:`.build`) and
-``fmus/README.md`` (:func:`readme`).  Port contract (fmi.md): vectors are scalars ``name[k]``,
+``fmus/README.md`` (:func:`readme`).  Port contract (docs/fmus.md): vectors are scalars ``name[k]``,
 1-based; SI units; plants, controllers and references of one model fit each other by name.
 
 Defaults come from the shipped scenario of the same model where there is one
@@ -645,7 +645,7 @@ def _unit_text(g: Group) -> str:
 
 
 def fmu_table(specs: list[FmuSpec]) -> str:
-    """The Markdown table listing the FMUs (also in the top-level README)."""
+    """The Markdown table listing the FMUs (also in docs/fmus.md)."""
     rows = ["| FMU | role | inputs | outputs |", "|---|---|---|---|"]
     for s in specs:
         ins = ", ".join(_ranges(g) for g in s.groups if g.causality == "input") or "–"

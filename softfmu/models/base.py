@@ -187,7 +187,7 @@ class Model:
         T, Ug, Ue = (float(v[0]) for v in self.kernels["energy"](self._x(q, qd), self.p))
         return {"T": T, "U_g": Ug, "U_e": Ue, "E": T + Ug + Ue}
 
-    # -- linear parameterization (model.md §5) ------------------------------------------
+    # -- linear parameterization (docs/model.md §5) ------------------------------------------
     @property
     def gravity_direction(self) -> np.ndarray:
         """ĝ = g/|g| (0 without gravity): the known direction the regressor uses."""

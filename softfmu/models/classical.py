@@ -3,7 +3,7 @@ the same physical robot as :class:`SoftRobot3D` — the singularity the paper's 
 removes.
 
 Per segment, φ is the direction of bending and θ the bending angle; in the project's convention
-C− (model.md §1, φ = atan2(−Δy, −Δx), θ = Δ):
+C− (docs/model.md §1, φ = atan2(−Δy, −Δx), θ = Δ):
 
     Δx = −θ cos φ,   Δy = −θ sin φ,   δL = δL.
 

@@ -1,4 +1,4 @@
-"""The soft inverted pendulum of [18] (the paper's scenario 2; model.md §4).
+"""The soft inverted pendulum of [18] (the paper's scenario 2; docs/model.md §4).
 
 Two plants with the same interface (one torque τ [N·m] in, q out, a 2-component world-frame
 force at the tip): :class:`AffinePendulum` (affine curvature, q = (θ0, θ1)) and
@@ -58,7 +58,7 @@ class PCCPendulum(_SoftPendulum):
 
     The controller model of scenario 2.  Regressors: ``"auto"`` (exact, columns m L0², m |g| L0,
     m D², k, β) and ``"text"``, the paper's printed (y1, y2, θ0, θ̇_{0,r}) with π = (m L0², m |g| L0,
-    k, β), which is not exact (model.md §5; :func:`softfmu.symbolic.pendulum.text_regressor`).
+    k, β), which is not exact (docs/model.md §5; :func:`softfmu.symbolic.pendulum.text_regressor`).
     """
 
     KIND: ClassVar[str] = "pendulum_pcc"

@@ -1,4 +1,4 @@
-"""The planar PCC soft robot of n segments (the paper's scenario 1; model.md §4)."""
+"""The planar PCC soft robot of n segments (the paper's scenario 1; docs/model.md §4)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ from .base import Model
 
 
 class SoftRobot3D(Model):
-    """n constant-curvature segments, q_i = (Δx, Δy, δL), convention C− (model.md §1).
+    """n constant-curvature segments, q_i = (Δx, Δy, δL), convention C− (docs/model.md §1).
 
     Inputs: tau (3n,) per segment (τ_x, τ_y [N·m] about the tip axes, τ_L [N] along the
     tip tangent), f_ext (3n,) [N] world-frame force at each segment tip.

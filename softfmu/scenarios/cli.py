@@ -126,7 +126,7 @@ def _accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
-#: the runs behind the README's scenario tables: (scenario, variants)
+#: the runs behind the scenario tables of docs/scenarios.md: (scenario, variants)
 PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("planar", ()),
     ("planar", ("high",)),
@@ -159,7 +159,7 @@ PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 
 def _paper(args: argparse.Namespace) -> int:
-    """Every run and comparison of the README's tables; writes ``summary.md`` and the plots."""
+    """Every run and comparison of the tables in docs/scenarios.md; writes ``summary.md`` and the plots."""
     from .compare import compare, markdown_table
     from .report import run_scenario
 
@@ -262,7 +262,7 @@ def add_commands(sub: Any) -> None:
     ls = ss.add_parser("list", help="the shipped scenarios and their variants")
     ls.set_defaults(func=_list)
     pp = ss.add_parser(
-        "paper", help="every run and comparison of the README's tables (slow: the continuous rows)"
+        "paper", help="every run and comparison of docs/scenarios.md's tables (slow: the continuous rows)"
     )
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)

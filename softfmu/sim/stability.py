@@ -1,4 +1,4 @@
-"""Stability of the sampled loop at an operating point (model.md §3: it decides h and gains).
+"""Stability of the sampled loop at an operating point (docs/model.md §3: it decides h and gains).
 
 The plant is linearized at x* = (q*, 0) with the static input u* and discretized with a
 zero-order hold at h (python-control's ``c2d``); the controller's one-step map
