@@ -1,4 +1,6 @@
-"""The documentation (README.md and docs/*.md) against the repository and the command line.
+"""The documentation (README.md, docs/*.md and the other committed Markdown files) against the
+repository and the command line.
+
 
 - every relative link resolves to a file of the repository (and a ``#anchor`` to a heading of
   the Markdown file it names);
@@ -25,7 +27,13 @@ import pytest
 from softfmu.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md")])
+#: README.md, docs/*.md and every other Markdown file of the repository (ssp/, softfmu/runtime/),
+#: not the build's outputs
+BUILT = {"out", "fmus", "build", "dist"}
+DOCS = sorted(
+    {ROOT / "README.md", *(ROOT / "docs").glob("*.md")}
+    | {p for p in ROOT.glob("[!.]*/**/*.md") if p.relative_to(ROOT).parts[0] not in BUILT}
+)
 IDS = [p.relative_to(ROOT).as_posix() for p in DOCS]
 
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
