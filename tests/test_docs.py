@@ -1,7 +1,6 @@
 """The documentation (README.md, docs/*.md and the other committed Markdown files) against the
 repository and the command line.
 
-
 - every relative link resolves to a file of the repository (and a ``#anchor`` to a heading of
   the Markdown file it names);
 - nothing points outside the repository: no link leaves it, no absolute path, no name of a
