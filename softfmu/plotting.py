@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +13,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 
 def plot_trajectories(
@@ -75,73 +81,298 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def plot_closed_loop(
+_SUB = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_FORCE_UNIT = {"rad": "N·m", "m": "N"}
+
+
+def _pretty(name: str) -> str:
+    """``Δx_2`` → ``Δx₂`` (the paper's subscripts)."""
+    base, sep, idx = name.rpartition("_")
+    return base + idx.translate(_SUB) if sep and idx.isdigit() else name
+
+
+@dataclass(frozen=True)
+class _Coordinates:
+    """What the closed-loop figure needs to know about q: names, units, segment of each entry,
+    one colour each, and the unit each input τ_i acts along."""
+
+    names: list[str]
+    units: list[str]
+    segment: list[int]
+    colours: list[Any]
+    input_units: list[str]
+
+    @property
+    def kinds(self) -> list[str]:
+        """The distinct units, in order of first appearance (rad before m for the 3D robot)."""
+        return list(dict.fromkeys(self.units))
+
+    @property
+    def per_segment(self) -> bool:
+        """One q panel per segment when a segment's coordinates mix units (the 3D robot)."""
+        return any(
+            len({u for u, s in zip(self.units, self.segment, strict=True) if s == k}) > 1
+            for k in set(self.segment)
+        )
+
+    def index(self, unit: str, segment: int | None = None) -> list[int]:
+        return [
+            j
+            for j, (u, s) in enumerate(zip(self.units, self.segment, strict=True))
+            if u == unit and segment in (None, s)
+        ]
+
+
+def _coordinates(model: Any | None, nc: int, nu: int) -> _Coordinates:
+    """Names, units and colours of the nc controlled coordinates of ``model`` (None: unknown
+    plant, q[j] in SI units).  Colours: a hue pair per segment from tab20 (Δx dark, Δy light;
+    δL takes its segment's dark hue on its own axes), tab10 when a segment has one
+    coordinate per unit."""
+    if model is None:
+        names, units, seg = [f"q[{j + 1}]" for j in range(nc)], ["SI"] * nc, [0] * nc
+        in_units = ["SI"] * nu
+    else:
+        d = len(model.Params.COORDINATE_NAMES)
+        names = [_pretty(n) for n in model.coordinate_names()[:nc]]
+        units = list(model.coordinate_units()[:nc])
+        seg = [j // d for j in range(nc)]
+        in_units = list(model.input_kinds()[:nu])
+    rank = [sum(1 for i in range(j) if seg[i] == seg[j] and units[i] == units[j]) for j in range(nc)]
+    if max(rank, default=0) > 0:
+        tab = plt.get_cmap("tab20")
+        colours = [tab((2 * seg[j] + rank[j]) % 20) for j in range(nc)]
+    else:
+        tab = plt.get_cmap("tab10")
+        colours = [tab(j % 10) for j in range(nc)]
+    return _Coordinates(names, units, seg, colours, in_units)
+
+
+def _mark_events(
+    ax: Any, windows: Mapping[str, float] | None, t_end: float, stopped: bool, label: bool
+) -> None:
+    """Shade the metric windows, draw the disturbance onset and where a diverged run stopped.
+    ``windows``: t_transient, t_dist (inf: none), t_recover (:meth:`Scenario.windows`); None
+    draws no window.  Labels only where ``label`` (the panel that carries the legend)."""
+
+    def lab(text: str) -> str | None:
+        return text if label else None
+
+    if windows is not None:
+        t_tr = float(windows.get("t_transient", 0.0))
+        t_dist = float(windows.get("t_dist", math.inf))
+        t_rec = float(windows.get("t_recover", 0.0))
+        t1 = min(t_dist, t_end)
+        if t1 > t_tr:
+            ax.axvspan(
+                t_tr,
+                t1,
+                color="0.6",
+                alpha=0.15,
+                lw=0,
+                gid="window_rms",
+                label=lab(f"RMS window [{t_tr:g}, {t1:g}) s"),
+            )
+        if t_dist < t_end:
+            ax.axvline(t_dist, color="C3", lw=1.2, gid="onset", label=lab(f"disturbance onset {t_dist:g} s"))
+            if t_dist + t_rec < t_end:
+                ax.axvspan(
+                    t_dist + t_rec,
+                    t_end,
+                    color="C3",
+                    alpha=0.08,
+                    lw=0,
+                    gid="window_dist",
+                    label=lab(f"RMS window after it [{t_dist + t_rec:g}, end] s"),
+                )
+    if stopped:
+        ax.axvline(t_end, color="k", lw=1.0, ls=":", gid="diverged", label=lab(f"diverged at {t_end:.4g} s"))
+
+
+def _status_title(title: str, res: Any) -> str:
+    """The caller's title, and when the run did not finish: its status, where, and why."""
+    if res.status == "ok":
+        return title
+    why = res.message if len(res.message) <= 110 else res.message[:107] + "..."
+    head = f"{title}: " if title else ""
+    return f"{head}{res.status.upper()} at t = {float(res.t[-1]):.4g} s\n{why}"
+
+
+def _plot_group(
+    ax: Any, t: np.ndarray, ys: np.ndarray, co: _Coordinates, idx: list[int], dashed: np.ndarray | None = None
+) -> None:
+    for j in idx:
+        ax.plot(t, ys[:, j], color=co.colours[j], lw=1.0, label=co.names[j])
+        if dashed is not None:
+            ax.plot(t, dashed[:, j], color=co.colours[j], lw=0.9, ls="--")
+    if dashed is not None:
+        ax.plot([], [], color="0.4", lw=0.9, ls="--", label="q_d (dashed)")
+    ax.legend(fontsize=7, loc="upper right", ncol=min(4, len(idx) + (dashed is not None)))
+
+
+def closed_loop_figure(
     res: Any,
-    path: Path,
     title: str = "",
+    model: Any | None = None,
+    windows: Mapping[str, float] | None = None,
     max_channels: int = 12,
-    names: list[str] | None = None,
-) -> Path:
-    """Figs. 3–5 style: q (true) against q_d, the tracking error q_d − q, its total ‖e(t)‖₂
-    (the paper's Fig. 5), π̂ and τ over time.  ``res`` is a
-    :class:`softfmu.sim.closed_loop.ClosedLoopResult`; ``names`` the coordinates' names
-    (default q[1], q[2], …)."""
+) -> Figure:
+    """Figs. 3–5 style: q (solid) against q_d (dashed) per segment and unit, the tracking error
+    e = q_d − q per unit, its total ‖e(t)‖₂ (the paper's Fig. 5), π̂ and τ per unit.  ``res``: a
+    :class:`softfmu.sim.closed_loop.ClosedLoopResult`; ``model``: the plant's model (names and
+    units; None: q[j] in SI); ``windows``: the metric windows and disturbance onset to mark
+    (:meth:`softfmu.scenarios.Scenario.windows`; None: none marked)."""
     t = res.t
     q_d = res["reference.q_d"][:, :max_channels]
     nc = q_d.shape[1]
     q = res["plant.q_true"][:, :nc]
-    names = list(names or [f"q[{j + 1}]" for j in range(nc)])[:nc]
-    fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
-    cmap = plt.get_cmap("tab20" if nc > 10 else "tab10")
-    for j in range(nc):
-        c = cmap(j % cmap.N)
-        axes[0].plot(t, q[:, j], color=c, lw=1.0, label=names[j])
-        axes[0].plot(t, q_d[:, j], color=c, lw=0.8, ls="--")
-        axes[1].plot(t, q_d[:, j] - q[:, j], color=c, lw=0.8)
-    axes[0].set_ylabel("q (solid), q_d (dashed)\n[rad or m]")
-    axes[0].legend(ncol=6, fontsize=7, loc="upper right")
-    axes[1].set_ylabel("e = q_d − q [rad or m]")
-    e_all = res["reference.q_d"] - res["plant.q_true"][:, : res["reference.q_d"].shape[1]]
-    axes[2].plot(t, np.linalg.norm(e_all, axis=1), "k", lw=0.8)
-    axes[2].set_ylabel("‖e(t)‖₂ [rad or m]")
+    e = q_d - q
+    tau = res["controller.tau"]
+    co = _coordinates(model, nc, tau.shape[1])
+    kinds, in_kinds = co.kinds, list(dict.fromkeys(co.input_units))
+    cols = (max(co.segment) + 1) if co.per_segment else 1
+    rows = len(kinds) * 2 + 2 + len(in_kinds)
+    fig = plt.figure(figsize=(max(9.0, 3.2 * cols), 1.9 * rows + 1.0))
+    gs = fig.add_gridspec(rows, cols)
+    first = fig.add_subplot(gs[0, 0])
+    axes: list[Any] = []
+
+    def panel(r: int, c: int | slice) -> Any:
+        ax = first if (r, c) == (0, 0) else fig.add_subplot(gs[r, c], sharex=first)
+        axes.append(ax)
+        return ax
+
+    for r, u in enumerate(kinds):
+        for c in range(cols):
+            idx = co.index(u, c if co.per_segment else None)
+            ax = panel(r, c)
+            _plot_group(ax, t, q, co, idx, dashed=q_d)
+            ax.set_ylabel(f"q [{u}]" if c == 0 else "")
+            if co.per_segment:
+                ax.set_title(f"segment {c + 1}", fontsize=9)
+    r0 = len(kinds)
+    for r, u in enumerate(kinds):
+        ax = panel(r0 + r, slice(None))
+        _plot_group(ax, t, e, co, co.index(u))
+        ax.set_ylabel(f"e = q_d − q [{u}]")
+    ax_n = panel(2 * r0, slice(None))
+    ax_n.plot(t, np.linalg.norm(e, axis=1), "k", lw=0.9, label="‖e(t)‖₂")
+    ax_n.set_ylabel("‖e(t)‖₂ [" + (kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined") + "]")
+    ax_pi = panel(2 * r0 + 1, slice(None))
     pi = res["controller.pi_hat"]
     if pi.shape[1]:
-        axes[3].plot(t, pi, lw=0.7)
-        axes[3].plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.5, label="‖π̂‖")
-        axes[3].legend(fontsize=8, loc="upper left")
-    axes[3].set_ylabel("π̂ (SI units of each product)")
-    axes[4].plot(t, res["controller.tau"], lw=0.7)
-    axes[4].set_ylabel("τ [N·m or N]")
-    axes[4].set_xlabel("t [s]")
+        ax_pi.plot(t, pi, lw=0.6, color="0.65")
+        ax_pi.plot([], [], lw=0.6, color="0.65", label="π̂ entries")
+        ax_pi.plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.4, label="‖π̂‖")
+        ax_pi.legend(fontsize=7, loc="upper left")
+    ax_pi.set_ylabel("π̂ [SI, per product]")
+    for r, u in enumerate(in_kinds):
+        ax = panel(2 * r0 + 2 + r, slice(None))
+        idx = [j for j, k in enumerate(co.input_units) if k == u]
+        for j in idx:
+            colour = co.colours[j] if tau.shape[1] == nc else plt.get_cmap("tab10")(j % 10)
+            name = f"τ on {co.names[j]}" if tau.shape[1] == nc else f"τ{str(j + 1).translate(_SUB)}"
+            ax.plot(t, tau[:, j], color=colour, lw=0.8, label=name)
+        ax.legend(fontsize=7, loc="upper right", ncol=min(6, len(idx)))
+        ax.set_ylabel(f"τ [{_FORCE_UNIT.get(u, 'SI')}]")
+    stopped = res.status != "ok"
     for ax in axes:
+        _mark_events(ax, windows, float(t[-1]), stopped, label=ax is ax_n)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    return _save(fig, path)
+    ax_n.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    full = _status_title(title, res)
+    if full:
+        fig.suptitle(full, color="C3" if stopped else "k")
+    fig.tight_layout()
+    return fig
+
+
+def plot_closed_loop(
+    res: Any,
+    path: Path,
+    title: str = "",
+    model: Any | None = None,
+    windows: Mapping[str, float] | None = None,
+    max_channels: int = 12,
+) -> Path:
+    """:func:`closed_loop_figure` written to ``path`` (PNG)."""
+    return _save(closed_loop_figure(res, title, model, windows, max_channels), path)
+
+
+def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Figure:
+    """The robot's backbone at n_shapes instants of a closed-loop run (3D or planar), coloured
+    by time (viridis, colour bar in s); base, segment junctions and tips marked; the gravity
+    direction drawn; limits fitted to the motion."""
+    idx = np.unique(np.linspace(0, len(res.t) - 1, n_shapes).astype(int))
+    shapes = [np.asarray(model.backbone(res["plant.q_true"][i])) for i in idx]
+    times = np.array([float(res.t[i]) for i in idx])
+    dim = shapes[0].shape[1]
+    fig = plt.figure(figsize=(7, 6.5))
+    ax: Any = fig.add_subplot(projection="3d" if dim == 3 else None)
+    norm = Normalize(times[0], times[-1] if times[-1] > times[0] else times[0] + 1.0)
+    cmap = plt.get_cmap("viridis")
+    per = shapes[0].shape[0] // max(1, model.n)
+    joints = [per * (k + 1) - 1 for k in range(model.n)]
+    for pts, tk in zip(shapes, times, strict=True):
+        c = cmap(norm(tk))
+        ax.plot(*pts.T, color=c, lw=1.5)
+        ax.plot(*pts[joints[:-1]].T, "o", color=c, ms=3.5, mec="k", mew=0.3)
+        ax.plot(*pts[[-1]].T, "^", color=c, ms=6, mec="k", mew=0.4)
+    ax.plot(*shapes[0][[0]].T, "s", color="k", ms=7, label="base")
+    if len(joints) > 1:
+        ax.plot([], [], "o", color="0.6", mec="k", mew=0.3, ms=3.5, label="segment junctions")
+    ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
+    lo, hi = _fit_limits(np.vstack(shapes))
+    _gravity_arrow(ax, np.asarray(model.params.g, dtype=float), lo, hi)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    if dim == 3:
+        span = hi - lo
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(np.maximum(span, 0.35 * span.max()))
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(MaxNLocator(4))
+        ax.set_zlabel("z [m]")
+        if np.asarray(model.params.g)[2] > 0:
+            ax.invert_zaxis()  # hanging: gravity along +z of the base frame, drawn downwards
+    else:
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=8, loc="upper left")
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.6, pad=0.02 if dim == 3 else 0.04, label="t [s]")
+    full = _status_title(title, res)
+    if full:
+        ax.set_title(full, fontsize=9, color="C3" if res.status != "ok" else "k")
+    return fig
+
+
+def _fit_limits(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis limits around the points with a 10 % margin (5 cm at least)."""
+    lo, hi = pts.min(0), pts.max(0)
+    pad = np.maximum(0.1 * (hi - lo), 0.05)
+    return lo - pad, hi + pad
+
+
+def _gravity_arrow(ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """An arrow along g from a corner of the box, a fifth of its largest side long."""
+    if not np.any(g):
+        return
+    d = g / np.linalg.norm(g) * 0.2 * float((hi - lo).max())
+    start = np.where(d > 0, lo, hi) + np.where(d > 0, 1, -1) * 0.08 * (hi - lo)
+    if len(g) == 3:
+        ax.quiver(*start, *d, color="C3", lw=1.5, arrow_length_ratio=0.25, gid="gravity")
+    else:
+        ax.annotate(
+            "", start + d, start, arrowprops={"arrowstyle": "->", "color": "C3", "lw": 1.5}, gid="gravity"
+        )
+    ax.plot([], [], color="C3", lw=1.5, label=f"gravity g ({np.linalg.norm(g):g} m/s²)")
 
 
 def plot_shape_trace(model: Any, res: Any, path: Path, n_shapes: int = 9, title: str = "") -> Path:
-    """The robot's backbone at n_shapes instants of a closed-loop run (3D or planar)."""
-    idx = np.linspace(0, len(res.t) - 1, n_shapes).astype(int)
-    shapes = [model.backbone(res["plant.q_true"][i]) for i in idx]
-    times = [float(res.t[i]) for i in idx]
-    if shapes[0].shape[1] == 3:
-        hanging = bool(np.asarray(model.params.g)[2] > 0)
-        return plot_shapes_3d(shapes, times, path, title=title, gravity_down_z=hanging)
-    fig, ax = plt.subplots(figsize=(6, 6))
-    cmap = plt.get_cmap("viridis")
-    for i, (pts, tk) in enumerate(zip(shapes, times, strict=True)):
-        ax.plot(pts[:, 0], pts[:, 1], color=cmap(i / max(1, n_shapes - 1)), lw=1.5, label=f"t = {tk:.1f} s")
-        ax.plot(pts[-1, 0], pts[-1, 1], "o", color=cmap(i / max(1, n_shapes - 1)), ms=3)
-    ax.plot(0, 0, "ks", ms=6)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    if title:
-        ax.set_title(title)
-    return _save(fig, path)
+    """:func:`shape_figure` written to ``path`` (PNG)."""
+    return _save(shape_figure(model, res, n_shapes, title), path)
 
 
 def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None) -> Path:

@@ -132,12 +132,14 @@ def write_outputs(
         },
         "parameters": res.parameters,
     }
+    windows = None
     if res.info.get("scenario"):
         from ..scenarios import load
 
         try:
             sc = load(res.info["scenario"], res.info.get("scenario_variants", []))
             summary["metrics"] = sc.metrics(res).as_dict()
+            windows = sc.windows()
         except (SoftFMUError, KeyError) as exc:
             summary["metrics_error"] = str(exc)
     need = ("reference.q_d", "plant.q_true", "controller.tau", "controller.pi_hat")
@@ -146,8 +148,7 @@ def write_outputs(
     elif plots:
         plant = res.info.get("components", {}).get("plant", {})
         model = plant_model(plant["unzipped"], res.parameters.get("plant", {})) if plant else None
-        names = model.coordinate_names() if model is not None else None
-        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title, names=names))
+        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title, model=model, windows=windows))
         if model is not None:
             files.append(plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title))
     summary["files"] = [str(f) for f in files]

@@ -49,7 +49,7 @@ def run_scenario(
     csv = res.to_csv(out / f"{tag}.csv")
     model = sc.plant_model()
     title = f"{sc.title} {' '.join(variants)}" + (" (continuous loop)" if loop == "continuous" else "")
-    fig = plot_closed_loop(res, out / f"{tag}.png", title=title, names=model.coordinate_names())
+    fig = plot_closed_loop(res, out / f"{tag}.png", title=title, model=model, windows=sc.windows())
     shape = plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title)
     summary["files"] = [str(csv), str(fig), str(shape)]
     write_atomic(out / f"{tag}_metrics.json", json.dumps(summary, indent=2, default=float))

@@ -329,8 +329,17 @@ class Scenario:
         res.info.update(scenario=self.name, variants=list(self.variants), loop="sampled")
         return res
 
-    def metrics(self, res: ClosedLoopResult) -> Metrics:
+    def windows(self) -> dict[str, float]:
+        """The metric windows: t_transient, t_dist (the disturbance onset, inf without one) and
+        t_recover [s] (:func:`softfmu.sim.closed_loop.metrics`)."""
         exp = self.experiment
         dist = self._section("plant").get("disturbance", {})
         t_dist = float(dist.get("start", math.inf)) if dist.get("magnitude", 0.0) else math.inf
-        return metrics(res, float(exp.get("t_transient", 0.0)), t_dist, float(exp.get("t_recover", 0.0)))
+        return {
+            "t_transient": float(exp.get("t_transient", 0.0)),
+            "t_dist": t_dist,
+            "t_recover": float(exp.get("t_recover", 0.0)),
+        }
+
+    def metrics(self, res: ClosedLoopResult) -> Metrics:
+        return metrics(res, **self.windows())
