@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -192,8 +193,9 @@ def _status_title(title: str, res: Any) -> str:
     """The caller's title, and when the run did not finish: its status, where, and why."""
     if res.status == "ok":
         return title
-    why = res.message if len(res.message) <= 110 else res.message[:107] + "..."
-    head = f"{title}: " if title else ""
+    why = re.sub(r"^t = [^:]*: ", "", res.message)  # the simulators' messages start with where
+    why = why if len(why) <= 90 else why[:87] + "..."
+    head = f"{title}\n" if title else ""
     return f"{head}{res.status.upper()} at t = {float(res.t[-1]):.4g} s\n{why}"
 
 
@@ -307,7 +309,7 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
     shapes = [np.asarray(model.backbone(res["plant.q_true"][i])) for i in idx]
     times = np.array([float(res.t[i]) for i in idx])
     dim = shapes[0].shape[1]
-    fig = plt.figure(figsize=(7, 6.5))
+    fig = plt.figure(figsize=(6.5, 7) if dim == 3 else (7, 6.5))
     ax: Any = fig.add_subplot(projection="3d" if dim == 3 else None)
     norm = Normalize(times[0], times[-1] if times[-1] > times[0] else times[0] + 1.0)
     cmap = plt.get_cmap("viridis")
@@ -341,7 +343,13 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8, loc="upper left")
-    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.6, pad=0.02 if dim == 3 else 0.04, label="t [s]")
+    fig.colorbar(
+        ScalarMappable(norm=norm, cmap=cmap),
+        ax=ax,
+        shrink=0.6,
+        pad=-0.06 if dim == 3 else 0.04,
+        label="t [s]",
+    )
     full = _status_title(title, res)
     if full:
         ax.set_title(full, fontsize=9, color="C3" if res.status != "ok" else "k")
