@@ -1,0 +1,176 @@
+"""The closed-loop and shape figures: units on every axis, one panel per segment and unit, the
+same colour for a coordinate everywhere, the metric windows and the disturbance onset when
+given, a diverged run said in the title.  Inspects matplotlib Figures (no pixels)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from softfmu.plotting import closed_loop_figure, shape_figure
+from softfmu.scenarios import load
+from softfmu.sim.closed_loop import ClosedLoopResult
+
+UNIT = re.compile(r"\[(rad|m|N·m|N|s|SI, per product|rad and m combined)\]")
+
+
+@pytest.fixture(scope="module")
+def models() -> dict[str, object]:
+    return {name: load(name).plant_model() for name in ("robot3d", "planar", "pendulum")}
+
+
+def _result(model: object, nc: int, nu: int, n_pi: int = 3, status: str = "ok") -> ClosedLoopResult:
+    """A short synthetic run: q_d sinusoids, q lagging them, τ and π̂ smooth."""
+    t = np.linspace(0.0, 10.0, 201)
+    nq = model.nq  # type: ignore[attr-defined]
+    q_d = 0.1 * np.sin(np.outer(t, np.arange(1, nc + 1)) * 0.3)
+    q = np.zeros((len(t), nq))
+    q[:, :nc] = 0.9 * q_d + 0.01
+    sig = {
+        "reference.q_d": q_d,
+        "plant.q_true": q,
+        "controller.tau": np.cos(np.outer(t, np.ones(nu))),
+        "controller.pi_hat": np.outer(1 - np.exp(-t), np.arange(1, n_pi + 1)),
+    }
+    msg = "t = 10 s: integrator: substep fell below h_min" if status != "ok" else ""
+    return ClosedLoopResult(t, sig, status, msg)
+
+
+def _lines(fig: plt.Figure) -> dict[str, list[object]]:
+    out: dict[str, list[object]] = {}
+    for ax in fig.axes:
+        for ln in ax.get_lines():
+            if not ln.get_label().startswith("_"):
+                out.setdefault(ln.get_label(), []).append(ln.get_color())
+    return out
+
+
+# (scenario, nc, nu, expected panels: q panels + e per unit + ‖e‖ + π̂ + τ per unit)
+CASES = [("robot3d", 12, 12, 4 * 2 + 2 + 1 + 1 + 2), ("planar", 4, 4, 5), ("pendulum", 1, 1, 5)]
+
+
+@pytest.mark.parametrize(("name", "nc", "nu", "panels"), CASES)
+def test_closed_loop_panels_units_and_names(models, name, nc, nu, panels) -> None:
+    model = models[name]
+    fig = closed_loop_figure(_result(model, nc, nu), "a title", model=model)
+    try:
+        assert len(fig.axes) == panels
+        for ax in fig.axes:
+            if ax.get_ylabel():  # the per-segment q panels right of the first share its label
+                assert UNIT.search(ax.get_ylabel()), ax.get_ylabel()
+        assert fig.axes[-1].get_xlabel() == "t [s]"
+        q_axes = [ax for ax in fig.axes if ax.get_ylabel().startswith("q [") or ax.get_title()]
+        names = {"robot3d": "Δx₂", "planar": "θ₃", "pendulum": "θ0"}[name]
+        assert any(names in ln.get_label() for ax in q_axes for ln in ax.get_lines())
+        # no q or e panel mixes rad and m: every named line of a panel is of the panel's unit
+        units = dict(zip(model.coordinate_names(), model.coordinate_units(), strict=True))
+        pretty = {k.replace("_", ""): u for k, u in units.items()}
+        typed = 0
+        for ax in fig.axes:
+            seen = {
+                pretty.get(re.sub(r"[₀-₉]", lambda c: str(ord(c.group()) - ord("₀")), ln.get_label()))
+                for ln in ax.get_lines()
+            } - {None}
+            assert len(seen) <= 1, (ax.get_ylabel(), seen)
+            typed += len(seen)
+        assert typed == (10 if name == "robot3d" else 2)  # every q and e panel was checked
+        assert fig._suptitle.get_text() == "a title"
+    finally:
+        plt.close(fig)
+
+
+def test_colours_consistent_and_distinct(models) -> None:
+    model = models["robot3d"]
+    fig = closed_loop_figure(_result(model, 12, 12), model=model)
+    try:
+        lines = _lines(fig)
+        coords = [f"{c}{s}" for s in "₁₂₃₄" for c in ("Δx", "Δy", "δL")]
+        for c in coords:  # q panel and e panel: the same colour
+            assert len(lines[c]) == 2 and lines[c][0] == lines[c][1], c
+        for unit_group in (
+            [c for c in coords if not c.startswith("δL")],
+            [c for c in coords if c.startswith("δL")],
+        ):  # coordinates sharing an axis never share a colour
+            assert len({tuple(np.atleast_1d(lines[c][0])) for c in unit_group}) == len(unit_group)
+        taus = [k for k in lines if k.startswith("τ on ")]
+        assert len(taus) == 12 and lines["τ on Δx₃"][0] == lines["Δx₃"][0]
+    finally:
+        plt.close(fig)
+
+
+def _gids(fig: plt.Figure) -> set[str]:
+    return {a.get_gid() for ax in fig.axes for a in (*ax.lines, *ax.patches) if a.get_gid()}
+
+
+def test_windows_and_onset_marked_only_when_given(models) -> None:
+    model = models["planar"]
+    res = _result(model, 4, 4)
+    w = {"t_transient": 2.0, "t_dist": 5.0, "t_recover": 1.0}
+    fig = closed_loop_figure(res, model=model, windows=w)
+    try:
+        assert _gids(fig) == {"window_rms", "onset", "window_dist"}
+        onset = [ln for ax in fig.axes for ln in ax.lines if ln.get_gid() == "onset"]
+        assert len(onset) == len(fig.axes) and all(ln.get_xdata()[0] == 5.0 for ln in onset)
+        labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+        assert "disturbance onset 5 s" in labels and any(s.startswith("RMS window [2, 5)") for s in labels)
+    finally:
+        plt.close(fig)
+    fig = closed_loop_figure(res, model=model, windows={"t_transient": 2.0, "t_dist": math.inf})
+    try:
+        assert _gids(fig) == {"window_rms"}  # no disturbance: no onset, no second window
+    finally:
+        plt.close(fig)
+    fig = closed_loop_figure(res, model=model)
+    try:
+        assert _gids(fig) == set()
+    finally:
+        plt.close(fig)
+
+
+def test_diverged_run_says_so(models) -> None:
+    model = models["robot3d"]
+    res = _result(model, 12, 12, status="diverged")
+    fig = closed_loop_figure(res, "scenario 3", model=model)
+    try:
+        title = fig._suptitle.get_text()
+        assert title.startswith("scenario 3\nDIVERGED at t = 10 s\n") and "h_min" in title
+        assert "diverged" in _gids(fig)
+    finally:
+        plt.close(fig)
+    fig = shape_figure(model, res, n_shapes=3, title="scenario 3")
+    try:
+        assert "DIVERGED at t = 10 s" in fig.axes[0].get_title()
+    finally:
+        plt.close(fig)
+    fig = closed_loop_figure(_result(model, 12, 12), "scenario 3", model=model)
+    try:
+        assert "DIVERGED" not in fig._suptitle.get_text() and "diverged" not in _gids(fig)
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.parametrize("name", ["robot3d", "planar", "pendulum"])
+def test_shape_figure(models, name) -> None:
+    model = models[name]
+    nc = {"robot3d": 12, "planar": 4, "pendulum": 1}[name]
+    res = _result(model, nc, nc)
+    fig = shape_figure(model, res, n_shapes=5, title="shapes")
+    try:
+        ax, cbar = fig.axes
+        assert cbar.get_ylabel() == "t [s]"
+        labels = {t.get_text() for t in ax.get_legend().get_texts()}
+        assert {"base", "tip"} <= labels and any(s.startswith("gravity g (9.81") for s in labels)
+        assert ("segment junctions" in labels) == (model.n > 1)
+        # the limits hug the motion: within 10 % + 5 cm of the points on every axis
+        pts = np.vstack([model.backbone(res["plant.q_true"][i]) for i in (0, 50, 100, 150, 200)])
+        lims = [ax.get_xlim(), ax.get_ylim()] + ([sorted(ax.get_zlim())] if pts.shape[1] == 3 else [])
+        for (lo, hi), p in zip(lims, pts.T, strict=True):
+            pad = max(0.1 * np.ptp(p), 0.05) + 1e-9
+            assert p.min() - pad <= lo + 1e-9 and hi - 1e-9 <= p.max() + pad
+            assert lo <= p.min() and hi >= p.max()
+    finally:
+        plt.close(fig)
