@@ -43,6 +43,7 @@ def _demo(args: argparse.Namespace) -> int:
         out / "robot3d_shapes.png",
         title="backbone shapes (gravity along +z, drawn downwards)",
         gravity_down_z=True,
+        n_segments=n,
     )
     st = res.stats
     print(

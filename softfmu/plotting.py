@@ -41,37 +41,12 @@ def plot_shapes_3d(
     path: Path,
     title: str = "",
     gravity_down_z: bool = False,
+    n_segments: int = 1,
 ) -> Path:
-    """Backbone curves ((k, 3) arrays) at several instants, coloured by time.
-    ``gravity_down_z`` draws the base-frame +z axis pointing down (a hanging robot)."""
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
-    cmap = plt.get_cmap("viridis")
-    for i, (pts, t) in enumerate(zip(shapes, times, strict=True)):
-        c = cmap(i / max(1, len(shapes) - 1))
-        ax.plot(
-            pts[:, 0],
-            pts[:, 1],
-            pts[:, 2],
-            color=c,
-            lw=1.5,
-            label=f"t = {t:.2f} s" if i % max(1, len(shapes) // 5) == 0 else None,
-        )
-    allp = np.vstack(shapes)
-    span = (allp.max(0) - allp.min(0)).max() / 2
-    mid = (allp.max(0) + allp.min(0)) / 2
-    ax.set_xlim(mid[0] - span, mid[0] + span)
-    ax.set_ylim(mid[1] - span, mid[1] + span)
-    ax.set_zlim(mid[2] - span, mid[2] + span)
-    if gravity_down_z:
-        ax.invert_zaxis()
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend(loc="upper left", fontsize=8)
-    if title:
-        ax.set_title(title)
-    return _save(fig, path)
+    """:func:`shapes_figure` of backbone curves ((k, 3) arrays) written to ``path``.
+    ``gravity_down_z``: gravity along +z of the base frame, drawn downwards (a hanging robot)."""
+    g = (0.0, 0.0, 9.81) if gravity_down_z else None
+    return _save(shapes_figure(shapes, times, n_segments, g, title), path)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -307,15 +282,32 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
     direction drawn; limits fitted to the motion."""
     idx = np.unique(np.linspace(0, len(res.t) - 1, n_shapes).astype(int))
     shapes = [np.asarray(model.backbone(res["plant.q_true"][i])) for i in idx]
-    times = np.array([float(res.t[i]) for i in idx])
+    times = [float(res.t[i]) for i in idx]
+    g = np.asarray(model.params.g, dtype=float)
+    return shapes_figure(shapes, times, model.n, g, _status_title(title, res), res.status != "ok")
+
+
+def shapes_figure(
+    shapes: Sequence[np.ndarray],
+    times: Sequence[float],
+    n_segments: int = 1,
+    g: Sequence[float] | np.ndarray | None = None,
+    title: str = "",
+    alarm: bool = False,
+) -> Figure:
+    """Backbone curves ((k, 2) or (k, 3) arrays, n_segments arcs of equal sample counts each) at
+    the instants ``times``, coloured by time; base, junctions and tip marked; gravity ``g``
+    drawn (and z pointing down when g is along +z: a hanging robot); ``alarm`` draws the title
+    in red."""
     dim = shapes[0].shape[1]
+    tt = np.asarray(times, dtype=float)
     fig = plt.figure(figsize=(6.5, 7) if dim == 3 else (7, 6.5))
     ax: Any = fig.add_subplot(projection="3d" if dim == 3 else None)
-    norm = Normalize(times[0], times[-1] if times[-1] > times[0] else times[0] + 1.0)
+    norm = Normalize(tt[0], tt[-1] if tt[-1] > tt[0] else tt[0] + 1.0)
     cmap = plt.get_cmap("viridis")
-    per = shapes[0].shape[0] // max(1, model.n)
-    joints = [per * (k + 1) - 1 for k in range(model.n)]
-    for pts, tk in zip(shapes, times, strict=True):
+    per = shapes[0].shape[0] // max(1, n_segments)
+    joints = [per * (k + 1) - 1 for k in range(n_segments)]
+    for pts, tk in zip(shapes, tt, strict=True):
         c = cmap(norm(tk))
         ax.plot(*pts.T, color=c, lw=1.5)
         ax.plot(*pts[joints[:-1]].T, "o", color=c, ms=3.5, mec="k", mew=0.3)
@@ -325,7 +317,8 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
         ax.plot([], [], "o", color="0.6", mec="k", mew=0.3, ms=3.5, label="segment junctions")
     ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
     lo, hi = _fit_limits(np.vstack(shapes))
-    _gravity_arrow(ax, np.asarray(model.params.g, dtype=float), lo, hi)
+    g_vec = np.zeros(dim) if g is None else np.asarray(g, dtype=float)
+    _gravity_arrow(ax, g_vec, lo, hi)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     if dim == 3:
@@ -335,7 +328,7 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_locator(MaxNLocator(4))
         ax.set_zlabel("z [m]")
-        if np.asarray(model.params.g)[2] > 0:
+        if g_vec[2] > 0:
             ax.invert_zaxis()  # hanging: gravity along +z of the base frame, drawn downwards
     else:
         ax.set_aspect("equal")
@@ -350,9 +343,8 @@ def shape_figure(model: Any, res: Any, n_shapes: int = 9, title: str = "") -> Fi
         pad=-0.06 if dim == 3 else 0.04,
         label="t [s]",
     )
-    full = _status_title(title, res)
-    if full:
-        ax.set_title(full, fontsize=9, color="C3" if res.status != "ok" else "k")
+    if title:
+        ax.set_title(title, fontsize=9, color="C3" if alarm else "k")
     return fig
 
 
