@@ -316,7 +316,7 @@ def shapes_figure(
     if len(joints) > 1:
         ax.plot([], [], "o", color="0.6", mec="k", mew=0.3, ms=3.5, label="segment junctions")
     ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
-    lo, hi = _fit_limits(np.vstack(shapes))
+    lo, hi = _fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
     g_vec = np.zeros(dim) if g is None else np.asarray(g, dtype=float)
     _gravity_arrow(ax, g_vec, lo, hi)
     ax.set_xlim(lo[0], hi[0])
@@ -348,11 +348,15 @@ def shapes_figure(
     return fig
 
 
-def _fit_limits(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-axis limits around the points with a 10 % margin (5 cm at least)."""
+def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis limits around the points with a 10 % margin (5 cm at least), each side widened
+    about its centre to at least ``min_ratio`` of the longest (an equal-aspect plot stays
+    readable)."""
     lo, hi = pts.min(0), pts.max(0)
     pad = np.maximum(0.1 * (hi - lo), 0.05)
-    return lo - pad, hi + pad
+    lo, hi = lo - pad, hi + pad
+    grow = np.maximum(min_ratio * (hi - lo).max() - (hi - lo), 0.0) / 2
+    return lo - grow, hi + grow
 
 
 def _gravity_arrow(ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:

@@ -165,12 +165,14 @@ def test_shape_figure(models, name) -> None:
         labels = {t.get_text() for t in ax.get_legend().get_texts()}
         assert {"base", "tip"} <= labels and any(s.startswith("gravity g (9.81") for s in labels)
         assert ("segment junctions" in labels) == (model.n > 1)
-        # the limits hug the motion: within 10 % + 5 cm of the points on every axis
+        # the limits hug the motion: within 10 % + 5 cm of the points on every axis (a planar
+        # side widened to 0.6 of the longest)
         pts = np.vstack([model.backbone(res["plant.q_true"][i]) for i in (0, 50, 100, 150, 200)])
         lims = [ax.get_xlim(), ax.get_ylim()] + ([sorted(ax.get_zlim())] if pts.shape[1] == 3 else [])
+        longest = max(np.ptp(p) * 1.2 + 0.1 for p in pts.T)
         for (lo, hi), p in zip(lims, pts.T, strict=True):
-            pad = max(0.1 * np.ptp(p), 0.05) + 1e-9
-            assert p.min() - pad <= lo + 1e-9 and hi - 1e-9 <= p.max() + pad
+            side = max(np.ptp(p) * 1.2 + 0.1, 0.6 * longest if pts.shape[1] == 2 else 0.0)
+            assert hi - lo <= side + 1e-9
             assert lo <= p.min() and hi >= p.max()
     finally:
         plt.close(fig)
