@@ -335,7 +335,7 @@ def shapes_figure(
         ax.grid(alpha=0.3)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="upper left" if dim == 3 else "best")
     fig.colorbar(
         ScalarMappable(norm=norm, cmap=cmap),
         ax=ax,
