@@ -73,6 +73,24 @@ class ClosedLoopResult:
         return path
 
 
+def signal_buffers(rows: int, n: int, nc: int, nu: int, npi: int) -> dict[str, np.ndarray]:
+    """The recorded signals of a closed-loop run, NaN until written: (rows, width) each, for n
+    plant coordinates, nc controlled ones, nu inputs and npi estimates."""
+    width = {
+        "plant.q": n,
+        "plant.qd": n,
+        "plant.q_true": n,
+        "plant.qd_true": n,
+        "reference.q_d": nc,
+        "reference.qd_d": nc,
+        "reference.qdd_d": nc,
+        "controller.tau": nu,
+        "controller.pi_hat": npi,
+        "controller.e": nc,
+    }
+    return {name: np.full((rows, k), np.nan) for name, k in width.items()}
+
+
 def simulate(
     plant: Plant,
     controller: Controller,
@@ -107,18 +125,7 @@ def simulate(
     rows = np.unique(np.r_[np.arange(0, n_steps + 1, every), n_steps])  # recorded steps
     N1 = rows.size
     n, nu, npi = plant.nq, controller.nu, controller.n_pi
-    sig = {
-        "plant.q": np.full((N1, n), np.nan),
-        "plant.qd": np.full((N1, n), np.nan),
-        "plant.q_true": np.full((N1, n), np.nan),
-        "plant.qd_true": np.full((N1, n), np.nan),
-        "reference.q_d": np.full((N1, nc), np.nan),
-        "reference.qd_d": np.full((N1, nc), np.nan),
-        "reference.qdd_d": np.full((N1, nc), np.nan),
-        "controller.tau": np.full((N1, nu), np.nan),
-        "controller.pi_hat": np.full((N1, npi), np.nan),
-        "controller.e": np.full((N1, nc), np.nan),
-    }
+    sig = signal_buffers(N1, n, nc, nu, npi)
     tau_out = np.zeros(nu)  # the controller's outputs before its first step
     e_out = np.zeros(nc)
     status, message, k_last = "ok", "", N1 - 1

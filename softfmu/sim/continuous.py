@@ -24,7 +24,7 @@ from ..control.reference import Reference
 from ..control.slotine_li import SlotineLi
 from ..errors import ParameterError, StateError
 from ..runtime.integrator import Integrator, IntegratorSettings
-from .closed_loop import ClosedLoopResult
+from .closed_loop import ClosedLoopResult, signal_buffers
 from .continuous_kernel import LoopKernelSet
 from .plant import Plant
 
@@ -122,18 +122,7 @@ def simulate_continuous(
     t0 = plant.t
     z = np.concatenate([plant.x, controller.pi_hat, [t0]])
     N1 = n_steps + 1
-    sig = {
-        "plant.q": np.full((N1, n), np.nan),
-        "plant.qd": np.full((N1, n), np.nan),
-        "plant.q_true": np.full((N1, n), np.nan),
-        "plant.qd_true": np.full((N1, n), np.nan),
-        "reference.q_d": np.full((N1, nc), np.nan),
-        "reference.qd_d": np.full((N1, nc), np.nan),
-        "reference.qdd_d": np.full((N1, nc), np.nan),
-        "controller.tau": np.full((N1, nu), np.nan),
-        "controller.pi_hat": np.full((N1, lay.n_pi), np.nan),
-        "controller.e": np.full((N1, nc), np.nan),
-    }
+    sig = signal_buffers(N1, n, nc, nu, lay.n_pi)
     w = np.zeros(lay.nw)
     status, message, k_last = "ok", "", n_steps
     for k in range(N1):
