@@ -274,6 +274,12 @@ def test_vectorized_reference_equals_its_channels() -> None:
         got = np.array(ref.sample(float(t)))
         want = np.array([ch(float(t)) for ch in chans]).T
         assert np.array_equal(got, want)  # bit for bit: both are the libm evaluation
+    # the block form the closed loop uses: row k is sample(t_k), bit for bit
+    ts = 0.1 + np.arange(57) * 0.0731
+    block = ref.sample_block(ts)
+    for k, t in enumerate(ts):
+        for got_k, want_k in zip(block, ref.sample(float(t)), strict=True):
+            assert np.array_equal(got_k[k], want_k)
 
 
 def test_reference_is_the_libm_evaluation_a_c_twin_makes() -> None:

@@ -37,6 +37,7 @@ from ..fileio import atomic_path
 from .plant import Plant
 
 SCHEMES = ("jacobi", "gauss-seidel")
+_BLOCK = 256  # reference samples computed together
 
 
 @dataclass
@@ -130,10 +131,18 @@ def simulate(
     e_out = np.zeros(nc)
     status, message, k_last = "ok", "", N1 - 1
     row = 0
+    gs = scheme == "gauss-seidel"
+    step_c, step_p = controller.step, plant.step
+    next_row = int(rows[0])
+    block = np.empty((0, 0))
+    R: tuple[np.ndarray, ...] = (block, block, block)
     for k in range(n_steps + 1):
         t = t0 + k * h
-        r = reference.sample(t)
-        if k == rows[row]:
+        i = k % _BLOCK
+        if i == 0:  # the reference at the next _BLOCK points in one call (bit-identical to sample)
+            R = reference.sample_block(t0 + np.arange(k, min(k + _BLOCK, n_steps + 1)) * h)
+        r = (R[0][i], R[1][i], R[2][i])
+        if k == next_row:
             sig["plant.q"][row], sig["plant.qd"][row] = plant.q, plant.qd
             sig["plant.q_true"][row], sig["plant.qd_true"][row] = plant.q_true, plant.qd_true
             sig["reference.q_d"][row], sig["reference.qd_d"][row], sig["reference.qdd_d"][row] = r
@@ -143,11 +152,13 @@ def simulate(
                 e_out,
             )
             row += 1
+            next_row = int(rows[row]) if row < N1 else -1
         if k == n_steps:
             break
         try:
-            out = controller.step(plant.q[:nc], plant.qd[:nc], *r, h)
-            plant.step(h, out.tau if scheme == "gauss-seidel" else tau_out)
+            y = plant.y
+            out = step_c(y[:nc], y[n : n + nc], *r, h)
+            step_p(h, out.tau if gs else tau_out)
         except StateError as exc:
             status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", row - 1
             break
