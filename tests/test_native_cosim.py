@@ -145,3 +145,23 @@ def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> N
         for k, v in ma[i].items():
             assert v == pytest.approx(mb[i][k], rel=1e-12, abs=1e-14, nan_ok=True), (i, k)
         np.testing.assert_allclose(sa[i]["controller.tau"], sb[i]["controller.tau"], rtol=1e-12, atol=1e-14)
+
+
+def test_scenario_paper_runs_scenario3_and_its_paper_set_through_the_native_fmus(
+    systems: Path, tmp_path: Path
+) -> None:
+    """``softfmu scenario paper``'s FMU rows: the default and ``paper`` sets through the native
+    FMUs with each set's step and exchange (``paper``: Gauss–Seidel, 0.25 ms), equal to the
+    library's ``paper`` run; without a build the command says what is missing."""
+    from softfmu.scenarios.cli import _fmu_rows
+
+    lines = _fmu_rows(systems, False, stop_time=0.05)
+    rows = [ln for ln in lines if ln.startswith(("| nominal |", "| paper |"))]
+    assert rows[0].startswith("| nominal | jacobi, 0.005 s | ok |")
+    assert rows[1].startswith("| paper | gauss-seidel, 0.00025 s | ok |") and len(rows) == 2
+    lib = load("robot3d", ["paper"], {"experiment.stop": 0.05, "experiment.record_every": 1}).run()
+    res = run_ssp(systems / "native" / "robot3d.ssp", "paper", stop_time=0.05, algorithm=None)
+    assert res.status == "ok" and res.info["h"] == 0.00025 and res.info["algorithm"] == "gauss-seidel"
+    np.testing.assert_array_equal(res.t, lib.t)
+    assert _rel(res, lib.signals) < 1e-12
+    assert _fmu_rows(tmp_path, False)[-1].startswith(f"not run: {tmp_path / 'native' / 'robot3d.ssp'}")

@@ -158,6 +158,44 @@ PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+#: the parameter sets of scenario 3 run through the native FMUs (the default and ``paper``)
+FMU_SETS: tuple[str, ...] = ("nominal", "paper")
+
+
+def _fmu_rows(ssp_dir: Path, progress: bool, stop_time: float | None = None) -> list[str]:
+    """Scenario 3's default and ``paper`` through the native FMUs and softfmu's master (the
+    set's step and exchange), with the library's metrics; a note if the SSP is not built."""
+    from ..cosim.master import run_ssp
+    from ..progress import fraction_bar
+    from .scenario import load
+
+    ssp = ssp_dir / "native" / "robot3d.ssp"
+    lines = ["", f"## Scenario 3 through the native FMUs (`softfmu run {ssp} --parameter-set SET`)", ""]
+    if not ssp.exists():
+        lines.append(f"not run: {ssp} does not exist (`softfmu build` makes it)")
+        print(lines[-1], flush=True)
+        return lines
+    lines += [
+        "| set | exchange, step | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
+        "| peak e after dist. | max ‖π̂‖ | max abs τ | real time × |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    record = ("plant.q_true", "reference.q_d", "controller.tau", "controller.pi_hat")
+    for set_name in FMU_SETS:
+        bar = fraction_bar(f"{ssp.name} {set_name}") if progress else None
+        res: Any = run_ssp(  # a CosimResult: the metrics read it as a closed-loop result
+            ssp, set_name, stop_time=stop_time, algorithm=None, record=record, progress=bar, max_steps=10**6
+        )
+        m = load(res.info["scenario"], res.info["scenario_variants"]).metrics(res).as_dict()
+        keys = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
+        cells = [set_name, f"{res.info['algorithm']}, {res.info['h']:g} s", res.status]
+        cells += [f"{m[k]:.4g}" for k in keys]
+        cells.append(f"{res.info['real_time_factor']:.3g}")
+        lines.append("| " + " | ".join(cells) + " |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def _paper(args: argparse.Namespace) -> int:
     """Every run and comparison of the tables in docs/scenarios.md; writes ``summary.md`` and the plots."""
     from .compare import compare, markdown_table
@@ -182,6 +220,7 @@ def _paper(args: argparse.Namespace) -> int:
         cells.append(f"{s['real_time_factor']:.3g}")
         lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
+    lines += _fmu_rows(Path(args.ssp_dir), not args.quiet)
     lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
     for name, variants in PAPER_COMPARISONS:
         lines += [
@@ -267,6 +306,11 @@ def add_commands(sub: Any) -> None:
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)
     pp.add_argument("--quiet", action="store_true")
+    pp.add_argument(
+        "--ssp-dir",
+        default="ssp",
+        help="where `softfmu build` put the SSPs (scenario 3 runs through SSP_DIR/native)",
+    )
     pp.set_defaults(func=_paper)
     sg = ss.add_parser(
         "singularity", help="the classical (φ, θ, δL) model against (Δx, Δy, δL) through the straight shape"
