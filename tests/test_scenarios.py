@@ -189,8 +189,8 @@ def test_scenario1_uniform_adaptation_gain_tracks_all_segments_in_the_continuous
 
 @pytest.mark.slow
 def test_scenario3_paper_gains_full_run() -> None:
-    # 100 s, 400 000 steps of 0.25 ms; measured RMS e 0.0117 over [20, 50), 0.0111 over
-    # [70, 100] s; mean ‖e‖₂ 0.038 and 0.038; max ‖π̂‖ 67 (still creeping up at 100 s)
+    # 100 s, 400 000 steps of 0.25 ms; measured RMS e 0.0120 over [20, 50), 0.0112 over
+    # [70, 100] s; mean ‖e‖₂ 0.039 and 0.038; max ‖π̂‖ 67 (still creeping up at 100 s)
     sc = load("robot3d", ["paper"])
     res = sc.run()
     m = sc.metrics(res)
@@ -203,9 +203,13 @@ def test_scenario3_paper_gains_full_run() -> None:
 @pytest.mark.slow
 def test_scenario3_paper_plant_and_gains_track_in_the_continuous_loop() -> None:
     # point masses + Λ = 7, K_d = 13, K_π = 2: the sampled loop is unstable down to 1 µs; the
-    # continuous one tracks (measured over 10 s: RMS 0.050 over [0, 1), 0.029 over [8, 10))
-    sc = load("robot3d", ["paper_continuous"], {"experiment.stop": 10.0})
+    # continuous one tracks the whole 100 s (measured: RMS 0.065 over [1, 2), 0.029 over
+    # [8, 10), 0.0121 over [20, 50), 0.0117 over [70, 100]; mean ‖e‖₂ 0.040 and 0.040; max
+    # ‖π̂‖ 60; 28 substeps per 5 ms interval; ~25 min on the loaded development machine)
+    sc = load("robot3d", ["paper_continuous"])
     res = sc.run()
-    assert res.status == "ok" and res.info["loop"] == "continuous"
+    m = sc.metrics(res)
+    assert res.status == "ok" and res.info["loop"] == "continuous" and res.t[-1] == 100.0
     assert _tail(res, 8, 10.001) < 0.045 and _tail(res, 8, 10.001) < 0.7 * _tail(res, 1, 2)
-    assert sc.metrics(res).pi_hat_max < 50
+    assert m.rms_e < 0.016 and m.rms_e_dist < 0.016 and m.e_norm < 0.055
+    assert m.pi_hat_max < 120
