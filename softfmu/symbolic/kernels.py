@@ -17,29 +17,62 @@ W = [[0, I], [−B⁻¹K, −B⁻¹D]], with B taken at the step start.  A stage
     (B + hγ D + h²γ² K) u_v = hγ (B r_v − hγ K r_q),    u_q = hγ (r_q + u_v)
 
 whose matrix is symmetric positive definite (one Cholesky factorisation per step).
+
+A model with an O(n) formulation hands :func:`build` its own terms and a
+:class:`MassOperator`: the stage is then solved as
+u_v = hγ (r_v − M⁻¹((hγD + h²γ²K) r_v + hγK r_q)), M = B + hγD + h²γ²K (the same equation),
+with M factored once per step and each M⁻¹ an O(n) recursion instead of a dense Cholesky.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Protocol
+
 import casadi as ca
 
 from .. import ros34pw2 as tab
-from .lagrangian import Mechanics, dynamics
+from .lagrangian import Dynamics, Mechanics, dynamics
 from .linalg import chol_factor, chol_solve, chol_solve_factored
 
 SX = ca.SX
 
 
-def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
-    """All standard functions of one model; ``name`` prefixes every function name."""
-    d = dynamics(mech)
+class MassOperator(Protocol):
+    """M = B(q) + diag(a) as a factorisation and its solves (SX in mech.q, mech.p)."""
+
+    def factor(self, armature: SX) -> SX:
+        """The factorisation of B + diag(armature) as one vector."""
+        ...
+
+    def solve(self, F: SX, b: SX) -> SX:
+        """M⁻¹ b for a factorisation F (a symbol shaped as :meth:`factor`'s result)."""
+        ...
+
+
+def build(
+    mech: Mechanics,
+    name: str,
+    terms: Dynamics | None = None,
+    forward: Callable[[SX, SX], SX] | None = None,
+    solver: MassOperator | None = None,
+) -> dict[str, ca.Function]:
+    """All standard functions of one model; ``name`` prefixes every function name.
+
+    By default every term comes from the Lagrangian of ``mech`` (:func:`.lagrangian.dynamics`)
+    and q̈ from a Cholesky solve of B; a model may supply its own ``terms``, ``forward``
+    (a callable (tau, f_ext) -> q̈) and stage ``solver`` instead."""
+    d = dynamics(mech) if terms is None else terms
     q, qd, p = mech.q, mech.qd, mech.p
     nu = mech.A.shape[1]
     tau = SX.sym("tau", nu)
     f_ext = SX.sym("f_ext", mech.dim * len(mech.tips))
     x, u = ca.vertcat(q, qd), ca.vertcat(tau, f_ext)
-    rhs = mech.A @ tau + d.J_tip.T @ f_ext - d.Cqd - d.G - mech.K @ q - mech.D @ qd
-    qdd = chol_solve(d.B, rhs)
+    if forward is None:
+        rhs = mech.A @ tau + d.J_tip.T @ f_ext - d.Cqd - d.G - mech.K @ q - mech.D @ qd
+        qdd = chol_solve(d.B, rhs)
+    else:
+        qdd = forward(tau, f_ext)
 
     f: dict[str, ca.Function] = {}
     f["dyn"] = ca.Function(f"{name}_dyn", [x, u, p], [qdd], ["x", "u", "p"], ["qdd"])
@@ -54,11 +87,13 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
     f["energy"] = ca.Function(
         f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
     )
-    f["step"] = _step(mech, x, u, qdd, d.B, name)
+    f["step"] = _step(mech, x, u, qdd, d.B, name, solver)
     return f
 
 
-def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Function:
+def _step(
+    mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str, solver: MassOperator | None = None
+) -> ca.Function:
     """The ROS34PW2 step as an MX graph over three compact SX functions — the start
     (q̈ and the Cholesky factor of B + hγD + h²γ²K), the dynamics (called once per later stage)
     and the stage solve (once per stage) — so the generated code holds each only once: a
@@ -68,32 +103,43 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
     h = SX.sym("h")
     hg = h * tab.GAMMA
     K, D = mech.K, mech.D
-    L = chol_factor(B + hg * D + hg**2 * K)
-    tril = [(i, j) for i in range(n) for j in range(i + 1)]
     cse = {"cse": True}
-    start = ca.Function(
-        f"{name}_step_start", [x, u, p, h], [qdd, ca.vertcat(*[L[i][j] for i, j in tril]), B], cse
-    )
-    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd], cse)
-    r, Lv, Bs = SX.sym("r", 2 * n), SX.sym("L", len(tril)), SX.sym("B", n, n)
-    Lm = [[SX(0)] * n for _ in range(n)]
-    for k, (i, j) in enumerate(tril):
-        Lm[i][j] = Lv[k]
+    r = SX.sym("r", 2 * n)
     rq, rv = r[:n], r[n:]
-    uv = chol_solve_factored(Lm, hg * (Bs @ rv - hg * (K @ rq)))
-    stage = ca.Function(f"{name}_step_stage", [r, Lv, Bs, p, h], [ca.vertcat(hg * (rq + uv), uv)], cse)
+    if solver is None:
+        L = chol_factor(B + hg * D + hg**2 * K)
+        tril = [(i, j) for i in range(n) for j in range(i + 1)]
+        start = ca.Function(
+            f"{name}_step_start", [x, u, p, h], [qdd, ca.vertcat(*[L[i][j] for i, j in tril]), B], cse
+        )
+        Lv, Bs = SX.sym("L", len(tril)), SX.sym("B", n, n)
+        Lm = [[SX(0)] * n for _ in range(n)]
+        for k, (i, j) in enumerate(tril):
+            Lm[i][j] = Lv[k]
+        uv = chol_solve_factored(Lm, hg * (Bs @ rv - hg * (K @ rq)))
+        stage_in = [Lv, Bs]
+    else:  # M = B + diag(hγ D + h²γ² K) factored by the model (D, K diagonal)
+        if not (ca.is_equal(K, ca.diag(ca.diag(K))) and ca.is_equal(D, ca.diag(ca.diag(D)))):
+            raise ValueError("a MassOperator needs diagonal K and D")
+        Fx = solver.factor(hg * ca.diag(D) + hg**2 * ca.diag(K))
+        start = ca.Function(f"{name}_step_start", [x, u, p, h], [qdd, Fx], cse)
+        Fs = SX.sym("F", Fx.numel())
+        uv = hg * (rv - solver.solve(Fs, (hg * D + hg**2 * K) @ rv + hg * (K @ rq)))
+        stage_in = [Fs]
+    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd], cse)
+    stage = ca.Function(f"{name}_step_stage", [r, *stage_in, p, h], [ca.vertcat(hg * (rq + uv), uv)], cse)
 
     X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
-    qdd0, Lval, Bval = start(X, Uin, P, H)
+    qdd0, *fac = start(X, Uin, P, H)
     U: list[ca.MX] = []
     for i in range(tab.STAGES):
         xi = X + sum((a * U[j] for j, a in enumerate(tab.A[i]) if a != 0.0), ca.MX.zeros(2 * n))
         f_val = ca.vertcat(xi[n:], qdd0 if i == 0 else dyn(xi, Uin, P))
         ri = f_val + sum((c / H * U[j] for j, c in enumerate(tab.C[i]) if c != 0.0), ca.MX.zeros(2 * n))
-        U.append(stage(ri, Lval, Bval, P, H))
+        U.append(stage(ri, *fac, P, H))
     x_new = X + sum((mi * U[i] for i, mi in enumerate(tab.M) if mi != 0.0), ca.MX.zeros(2 * n))
     err_raw = sum((ei * U[i] for i, ei in enumerate(tab.E) if ei != 0.0), ca.MX.zeros(2 * n))
     # filtered estimate (I − hγW)⁻¹ err (Shampine's filter, as in RADAU5): the embedded
     # solution does not damp the stiff modes; one more stage solve
-    err = stage(err_raw / (H * tab.GAMMA), Lval, Bval, P, H)
+    err = stage(err_raw / (H * tab.GAMMA), *fac, P, H)
     return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])

@@ -15,20 +15,36 @@ Built = dict[str, ca.Function] | tuple[dict[str, ca.Function], dict[str, Any]]
 Builder = Callable[[int], Built]
 
 
+#: the paper's augmented formulation (a cross-check) is built up to this many segments
+PAPER_MAX_SEGMENTS = 8
+
+
 def _robot3d(n: int) -> Built:
+    """The production 3D robot: dynamics by O(n) recursions (:mod:`.recursive3d`)."""
     from ..params import Robot3DParams
-    from . import augmented, kernels, regressor, robot3d
+    from . import augmented, kernels, recursive3d, regressor, robot3d
 
     mech, kin = robot3d.mechanics(n)
-    fns = kernels.build(mech, f"robot3d_n{n}")
+    terms, forward, solver = recursive3d.model_terms(mech, n)
+    fns = kernels.build(mech, f"robot3d_n{n}", terms, forward, solver)
     fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
-    fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
+    if n <= PAPER_MAX_SEGMENTS:
+        fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
     reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}")
     fns.update(reg)
     return fns, {"regressor_columns": columns}
 
 
-BUILDERS: dict[str, Builder] = {"robot3d": _robot3d}
+def _robot3d_lagrangian(n: int) -> Built:
+    """The same robot from its expanded Lagrangian (the former production formulation, now
+    the oracle of the recursive one and its benchmark rival): dyn, terms, C, energy, step."""
+    from . import kernels, robot3d
+
+    mech, _ = robot3d.mechanics(n)
+    return kernels.build(mech, f"robot3d_lagrangian_n{n}")
+
+
+BUILDERS: dict[str, Builder] = {"robot3d": _robot3d, "robot3d_lagrangian": _robot3d_lagrangian}
 
 
 def _planar(n: int) -> Built:

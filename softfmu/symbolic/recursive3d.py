@@ -1,0 +1,336 @@
+"""The 3D PCC robot's dynamics by O(n) recursions (Newton–Euler and articulated body).
+
+Each segment i is one body on a smooth 3-DOF joint q_i = (Δx, Δy, δL) (convention C−).  The
+joint moves two things relative to the frame S_{i−1} at the segment's base: the segment's body
+(its mass m_i at the arc's centre of mass, its rotational inertia diag(I_i, I_i, 0) in the
+mid-arc frame) and the tip frame S_i that carries the rest of the chain.  Both motions are
+configuration dependent; they come from the smooth closed forms of :mod:`.pcc3d`, differentiated
+in the segment's own three variables only.
+
+Spatial vectors are in world coordinates at the world origin, motion (ω; v_O) and force
+(n_O; f), v_O the velocity of the body point that passes through the origin.  Per segment:
+
+* S_b, S_t (6×3): the motion subspaces of the body and of the tip frame; spatial velocities
+  V_b,i = V_{i−1} + S_b,i q̇_i and V_i = V_{i−1} + S_t,i q̇_i;
+* c_b, c_t (6,): the velocity-product accelerations Ṡ q̇ (q̈_i = 0), so that
+  A_b,i = A_{i−1} + S_b,i q̈_i + c_b,i and A_i = A_{i−1} + S_t,i q̈_i + c_t,i; gravity is the
+  base acceleration A_0 = (0; −g);
+* I_b (6×6): the body's spatial inertia, p_b = V_b ×* (I_b V_b) its velocity-product force.
+
+Recursions (each O(n)):
+
+* :func:`inverse_dynamics` (recursive Newton–Euler): τ = B q̈ + C q̇ + G − J_tipᵀ f_ext, with
+  τ_i = S_b,iᵀ f_b,i + S_t,iᵀ W_{i+1} and W_i the wrench the part beyond joint i needs;
+* :func:`forward_dynamics` (articulated body): q̈ from τ, with an optional diagonal "armature"
+  added to B (the step's B + hγD + h²γ²K), joint inertia D_i = S_bᵀ I_b S_b + S_tᵀ I^A S_t;
+* :func:`mass_matrix` (composite rigid body): B (dense output, O(n²) entries);
+* :class:`MassSolver`: (B + diag a)⁻¹ b as a factorisation (per segment S_t, U, chol D) made
+  once and O(n) solves, for the integrator's stage equations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..params import Robot3DParams
+from . import pcc3d
+from .lagrangian import Dynamics, Mechanics
+from .linalg import chol_factor, chol_solve_factored
+from .params import views
+
+SX = ca.SX
+
+
+def _spatial_w(R: SX, qj: SX) -> SX:
+    """w with [w q̇]× = Ṙ Rᵀ: the angular-velocity Jacobian of R(q_j) in its parent's frame."""
+    dR = ca.jacobian(ca.vec(R), qj)
+    return ca.horzcat(*[pcc3d.vee(ca.reshape(dR[:, k], 3, 3) @ R.T) for k in range(qj.numel())])
+
+
+def _crf(V: SX, f: SX) -> SX:
+    """V ×* f for a motion vector V = (ω; v) and a force vector f = (n; f)."""
+    w, v, n, fl = V[:3], V[3:], f[:3], f[3:]
+    return ca.vertcat(ca.cross(w, n) + ca.cross(v, fl), ca.cross(w, fl))
+
+
+def _spatial_inertia(m: SX, c: SX, I_c: SX) -> SX:
+    """Spatial inertia at the world origin of mass m at c with rotational inertia I_c (world)."""
+    cx = pcc3d.skew(c)
+    top = ca.horzcat(I_c + m * (cx.T @ cx), m * cx)
+    bottom = ca.horzcat(m * cx.T, m * SX.eye(3))
+    return ca.vertcat(top, bottom)
+
+
+def _motion_cols(Jw: SX, Jv: SX, point: SX) -> SX:
+    """Motion subspace (6×k) from angular Jacobian Jw and the linear one Jv of ``point``."""
+    return ca.vertcat(Jw, Jv + pcc3d.skew(point) @ Jw)
+
+
+def _wrench(point: SX, f: SX) -> SX:
+    """The spatial force at the origin of a force f applied at ``point``."""
+    return ca.vertcat(ca.cross(point, f), f)
+
+
+@dataclass
+class Segment:
+    """World-frame kinematics of one segment at (q, q̇) (see the module docstring)."""
+
+    Sb: SX
+    St: SX
+    cb: SX
+    ct: SX
+    Ib: SX
+    pb: SX
+    Vb: SX
+    tip: SX  # world position of the tip frame's origin
+    com: SX  # world position of the centre of mass
+    R_tip: SX
+    R_mid: SX
+    m: SX
+
+
+def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]:
+    """The forward kinematic pass: every segment's motion subspaces, biases and inertia."""
+    R, o = SX.eye(3), SX.zeros(3)
+    w, v = SX.zeros(3), SX.zeros(3)  # world angular velocity, velocity of the frame origin
+    out: list[Segment] = []
+    for j in range(n):
+        qj, qdj = q[3 * j : 3 * j + 3], qd[3 * j : 3 * j + 3]
+        L = L0[j] + qj[2]
+        R_loc = pcc3d.rotation(qj[0], qj[1])
+        Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
+        t_loc = pcc3d.translation(qj[0], qj[1], L)
+        c_loc = pcc3d.arc_com(qj[0], qj[1], L)
+        wt, wm = _spatial_w(R_loc, qj), _spatial_w(Rm_loc, qj)
+        dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
+        # relative rates in the parent frame and their derivatives at q̈_j = 0
+        Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
+        dWt, dWm = ca.jtimes(Wt, qj, qdj), ca.jtimes(Wm, qj, qdj)
+        dVt, dVc = ca.jtimes(Vt, qj, qdj), ca.jtimes(Vc, qj, qdj)
+
+        r_t, r_c = R @ t_loc, R @ c_loc
+        o_t, p_c = o + r_t, o + r_c
+        Om_t, Om_m, Vt_w, Vc_w = R @ Wt, R @ Wm, R @ Vt, R @ Vc
+        v_t = v + ca.cross(w, r_t) + Vt_w  # classical velocities of the tip origin and the CoM
+        v_c = v + ca.cross(w, r_c) + Vc_w
+        # d/dt of the world relative rates (parent rotating with ω)
+        aW_t = ca.cross(w, Om_t) + R @ dWt
+        aW_m = ca.cross(w, Om_m) + R @ dWm
+        aV_t = ca.cross(w, Vt_w) + R @ dVt
+        aV_c = ca.cross(w, Vc_w) + R @ dVc
+        St = _motion_cols(R @ wt, R @ dt, o_t)
+        Sb = _motion_cols(R @ wm, R @ dc, p_c)
+        # Ṡ q̇ = d/dt (Ω; V + P × Ω) at q̈ = 0
+        ct = ca.vertcat(aW_t, aV_t + ca.cross(v_t, Om_t) + ca.cross(o_t, aW_t))
+        cb = ca.vertcat(aW_m, aV_c + ca.cross(v_c, Om_m) + ca.cross(p_c, aW_m))
+
+        R_mid = R @ Rm_loc
+        z = R_mid[:, 2]
+        I_c = inertia[j] * (SX.eye(3) - z @ z.T)  # R diag(I, I, 0) Rᵀ
+        Ib = _spatial_inertia(m[j], p_c, I_c)
+        w_m = w + Om_m
+        Vb = ca.vertcat(w_m, v_c - ca.cross(w_m, p_c))
+        pb = _crf(Vb, Ib @ Vb)
+        out.append(Segment(Sb, St, cb, ct, Ib, pb, Vb, o_t, p_c, R @ R_loc, R_mid, m[j]))
+        R, o, w, v = R @ R_loc, o_t, w + Om_t, v_t
+    return out
+
+
+def _ext_wrenches(segs: list[Segment], f_ext: SX | None) -> list[SX]:
+    """The spatial forces at the origin of the world tip forces f_ext (3n,), per tip."""
+    if f_ext is None:
+        return [SX.zeros(6) for _ in segs]
+    return [_wrench(s.tip, f_ext[3 * i : 3 * i + 3]) for i, s in enumerate(segs)]
+
+
+def inverse_dynamics(segs: list[Segment], qdd: SX, gravity: SX, f_ext: SX | None = None) -> SX:
+    """τ = B q̈ + C q̇ + G − J_tipᵀ f_ext (3n,) by recursive Newton–Euler.
+
+    The velocities are those the segments were built with (q̇ = 0 segments give B q̈ + G)."""
+    n = len(segs)
+    A = ca.vertcat(SX.zeros(3), -gravity)
+    fb = []
+    for i, s in enumerate(segs):
+        qi = qdd[3 * i : 3 * i + 3]
+        Ab = A + s.Sb @ qi + s.cb
+        fb.append(s.Ib @ Ab + s.pb)
+        A = A + s.St @ qi + s.ct
+    ext = _ext_wrenches(segs, f_ext)
+    tau: list[SX] = [SX.zeros(3)] * n
+    W = SX.zeros(6)  # the wrench the part beyond tip i needs (tip forces included)
+    for i in range(n - 1, -1, -1):
+        T = W - ext[i]
+        tau[i] = segs[i].Sb.T @ fb[i] + segs[i].St.T @ T
+        W = fb[i] + T
+    return ca.vertcat(*tau)
+
+
+def _chol3(D: SX) -> list[list[SX]]:
+    return chol_factor(D)
+
+
+def _solve_cols(L: list[list[SX]], M: SX) -> SX:
+    """L⁻¹ M for a lower-triangular L (forward substitution, column by column)."""
+    k = len(L)
+    cols = []
+    for c in range(M.shape[1]):
+        y = [SX(0)] * k
+        for i in range(k):
+            y[i] = (M[i, c] - sum((L[i][j] * y[j] for j in range(i)), SX(0))) / L[i][i]
+        cols.append(ca.vertcat(*y))
+    return ca.horzcat(*cols)
+
+
+def forward_dynamics(
+    segs: list[Segment], tau: SX, gravity: SX, f_ext: SX | None = None, armature: SX | None = None
+) -> SX:
+    """q̈ with (B + diag(armature)) q̈ + C q̇ + G − J_tipᵀ f_ext = τ, by the articulated-body
+    algorithm (three passes, O(n))."""
+    n = len(segs)
+    ext = _ext_wrenches(segs, f_ext)
+    IA, pA = SX.zeros(6, 6), -ext[n - 1]
+    Us: list[SX] = [SX()] * n
+    Ls: list[list[list[SX]]] = [[]] * n
+    us: list[SX] = [SX()] * n
+    for i in range(n - 1, -1, -1):
+        s = segs[i]
+        U = s.Ib @ s.Sb + IA @ s.St
+        D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St)
+        if armature is not None:
+            D = D + ca.diag(armature[3 * i : 3 * i + 3])
+        L = _chol3(D)
+        u = tau[3 * i : 3 * i + 3] - s.Sb.T @ (s.Ib @ s.cb + s.pb) - s.St.T @ (IA @ s.ct + pA)
+        Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
+        Dinv_u = chol_solve_factored(L, u)
+        IA_new = s.Ib + IA - Y.T @ Y
+        pA_new = s.Ib @ s.cb + s.pb + IA @ s.ct + pA + U @ Dinv_u
+        Us[i], Ls[i], us[i] = U, L, u
+        IA = IA_new
+        pA = pA_new - (ext[i - 1] if i > 0 else SX.zeros(6))
+    A = ca.vertcat(SX.zeros(3), -gravity)
+    qdd = []
+    for i, s in enumerate(segs):
+        qi = chol_solve_factored(Ls[i], us[i] - Us[i].T @ A)
+        qdd.append(qi)
+        A = A + s.St @ qi + s.ct
+    return ca.vertcat(*qdd)
+
+
+def mass_matrix(segs: list[Segment]) -> SX:
+    """B (3n × 3n) by the composite rigid body algorithm: B_jj = S_bᵀ I_b S_b + S_tᵀ I^C S_t,
+    B_ij = S_t,iᵀ (I_b,j S_b,j + I^C_{j+1} S_t,j) for i < j (I^C: the bodies beyond tip j)."""
+    n = len(segs)
+    blocks: list[list[SX]] = [[SX.zeros(3, 3)] * n for _ in range(n)]
+    IC = SX.zeros(6, 6)
+    for j in range(n - 1, -1, -1):
+        s = segs[j]
+        U = s.Ib @ s.Sb + IC @ s.St
+        blocks[j][j] = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IC @ s.St)
+        for i in range(j):
+            blocks[i][j] = segs[i].St.T @ U
+            blocks[j][i] = blocks[i][j].T
+        IC = IC + s.Ib
+    return ca.vertcat(*[ca.horzcat(*row) for row in blocks])
+
+
+def tip_jacobian(segs: list[Segment]) -> SX:
+    """J_tip (3n × 3n): the linear Jacobian of each tip origin, tips stacked."""
+    n = len(segs)
+    rows = []
+    for k in range(n):
+        P = segs[k].tip
+        cols = [segs[j].St[3:, :] - pcc3d.skew(P) @ segs[j].St[:3, :] for j in range(k + 1)]
+        cols += [SX.zeros(3, 3)] * (n - k - 1)
+        rows.append(ca.horzcat(*cols))
+    return ca.vertcat(*rows)
+
+
+def kinetic_energy(segs: list[Segment]) -> SX:
+    return sum((0.5 * ca.dot(s.Vb, s.Ib @ s.Vb) for s in segs), SX(0))
+
+
+def gravity_potential(segs: list[Segment], gravity: SX) -> SX:
+    return sum((-s.m * ca.dot(gravity, s.com) for s in segs), SX(0))
+
+
+#: numbers stored per segment by :class:`MassSolver`: S_t (18), U (18), chol(D) (6)
+FACTOR_PER_SEGMENT = 42
+
+
+class MassSolver:
+    """(B(q) + diag a)⁻¹ b in O(n): :meth:`factor` once per configuration (the articulated
+    inertias at q̇ = 0, no gravity), then :meth:`solve` per right-hand side (two passes)."""
+
+    def __init__(self, q: SX, L0: SX, m: SX, inertia: SX, n: int) -> None:
+        """q (3n,) and the parameter symbols: rest lengths L0, masses m, inertias (n,)."""
+        self.q, self.n = q, n
+        self.segs = segments(q, SX.zeros(3 * n), L0, m, inertia, n)
+
+    def factor(self, armature: SX) -> SX:
+        """The factorisation (FACTOR_PER_SEGMENT · n,) of B + diag(armature)."""
+        parts: list[SX] = [SX.zeros(0)] * self.n
+        IA = SX.zeros(6, 6)
+        for i in range(self.n - 1, -1, -1):
+            s = self.segs[i]
+            U = s.Ib @ s.Sb + IA @ s.St
+            D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[3 * i : 3 * i + 3])
+            L = _chol3(D)
+            Y = _solve_cols(L, U.T)
+            IA = s.Ib + IA - Y.T @ Y
+            lower = [L[r][c] for r in range(3) for c in range(r + 1)]
+            parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
+        return ca.vertcat(*parts)
+
+    def solve(self, F: SX, b: SX) -> SX:
+        """x = (B + diag a)⁻¹ b from a factorisation F of :meth:`factor`."""
+        n, k = self.n, FACTOR_PER_SEGMENT
+        St, U, L = [], [], []
+        for i in range(n):
+            blk = F[k * i : k * (i + 1)]
+            St.append(ca.reshape(blk[:18], 6, 3))
+            U.append(ca.reshape(blk[18:36], 6, 3))
+            lo = blk[36:42]
+            L.append([[lo[0], SX(0), SX(0)], [lo[1], lo[2], SX(0)], [lo[3], lo[4], lo[5]]])
+        z: list[SX] = [SX.zeros(3)] * n
+        pA = SX.zeros(6)
+        for i in range(n - 1, -1, -1):
+            u = b[3 * i : 3 * i + 3] - St[i].T @ pA
+            z[i] = u
+            pA = pA + U[i] @ chol_solve_factored(L[i], u)
+        A = SX.zeros(6)
+        x = []
+        for i in range(n):
+            xi = chol_solve_factored(L[i], z[i] - U[i].T @ A)
+            x.append(xi)
+            A = A + St[i] @ xi
+        return ca.vertcat(*x)
+
+
+def model_terms(mech: Mechanics, n: int) -> tuple[Dynamics, Callable[[SX, SX], SX], MassSolver]:
+    """The recursive formulation of the robot ``mech`` (:func:`.robot3d.mechanics`): its
+    terms (B by CRBA, C q̇ and G by RNEA, J_tip, energies), its forward dynamics
+    (tau, f_ext) -> q̈ by ABA, and the stage solver of the integrator."""
+    q, qd = mech.q, mech.qd
+    P = views(Robot3DParams, mech.p, n)
+    g = P["g"]
+    zero = SX.zeros(3 * n)
+    moving = segments(q, qd, P["L0"], P["m"], P["inertia"], n)
+    still = segments(q, zero, P["L0"], P["m"], P["inertia"], n)
+    d = Dynamics(
+        mech,
+        B=mass_matrix(still),
+        Cqd=inverse_dynamics(moving, zero, SX.zeros(3)),
+        G=inverse_dynamics(still, zero, g),
+        J_tip=tip_jacobian(still),
+        T=kinetic_energy(moving),
+        U_gravity=gravity_potential(still, g),
+        U_elastic=0.5 * ca.dot(q, mech.K @ q),
+    )
+
+    def forward(tau: SX, f_ext: SX) -> SX:
+        return forward_dynamics(moving, mech.A @ tau - mech.K @ q - mech.D @ qd, g, f_ext)
+
+    return d, forward, MassSolver(q, P["L0"], P["m"], P["inertia"], n)

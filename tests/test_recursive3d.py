@@ -1,0 +1,139 @@
+"""The 3D robot's O(n) recursive formulation (softfmu/symbolic/recursive3d.py) against its
+oracle, the expanded Lagrangian formulation of the same robot (kernels.build on the lumped-mass
+Mechanics): every model function at random states, bent and straight (Δ = 0), with the rod
+inertia and with point masses.  Both are evaluated by CasADi's VM (nothing compiled)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from softfmu.params import Robot3DParams
+from softfmu.symbolic import kernels, recursive3d, robot3d
+
+from .conftest import random_params
+
+TOL = 1e-12
+
+
+@functools.cache
+def formulations(n: int) -> tuple[dict[str, ca.Function], dict[str, ca.Function]]:
+    """(oracle, recursive) functions of n segments."""
+    mech, _ = robot3d.mechanics(n)
+    oracle = kernels.build(mech, f"oracle_n{n}")
+    terms, forward, solver = recursive3d.model_terms(mech, n)
+    new = kernels.build(mech, f"recursive_n{n}", terms, forward, solver)
+    return oracle, new
+
+
+def _rel(a: Any, b: Any) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:  # a CasADi column against a flat array
+        a, b = a.ravel(), b.ravel()
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+def _states(n: int, rng: np.random.Generator) -> list[tuple[str, Robot3DParams, np.ndarray, np.ndarray]]:
+    out = []
+    for inertia in (True, False):
+        for straight in (False, True):
+            params = random_params(n, rng, inertia)
+            q = rng.uniform(-1.0, 1.0, 3 * n)
+            q[2::3] *= 0.2
+            if straight:
+                q[0::3] = q[1::3] = 0.0
+            label = ("rod" if inertia else "points") + (", Δ = 0" if straight else "")
+            out.append((label, params, q, rng.normal(size=3 * n)))
+    # one segment straight, the others bent
+    params = random_params(n, rng)
+    q = rng.uniform(-1.0, 1.0, 3 * n)
+    q[0:2] = 0.0
+    out.append(("rod, Δ_1 = 0", params, q, rng.normal(size=3 * n)))
+    return out
+
+
+def _check(n: int) -> None:
+    oracle, new = formulations(n)
+    rng = np.random.default_rng(100 + n)
+    for label, params, q, qd in _states(n, rng):
+        p = params.vector()
+        u = rng.normal(size=6 * n)
+        x = np.r_[q, qd]
+        where = f"n={n}, {label}"
+        names = oracle["terms"].name_out()
+        for a, b, name in zip(oracle["terms"](q, qd, p), new["terms"](q, qd, p), names, strict=True):
+            assert _rel(b, a) <= TOL, f"{name}: {where}: {_rel(b, a):.2e}"
+        for a, b, name in zip(oracle["energy"](x, p), new["energy"](x, p), ("T", "U_g", "U_e"), strict=True):
+            assert _rel(b, a) <= TOL, f"{name}: {where}"
+        assert _rel(new["C"](q, qd, p), oracle["C"](q, qd, p)) <= TOL, f"C: {where}"
+        # forward dynamics: the solve amplifies rounding by cond(B); the oracle's own Cholesky
+        # error is of the same size, so compare the backward error B Δq̈ against the forces
+        qdd_o = np.asarray(oracle["dyn"](x, u, p)).ravel()
+        qdd_n = np.asarray(new["dyn"](x, u, p)).ravel()
+        # (1e-12 with the rod inertia, cond(B) ≤ 1e4 here; point masses reach cond(B) ≈ 1e7,
+        # where either formulation's solve is only good to ~ε cond(B))
+        B = np.asarray(oracle["terms"](q, qd, p)[0])
+        points = params.inertia[0] == 0
+        solve_tol = max(TOL, 10 * np.finfo(float).eps * np.linalg.cond(B)) if points else TOL
+        B_dq = B @ (qdd_n - qdd_o)
+        scale = np.abs(B).max() * np.abs(qdd_o).max() if points else np.abs(B @ qdd_o).max()
+        assert np.abs(B_dq).max() <= TOL * scale, f"dyn: {where}"
+        assert _rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {_rel(qdd_n, qdd_o):.2e}"
+        for h in (1e-4, 1e-2):
+            xo, eo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
+            xn, en = (np.asarray(v).ravel() for v in new["step"](x, u, p, h))
+            assert _rel(xn, xo) <= solve_tol, f"step x_new, h={h}: {where}: {_rel(xn, xo):.2e}"
+            assert np.abs(en - eo).max() <= solve_tol * np.abs(xo).max(), f"step err, h={h}: {where}"
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_recursive_equals_lagrangian(n: int) -> None:
+    _check(n)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [5, 6, 7, 8])
+def test_recursive_equals_lagrangian_long_chains(n: int) -> None:
+    _check(n)
+
+
+def test_mass_solver_solves_shifted_mass_matrix() -> None:
+    """(B + diag a)⁻¹ b from the O(n) factorisation against a dense solve (n = 3)."""
+    n = 3
+    mech, _ = robot3d.mechanics(n)
+    terms, _, solver = recursive3d.model_terms(mech, n)
+    a, b = ca.SX.sym("a", 3 * n), ca.SX.sym("b", 3 * n)
+    F = solver.factor(a)
+    Fs = ca.SX.sym("F", F.numel())
+    solve = ca.Function("s", [Fs, b], [solver.solve(Fs, b)])
+    fac = ca.Function("f", [mech.q, a, mech.p], [F, terms.B])
+    rng = np.random.default_rng(7)
+    for inertia in (True, False):
+        p = random_params(n, rng, inertia).vector()
+        q = rng.uniform(-1, 1, 3 * n)
+        arm = rng.uniform(0, 2, 3 * n)
+        Fv, B = fac(q, arm, p)
+        rhs = rng.normal(size=3 * n)
+        ref = np.linalg.solve(np.asarray(B) + np.diag(arm), rhs)
+        assert _rel(solve(Fv, rhs), ref) <= 1e-13
+    assert recursive3d.FACTOR_PER_SEGMENT * n == F.numel()
+
+
+def test_inverse_dynamics_inverts_forward_dynamics() -> None:
+    """RNEA(q, q̇, ABA(q, q̇, τ)) = τ with tip forces (n = 3, no oracle involved)."""
+    n = 3
+    q, qd, tau, fe = (ca.SX.sym(s, 3 * n) for s in ("q", "qd", "tau", "fe"))
+    L0, m, inertia = (ca.SX.sym(s, n) for s in ("L0", "m", "I"))
+    g = ca.SX.sym("g", 3)
+    segs = recursive3d.segments(q, qd, L0, m, inertia, n)
+    qdd = recursive3d.forward_dynamics(segs, tau, g, fe)
+    back = recursive3d.inverse_dynamics(segs, qdd, g, fe)
+    f = ca.Function("f", [q, qd, tau, fe, L0, m, inertia, g], [back])
+    rng = np.random.default_rng(3)
+    args = [rng.uniform(-1, 1, 3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n)]
+    args += [rng.uniform(0.5, 1.5, n), rng.uniform(0.5, 2, n), rng.uniform(0.02, 0.2, n), rng.normal(size=3)]
+    assert _rel(f(*args), args[2]) <= 1e-13
