@@ -40,14 +40,24 @@ from . import pcc3d
 from .lagrangian import Dynamics, Mechanics
 from .linalg import chol_factor, chol_solve_factored
 from .params import views
+from .smooth import g_w, sinc_w
 
 SX = ca.SX
 
 
-def _spatial_w(R: SX, qj: SX) -> SX:
-    """w with [w q̇]× = Ṙ Rᵀ: the angular-velocity Jacobian of R(q_j) in its parent's frame."""
-    dR = ca.jacobian(ca.vec(R), qj)
-    return ca.horzcat(*[pcc3d.vee(ca.reshape(dR[:, k], 3, 3) @ R.T) for k in range(qj.numel())])
+def _spatial_w(dx: SX, dy: SX, scale: float) -> SX:
+    """w (3×3) with [w q̇_j]× = Ṙ Rᵀ for R = pcc3d.rotation(scale Δx, scale Δy), in closed form.
+
+    R = exp([r]×) with r = scale (Δy, −Δx, 0), so Ṙ Rᵀ = [J_l(r) ṙ]× with the left Jacobian
+    J_l(r) = I + (1 − cos Δ)/Δ² [r]× + (Δ − sin Δ)/Δ³ [r]×², i.e. ½ sinc²(Δ/2) and g(Δ)
+    (smooth at Δ = 0); ∂r/∂q_j has the columns scale (0, −1, 0), scale (1, 0, 0), 0."""
+    r = scale * ca.vertcat(dy, -dx, 0)
+    w = scale**2 * (dx**2 + dy**2)
+    rx = pcc3d.skew(r)
+    Jl = SX.eye(3) + (sinc_w(w / 4) ** 2 / 2) * rx + g_w(w) * (rx @ rx)
+    dr = SX.zeros(3, 3)
+    dr[1, 0], dr[0, 1] = -scale, scale
+    return Jl @ dr
 
 
 def _crf(V: SX, f: SX) -> SX:
@@ -104,7 +114,7 @@ def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]
         Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
         t_loc = pcc3d.translation(qj[0], qj[1], L)
         c_loc = pcc3d.arc_com(qj[0], qj[1], L)
-        wt, wm = _spatial_w(R_loc, qj), _spatial_w(Rm_loc, qj)
+        wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
         dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
         # relative rates in the parent frame and their derivatives at q̈_j = 0
         Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
