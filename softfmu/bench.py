@@ -140,6 +140,11 @@ def main(args: argparse.Namespace) -> int:
     if getattr(args, "fmus_only", False):
         main_fmus(args)
         return 0
+    if getattr(args, "kernels", False):
+        from .kernel_bench import main_kernels
+
+        main_kernels(args)
+        return 0
     print("3D PCC robot (inertia = m L0²/12, hanging), medians over", args.repeat, "blocks")
     _header()
     for n in args.segments:

@@ -78,6 +78,19 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--segments", type=int, nargs="*", default=[1, 2, 4, 8])
     b.add_argument("--repeat", type=int, default=5)
     b.add_argument("--fmus-only", action="store_true", help="only the FMU step through fmpy")
+    b.add_argument(
+        "--kernels",
+        action="store_true",
+        help="only the 3D robot's f and step kernels, recursive against Lagrangian, per --segments "
+        "(interleaved rounds: --repeat)",
+    )
+    b.add_argument(
+        "--lagrangian-max",
+        type=int,
+        default=8,
+        metavar="N",
+        help="--kernels: build the Lagrangian rival up to N segments (default 8; it compiles slowly)",
+    )
     b.add_argument("--cosim-only", action="store_true", help="only the scenarios' SSPs through the master")
     b.add_argument(
         "--native",

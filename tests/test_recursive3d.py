@@ -21,11 +21,12 @@ TOL = 1e-12
 
 
 @functools.cache
-def formulations(n: int) -> tuple[dict[str, ca.Function], dict[str, ca.Function]]:
-    """(oracle, recursive) functions of n segments."""
+def formulations(n: int, split: bool = False) -> tuple[dict[str, ca.Function], dict[str, ca.Function]]:
+    """(oracle, recursive) functions of n segments; ``split``: dyn and step as MX graphs over
+    the per-segment functions."""
     mech, _ = robot3d.mechanics(n)
     oracle = kernels.build(mech, f"oracle_n{n}")
-    terms, forward, solver = recursive3d.model_terms(mech, n)
+    terms, forward, solver = recursive3d.model_terms(mech, n, split)
     new = kernels.build(mech, f"recursive_n{n}", terms, forward, solver)
     return oracle, new
 
@@ -56,8 +57,8 @@ def _states(n: int, rng: np.random.Generator) -> list[tuple[str, Robot3DParams, 
     return out
 
 
-def _check(n: int) -> None:
-    oracle, new = formulations(n)
+def _check(n: int, split: bool = False) -> None:
+    oracle, new = formulations(n, split)
     rng = np.random.default_rng(100 + n)
     for label, params, q, qd in _states(n, rng):
         p = params.vector()
@@ -90,15 +91,17 @@ def _check(n: int) -> None:
             assert np.abs(en - eo).max() <= solve_tol * np.abs(xo).max(), f"step err, h={h}: {where}"
 
 
+@pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
-def test_recursive_equals_lagrangian(n: int) -> None:
-    _check(n)
+def test_recursive_equals_lagrangian(n: int, split: bool) -> None:
+    _check(n, split)
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("n", [5, 6, 7, 8])
-def test_recursive_equals_lagrangian_long_chains(n: int) -> None:
-    _check(n)
+def test_recursive_equals_lagrangian_long_chains(n: int, split: bool) -> None:
+    _check(n, split)
 
 
 def test_mass_solver_solves_shifted_mass_matrix() -> None:

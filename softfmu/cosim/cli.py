@@ -57,6 +57,8 @@ def _build(args: argparse.Namespace) -> int:
         return 0
     from ..fmu.build import build_all
 
+    if args.segments:
+        return _build_segments(args)
     paths = build_all(args.out)
     print(f"{len(paths)} FMUs and {Path(args.out) / 'README.md'}")
     ssps = build_ssps(args.ssp_dir, args.out)
@@ -72,6 +74,30 @@ def _build(args: argparse.Namespace) -> int:
         ssps = build_native_ssps(args.ssp_dir, Path(args.out) / "native")
         print(f"{len(ssps)} native SSP systems: {', '.join(str(p) for p in ssps)}")
     return 0
+
+
+def _build_segments(args: argparse.Namespace) -> int:
+    """``softfmu build --segments N ...``: the 3D robot's plant FMU for each N (and its native
+    twin), nothing else."""
+    from ..errors import ParameterError
+    from ..fmu.build import build_all
+    from ..fmu.spec import plant_spec
+
+    bad = [n for n in args.segments if not 1 <= n <= MAX_SEGMENTS]
+    if bad:
+        raise ParameterError(f"--segments must be in 1..{MAX_SEGMENTS}, got {bad[0]}.")
+    specs = [plant_spec("robot3d", n) for n in dict.fromkeys(args.segments)]
+    paths = build_all(args.out, specs)
+    if args.kind == "both":
+        from ..native.build import build_all_native
+
+        twins = {p.stem: p for p in paths}
+        build_all_native(twins, Path(args.out) / "native", specs)
+    return 0
+
+
+#: the largest number of segments ``softfmu build --segments`` accepts
+MAX_SEGMENTS = 16
 
 
 # -- run --------------------------------------------------------------------------------------
@@ -449,6 +475,14 @@ def add_commands(sub: Any) -> None:
         default="both",
         help="both (default): the pythonfmu FMUs and SSPs and their native twins (<out>/native, "
         "<ssp-dir>/native); pythonfmu: only the former",
+    )
+    b.add_argument(
+        "--segments",
+        type=int,
+        nargs="+",
+        metavar="N",
+        help="only the 3D robot's plant FMU of N segments (1..16; repeatable values: 4 8 16), "
+        "both kinds unless --kind pythonfmu; no SSP systems",
     )
     b.add_argument(
         "--sources-only",

@@ -27,7 +27,7 @@ with M factored once per step and each M⁻¹ an O(n) recursion instead of a den
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import casadi as ca
 
@@ -50,18 +50,38 @@ class MassOperator(Protocol):
         ...
 
 
+@runtime_checkable
+class SplitOperator(Protocol):
+    """A model whose forward dynamics and stage solves are MX graphs over small per-segment
+    functions (code size independent of n): q̈, the step start (q̈ and the factorisation of
+    B + diag(armature)), M⁻¹ b and (diag K, diag D), all on MX."""
+
+    split: bool
+
+    def qdd(self, x: ca.MX, u: ca.MX, p: ca.MX) -> ca.MX: ...
+
+    def start(self, x: ca.MX, u: ca.MX, p: ca.MX, armature: ca.MX) -> tuple[ca.MX, ca.MX]: ...
+
+    def solve(self, F: ca.MX, b: ca.MX) -> ca.MX: ...
+
+    def stiffness_damping(self, p: ca.MX) -> tuple[ca.MX, ca.MX]: ...
+
+
 def build(
     mech: Mechanics,
     name: str,
     terms: Dynamics | None = None,
     forward: Callable[[SX, SX], SX] | None = None,
-    solver: MassOperator | None = None,
+    solver: MassOperator | SplitOperator | None = None,
+    christoffel: bool = True,
 ) -> dict[str, ca.Function]:
     """All standard functions of one model; ``name`` prefixes every function name.
 
     By default every term comes from the Lagrangian of ``mech`` (:func:`.lagrangian.dynamics`)
     and q̈ from a Cholesky solve of B; a model may supply its own ``terms``, ``forward``
-    (a callable (tau, f_ext) -> q̈) and stage ``solver`` instead."""
+    (a callable (tau, f_ext) -> q̈) and stage ``solver`` instead; a split solver
+    (:class:`SplitOperator`) also gives ``dyn``.  ``christoffel``: whether to build ``C``
+    (O(n³) by AD of B: 1.3e6 instructions for the 3D robot at n = 16)."""
     d = dynamics(mech) if terms is None else terms
     q, qd, p = mech.q, mech.qd, mech.p
     nu = mech.A.shape[1]
@@ -75,7 +95,11 @@ def build(
         qdd = forward(tau, f_ext)
 
     f: dict[str, ca.Function] = {}
-    f["dyn"] = ca.Function(f"{name}_dyn", [x, u, p], [qdd], ["x", "u", "p"], ["qdd"])
+    if isinstance(solver, SplitOperator):
+        X, Uin, P = ca.MX.sym("x", x.numel()), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel())
+        f["dyn"] = ca.Function(f"{name}_dyn", [X, Uin, P], [solver.qdd(X, Uin, P)], ["x", "u", "p"], ["qdd"])
+    else:
+        f["dyn"] = ca.Function(f"{name}_dyn", [x, u, p], [qdd], ["x", "u", "p"], ["qdd"])
     f["terms"] = ca.Function(
         f"{name}_terms",
         [q, qd, p],
@@ -83,7 +107,8 @@ def build(
         ["q", "qd", "p"],
         ["B", "Cqd", "G", "A", "J_tip", "K", "D"],
     )
-    f["C"] = ca.Function(f"{name}_C", [q, qd, p], [d.christoffel_C()], ["q", "qd", "p"], ["C"])
+    if christoffel:
+        f["C"] = ca.Function(f"{name}_C", [q, qd, p], [d.christoffel_C()], ["q", "qd", "p"], ["C"])
     f["energy"] = ca.Function(
         f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
     )
@@ -92,7 +117,13 @@ def build(
 
 
 def _step(
-    mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str, solver: MassOperator | None = None
+    mech: Mechanics,
+    x: SX,
+    u: SX,
+    qdd: SX,
+    B: SX,
+    name: str,
+    solver: MassOperator | SplitOperator | None = None,
 ) -> ca.Function:
     """The ROS34PW2 step as an MX graph over three compact SX functions — the start
     (q̈ and the Cholesky factor of B + hγD + h²γ²K), the dynamics (called once per later stage)
@@ -106,7 +137,9 @@ def _step(
     cse = {"cse": True}
     r = SX.sym("r", 2 * n)
     rq, rv = r[:n], r[n:]
-    if solver is None:
+    if isinstance(solver, SplitOperator):
+        start, dyn, stage = _split_stage_functions(solver, n, u.numel(), p.numel(), name)
+    elif solver is None:
         L = chol_factor(B + hg * D + hg**2 * K)
         tril = [(i, j) for i in range(n) for j in range(i + 1)]
         start = ca.Function(
@@ -126,8 +159,9 @@ def _step(
         Fs = SX.sym("F", Fx.numel())
         uv = hg * (rv - solver.solve(Fs, (hg * D + hg**2 * K) @ rv + hg * (K @ rq)))
         stage_in = [Fs]
-    dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd], cse)
-    stage = ca.Function(f"{name}_step_stage", [r, *stage_in, p, h], [ca.vertcat(hg * (rq + uv), uv)], cse)
+    if not isinstance(solver, SplitOperator):
+        dyn = ca.Function(f"{name}_step_dyn", [x, u, p], [qdd], cse)
+        stage = ca.Function(f"{name}_step_stage", [r, *stage_in, p, h], [ca.vertcat(hg * (rq + uv), uv)], cse)
 
     X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
     qdd0, *fac = start(X, Uin, P, H)
@@ -143,3 +177,23 @@ def _step(
     # solution does not damp the stiff modes; one more stage solve
     err = stage(err_raw / (H * tab.GAMMA), *fac, P, H)
     return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])
+
+
+def _split_stage_functions(
+    solver: SplitOperator, n: int, nu: int, n_p: int, name: str
+) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """start (x, u, p, h) -> (q̈, F), dyn (x, u, p) -> q̈ and stage (r, F, p, h) -> (u_q, u_v)
+    as MX graphs over the solver's per-segment functions; the stage solves
+    (B + hγD + h²γ²K) u_v = hγ (B r_v − hγ K r_q) as
+    u_v = hγ (r_v − M⁻¹((hγD + h²γ²K) r_v + hγK r_q))."""
+    X, U, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
+    hg = H * tab.GAMMA
+    k, d = solver.stiffness_damping(P)
+    qdd0, F = solver.start(X, U, P, hg * d + hg**2 * k)
+    start = ca.Function(f"{name}_step_start", [X, U, P, H], [qdd0, F])
+    dyn = ca.Function(f"{name}_step_dyn", [X, U, P], [solver.qdd(X, U, P)])
+    r, Fs = ca.MX.sym("r", 2 * n), ca.MX.sym("F", F.numel())
+    rq, rv = r[:n], r[n:]
+    uv = hg * (rv - solver.solve(Fs, (hg * d + hg**2 * k) * rv + hg * (k * rq)))
+    stage = ca.Function(f"{name}_step_stage", [r, Fs, P, H], [ca.vertcat(hg * (rq + uv), uv)])
+    return start, dyn, stage

@@ -102,50 +102,58 @@ class Segment:
     m: SX
 
 
+def _segment(
+    R: SX, o: SX, w: SX, v: SX, qj: SX, qdj: SX, L0: SX, m: SX, inertia: SX
+) -> tuple[Segment, SX, SX]:
+    """One segment on a parent frame of world pose (R, o), angular velocity w and origin
+    velocity v: its :class:`Segment` and the tip frame's (w, v)."""
+    L = L0 + qj[2]
+    R_loc = pcc3d.rotation(qj[0], qj[1])
+    Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
+    t_loc = pcc3d.translation(qj[0], qj[1], L)
+    c_loc = pcc3d.arc_com(qj[0], qj[1], L)
+    wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
+    dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
+    # relative rates in the parent frame and their derivatives at q̈_j = 0
+    Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
+    dWt, dWm = ca.jtimes(Wt, qj, qdj), ca.jtimes(Wm, qj, qdj)
+    dVt, dVc = ca.jtimes(Vt, qj, qdj), ca.jtimes(Vc, qj, qdj)
+
+    r_t, r_c = R @ t_loc, R @ c_loc
+    o_t, p_c = o + r_t, o + r_c
+    Om_t, Om_m, Vt_w, Vc_w = R @ Wt, R @ Wm, R @ Vt, R @ Vc
+    v_t = v + ca.cross(w, r_t) + Vt_w  # classical velocities of the tip origin and the CoM
+    v_c = v + ca.cross(w, r_c) + Vc_w
+    # d/dt of the world relative rates (parent rotating with ω)
+    aW_t = ca.cross(w, Om_t) + R @ dWt
+    aW_m = ca.cross(w, Om_m) + R @ dWm
+    aV_t = ca.cross(w, Vt_w) + R @ dVt
+    aV_c = ca.cross(w, Vc_w) + R @ dVc
+    St = _motion_cols(R @ wt, R @ dt, o_t)
+    Sb = _motion_cols(R @ wm, R @ dc, p_c)
+    # Ṡ q̇ = d/dt (Ω; V + P × Ω) at q̈ = 0
+    ct = ca.vertcat(aW_t, aV_t + ca.cross(v_t, Om_t) + ca.cross(o_t, aW_t))
+    cb = ca.vertcat(aW_m, aV_c + ca.cross(v_c, Om_m) + ca.cross(p_c, aW_m))
+
+    R_mid = R @ Rm_loc
+    z = R_mid[:, 2]
+    I_c = inertia * (SX.eye(3) - z @ z.T)  # R diag(I, I, 0) Rᵀ
+    Ib = _spatial_inertia(m, p_c, I_c)
+    w_m = w + Om_m
+    Vb = ca.vertcat(w_m, v_c - ca.cross(w_m, p_c))
+    pb = _crf(Vb, Ib @ Vb)
+    return Segment(Sb, St, cb, ct, Ib, pb, Vb, o_t, p_c, R @ R_loc, R_mid, m), w + Om_t, v_t
+
+
 def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]:
     """The forward kinematic pass: every segment's motion subspaces, biases and inertia."""
     R, o = SX.eye(3), SX.zeros(3)
     w, v = SX.zeros(3), SX.zeros(3)  # world angular velocity, velocity of the frame origin
     out: list[Segment] = []
     for j in range(n):
-        qj, qdj = q[3 * j : 3 * j + 3], qd[3 * j : 3 * j + 3]
-        L = L0[j] + qj[2]
-        R_loc = pcc3d.rotation(qj[0], qj[1])
-        Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
-        t_loc = pcc3d.translation(qj[0], qj[1], L)
-        c_loc = pcc3d.arc_com(qj[0], qj[1], L)
-        wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
-        dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
-        # relative rates in the parent frame and their derivatives at q̈_j = 0
-        Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
-        dWt, dWm = ca.jtimes(Wt, qj, qdj), ca.jtimes(Wm, qj, qdj)
-        dVt, dVc = ca.jtimes(Vt, qj, qdj), ca.jtimes(Vc, qj, qdj)
-
-        r_t, r_c = R @ t_loc, R @ c_loc
-        o_t, p_c = o + r_t, o + r_c
-        Om_t, Om_m, Vt_w, Vc_w = R @ Wt, R @ Wm, R @ Vt, R @ Vc
-        v_t = v + ca.cross(w, r_t) + Vt_w  # classical velocities of the tip origin and the CoM
-        v_c = v + ca.cross(w, r_c) + Vc_w
-        # d/dt of the world relative rates (parent rotating with ω)
-        aW_t = ca.cross(w, Om_t) + R @ dWt
-        aW_m = ca.cross(w, Om_m) + R @ dWm
-        aV_t = ca.cross(w, Vt_w) + R @ dVt
-        aV_c = ca.cross(w, Vc_w) + R @ dVc
-        St = _motion_cols(R @ wt, R @ dt, o_t)
-        Sb = _motion_cols(R @ wm, R @ dc, p_c)
-        # Ṡ q̇ = d/dt (Ω; V + P × Ω) at q̈ = 0
-        ct = ca.vertcat(aW_t, aV_t + ca.cross(v_t, Om_t) + ca.cross(o_t, aW_t))
-        cb = ca.vertcat(aW_m, aV_c + ca.cross(v_c, Om_m) + ca.cross(p_c, aW_m))
-
-        R_mid = R @ Rm_loc
-        z = R_mid[:, 2]
-        I_c = inertia[j] * (SX.eye(3) - z @ z.T)  # R diag(I, I, 0) Rᵀ
-        Ib = _spatial_inertia(m[j], p_c, I_c)
-        w_m = w + Om_m
-        Vb = ca.vertcat(w_m, v_c - ca.cross(w_m, p_c))
-        pb = _crf(Vb, Ib @ Vb)
-        out.append(Segment(Sb, St, cb, ct, Ib, pb, Vb, o_t, p_c, R @ R_loc, R_mid, m[j]))
-        R, o, w, v = R @ R_loc, o_t, w + Om_t, v_t
+        seg, w, v = _segment(R, o, w, v, q[3 * j : 3 * j + 3], qd[3 * j : 3 * j + 3], L0[j], m[j], inertia[j])
+        out.append(seg)
+        R, o = seg.R_tip, seg.tip
     return out
 
 
@@ -194,6 +202,27 @@ def _solve_cols(L: list[list[SX]], M: SX) -> SX:
     return ca.horzcat(*cols)
 
 
+def _aba_back(
+    Sb: SX, St: SX, cb: SX, ct: SX, Ib: SX, pb: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
+) -> tuple[SX, list[list[SX]], SX, SX, SX]:
+    """One segment of the articulated-body backward pass: from the tip subtree's articulated
+    inertia IA and bias pA to (U, chol D, u) of the joint and the parent's (IA, pA)."""
+    U = Ib @ Sb + IA @ St
+    D = Sb.T @ (Ib @ Sb) + St.T @ (IA @ St)
+    if armature is not None:
+        D = D + ca.diag(armature)
+    L = _chol3(D)
+    u = tau - Sb.T @ (Ib @ cb + pb) - St.T @ (IA @ ct + pA)
+    Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
+    return U, L, u, Ib + IA - Y.T @ Y, Ib @ cb + pb + IA @ ct + pA + U @ chol_solve_factored(L, u)
+
+
+def _aba_forward(U: SX, L: list[list[SX]], u: SX, St: SX, ct: SX, A: SX) -> tuple[SX, SX]:
+    """One segment of the forward pass: q̈_i and the tip frame's spatial acceleration."""
+    qi = chol_solve_factored(L, u - U.T @ A)
+    return qi, A + St @ qi + ct
+
+
 def forward_dynamics(
     segs: list[Segment], tau: SX, gravity: SX, f_ext: SX | None = None, armature: SX | None = None
 ) -> SX:
@@ -207,25 +236,16 @@ def forward_dynamics(
     us: list[SX] = [SX()] * n
     for i in range(n - 1, -1, -1):
         s = segs[i]
-        U = s.Ib @ s.Sb + IA @ s.St
-        D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St)
-        if armature is not None:
-            D = D + ca.diag(armature[3 * i : 3 * i + 3])
-        L = _chol3(D)
-        u = tau[3 * i : 3 * i + 3] - s.Sb.T @ (s.Ib @ s.cb + s.pb) - s.St.T @ (IA @ s.ct + pA)
-        Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
-        Dinv_u = chol_solve_factored(L, u)
-        IA_new = s.Ib + IA - Y.T @ Y
-        pA_new = s.Ib @ s.cb + s.pb + IA @ s.ct + pA + U @ Dinv_u
-        Us[i], Ls[i], us[i] = U, L, u
-        IA = IA_new
-        pA = pA_new - (ext[i - 1] if i > 0 else SX.zeros(6))
+        arm = None if armature is None else armature[3 * i : 3 * i + 3]
+        tau_i = tau[3 * i : 3 * i + 3]
+        Us[i], Ls[i], us[i], IA, pA = _aba_back(s.Sb, s.St, s.cb, s.ct, s.Ib, s.pb, IA, pA, tau_i, arm)
+        if i > 0:
+            pA = pA - ext[i - 1]
     A = ca.vertcat(SX.zeros(3), -gravity)
     qdd = []
     for i, s in enumerate(segs):
-        qi = chol_solve_factored(Ls[i], us[i] - Us[i].T @ A)
+        qi, A = _aba_forward(Us[i], Ls[i], us[i], s.St, s.ct, A)
         qdd.append(qi)
-        A = A + s.St @ qi + s.ct
     return ca.vertcat(*qdd)
 
 
@@ -319,10 +339,14 @@ class MassSolver:
         return ca.vertcat(*x)
 
 
-def model_terms(mech: Mechanics, n: int) -> tuple[Dynamics, Callable[[SX, SX], SX], MassSolver]:
+def model_terms(
+    mech: Mechanics, n: int, split: bool = False
+) -> tuple[Dynamics, Callable[[SX, SX], SX], MassSolver | SplitRecursion]:
     """The recursive formulation of the robot ``mech`` (:func:`.robot3d.mechanics`): its
     terms (B by CRBA, C q̇ and G by RNEA, J_tip, energies), its forward dynamics
-    (tau, f_ext) -> q̈ by ABA, and the stage solver of the integrator."""
+    (tau, f_ext) -> q̈ by ABA, and the stage solver of the integrator: inlined SX
+    (:class:`MassSolver`) or, with ``split``, MX graphs over per-segment functions
+    (:class:`SplitRecursion`, which then also gives ``dyn``)."""
     q, qd = mech.q, mech.qd
     P = views(Robot3DParams, mech.p, n)
     g = P["g"]
@@ -343,4 +367,154 @@ def model_terms(mech: Mechanics, n: int) -> tuple[Dynamics, Callable[[SX, SX], S
     def forward(tau: SX, f_ext: SX) -> SX:
         return forward_dynamics(moving, mech.A @ tau - mech.K @ q - mech.D @ qd, g, f_ext)
 
+    if split:
+        return d, forward, SplitRecursion(mech, n)
     return d, forward, MassSolver(q, P["L0"], P["m"], P["inertia"], n)
+
+
+def _lvec(L: list[list[SX]]) -> SX:
+    return ca.vertcat(*[L[r][c] for r in range(3) for c in range(r + 1)])
+
+
+def _lmat(v: SX) -> list[list[SX]]:
+    return [[v[0], SX(0), SX(0)], [v[1], v[2], SX(0)], [v[3], v[4], v[5]]]
+
+
+def _segment_functions() -> dict[str, ca.Function]:
+    """The per-segment steps of the recursions as SX functions, the same for every segment
+    and every n: called from an MX graph, the generated code holds each once."""
+    sym = SX.sym
+    R, o, w, v, qj, qdj = sym("R", 3, 3), sym("o", 3), sym("w", 3), sym("v", 3), sym("qj", 3), sym("qdj", 3)
+    L0, m, inertia = sym("L0"), sym("m"), sym("I")
+    seg, w_new, v_new = _segment(R, o, w, v, qj, qdj, L0, m, inertia)
+    cse = {"cse": True}
+    fns = {
+        "segment": ca.Function(
+            "sf_segment",
+            [R, o, w, v, qj, qdj, L0, m, inertia],
+            [seg.Sb, seg.St, seg.cb, seg.ct, seg.Ib, seg.pb, seg.tip, seg.R_tip, w_new, v_new],
+            cse,
+        ),
+    }
+    Sb, St, cb, ct = sym("Sb", 6, 3), sym("St", 6, 3), sym("cb", 6), sym("ct", 6)
+    Ib, pb = sym("Ib", 6, 6), sym("pb", 6)
+    IA, pA, tau, arm, A = sym("IA", 6, 6), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
+    U, L, u, IA_new, pA_new = _aba_back(Sb, St, cb, ct, Ib, pb, IA, pA, tau)
+    fns["aba_back"] = ca.Function(
+        "sf_aba_back", [Sb, St, cb, ct, Ib, pb, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
+    )
+    Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
+    qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
+    fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
+    zero6 = SX.zeros(6)
+    U, L, _, IA_new, _ = _aba_back(Sb, St, zero6, zero6, Ib, zero6, IA, zero6, SX.zeros(3), arm)
+    fns["factor"] = ca.Function("sf_factor", [Sb, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
+    b = sym("b", 3)
+    z = b - St.T @ pA
+    fns["solve_back"] = ca.Function(
+        "sf_solve_back", [St, Us, Lv, pA, b], [z, pA + Us @ chol_solve_factored(_lmat(Lv), z)], cse
+    )
+    xi, A_new = _aba_forward(Us, _lmat(Lv), us, St, zero6, A)
+    fns["solve_forward"] = ca.Function("sf_solve_forward", [St, Us, Lv, us, A], [xi, A_new], cse)
+    return fns
+
+
+class SplitRecursion:
+    """The recursions as MX graphs over :func:`_segment_functions`: generated code and compile
+    time independent of n (the integrator's step and the forward dynamics of long chains).
+
+    Implements the integrator's split stage interface: :meth:`qdd`, :meth:`start`,
+    :meth:`solve` and :meth:`stiffness_damping`, all on MX."""
+
+    split = True
+
+    def __init__(self, mech: Mechanics, n: int) -> None:
+        self.n = n
+        self.fns = _segment_functions()
+        q, qd, p = mech.q, mech.qd, mech.p
+        tau = SX.sym("tau", mech.A.shape[1])
+        self._gen = ca.Function(
+            "sf_generalised_force", [q, qd, tau, p], [mech.A @ tau - mech.K @ q - mech.D @ qd], {"cse": True}
+        )
+        self._kd = ca.Function("sf_stiffness_damping", [p], [ca.diag(mech.K), ca.diag(mech.D)])
+
+    def stiffness_damping(self, p: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """(diag K, diag D)."""
+        k, d = self._kd(p)
+        return k, d
+
+    def _views(self, p: ca.MX) -> dict[str, ca.MX]:
+        return {f.name: p[s] for f, s in Robot3DParams.layout(self.n)}
+
+    def _kinematics(self, q: ca.MX, qd: ca.MX, p: ca.MX) -> list[list[ca.MX]]:
+        P = self._views(p)
+        R, o, w, v = ca.MX.eye(3), ca.MX.zeros(3), ca.MX.zeros(3), ca.MX.zeros(3)
+        out: list[list[ca.MX]] = []
+        for j in range(self.n):
+            sl = slice(3 * j, 3 * j + 3)
+            res: list[ca.MX] = self.fns["segment"].call(
+                [R, o, w, v, q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
+            )
+            out.append(res)
+            o, R, w, v = res[6], res[7], res[8], res[9]
+        return out
+
+    def _forward(self, segs: list[list[ca.MX]], gen: ca.MX, f_ext: ca.MX, g: ca.MX) -> ca.MX:
+        n = self.n
+        forces = [f_ext[3 * i : 3 * i + 3] for i in range(n)]
+        ext = [ca.vertcat(ca.cross(s[6], f), f) for s, f in zip(segs, forces, strict=True)]
+        IA, pA = ca.MX.zeros(6, 6), -ext[n - 1]
+        back: list[list[ca.MX]] = [[]] * n
+        for i in range(n - 1, -1, -1):
+            Sb, St, cb, ct, Ib, pb = segs[i][:6]
+            U, Lv, u, IA, pA = self.fns["aba_back"](Sb, St, cb, ct, Ib, pb, IA, pA, gen[3 * i : 3 * i + 3])
+            back[i] = [U, Lv, u]
+            if i > 0:
+                pA = pA - ext[i - 1]
+        A = ca.vertcat(ca.MX.zeros(3), -g)
+        qdd = []
+        for i in range(n):
+            qi, A = self.fns["aba_forward"](*back[i], segs[i][1], segs[i][3], A)
+            qdd.append(qi)
+        return ca.vertcat(*qdd)
+
+    def qdd(self, x: ca.MX, u: ca.MX, p: ca.MX) -> ca.MX:
+        """Forward dynamics q̈(x, u, p), u = (τ, f_ext)."""
+        return self._qdd(x, u, p)[0]
+
+    def _qdd(self, x: ca.MX, u: ca.MX, p: ca.MX) -> tuple[ca.MX, list[list[ca.MX]]]:
+        N = 3 * self.n
+        q, qd, tau, f_ext = x[:N], x[N:], u[:N], u[N:]
+        segs = self._kinematics(q, qd, p)
+        gen = self._gen(q, qd, tau, p)
+        return self._forward(segs, gen, f_ext, self._views(p)["g"]), segs
+
+    def start(self, x: ca.MX, u: ca.MX, p: ca.MX, armature: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """(q̈, the factorisation of B + diag(armature)) at one state (kinematics shared)."""
+        qdd, segs = self._qdd(x, u, p)
+        IA = ca.MX.zeros(6, 6)
+        parts: list[ca.MX] = [ca.MX()] * self.n
+        for i in range(self.n - 1, -1, -1):
+            Sb, St, Ib = segs[i][0], segs[i][1], segs[i][4]
+            U, Lv, IA = self.fns["factor"](Sb, St, Ib, IA, armature[3 * i : 3 * i + 3])
+            parts[i] = ca.vertcat(ca.vec(St), ca.vec(U), Lv)
+        return qdd, ca.vertcat(*parts)
+
+    def solve(self, F: ca.MX, b: ca.MX) -> ca.MX:
+        """(B + diag a)⁻¹ b from a factorisation of :meth:`start` (the layout of
+        :class:`MassSolver`)."""
+        n, k = self.n, FACTOR_PER_SEGMENT
+        blk = [F[k * i : k * (i + 1)] for i in range(n)]
+        St = [ca.reshape(bl[:18], 6, 3) for bl in blk]
+        U = [ca.reshape(bl[18:36], 6, 3) for bl in blk]
+        Lv = [bl[36:42] for bl in blk]
+        z: list[ca.MX] = [ca.MX()] * n
+        pA = ca.MX.zeros(6)
+        for i in range(n - 1, -1, -1):
+            z[i], pA = self.fns["solve_back"](St[i], U[i], Lv[i], pA, b[3 * i : 3 * i + 3])
+        A = ca.MX.zeros(6)
+        x = []
+        for i in range(n):
+            xi, A = self.fns["solve_forward"](St[i], U[i], Lv[i], z[i], A)
+            x.append(xi)
+        return ca.vertcat(*x)

@@ -17,6 +17,13 @@ Builder = Callable[[int], Built]
 
 #: the paper's augmented formulation (a cross-check) is built up to this many segments
 PAPER_MAX_SEGMENTS = 8
+#: the regressor (and with it the Slotine–Li law kernel) and the Christoffel matrix C are built
+#: up to this many segments: the regressor's columns grow like n³ (264 at n = 8, 1232 at n = 16,
+#: where Y alone is 1e6 instructions), C by AD of B is 1.3e6 instructions at n = 16
+DENSE_MAX_SEGMENTS = 8
+#: from this many segments on, dyn and step are MX graphs over per-segment functions
+#: (:class:`.recursive3d.SplitRecursion`): their code and compile time no longer grow with n
+SPLIT_FROM_SEGMENTS = 5
 
 
 def _robot3d(n: int) -> Built:
@@ -25,11 +32,13 @@ def _robot3d(n: int) -> Built:
     from . import augmented, kernels, recursive3d, regressor, robot3d
 
     mech, kin = robot3d.mechanics(n)
-    terms, forward, solver = recursive3d.model_terms(mech, n)
-    fns = kernels.build(mech, f"robot3d_n{n}", terms, forward, solver)
+    terms, forward, solver = recursive3d.model_terms(mech, n, split=n >= SPLIT_FROM_SEGMENTS)
+    fns = kernels.build(mech, f"robot3d_n{n}", terms, forward, solver, christoffel=n <= DENSE_MAX_SEGMENTS)
     fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
     if n <= PAPER_MAX_SEGMENTS:
         fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
+    if n > DENSE_MAX_SEGMENTS:
+        return fns, {"regressor_columns": []}
     reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}")
     fns.update(reg)
     return fns, {"regressor_columns": columns}
