@@ -140,3 +140,58 @@ def test_inverse_dynamics_inverts_forward_dynamics() -> None:
     args = [rng.uniform(-1, 1, 3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n)]
     args += [rng.uniform(0.5, 1.5, n), rng.uniform(0.5, 2, n), rng.uniform(0.02, 0.2, n), rng.normal(size=3)]
     assert _rel(f(*args), args[2]) <= 1e-13
+
+
+def test_split_equals_inlined_at_sixteen_segments() -> None:
+    """n = 16 (beyond the oracle's reach): the split MX graphs of dyn and step against the
+    inlined SX recursion, which the oracle tests hold to the Lagrangian for n ≤ 8."""
+    n = 16
+    mech, _ = robot3d.mechanics(n)
+    terms, forward, _ = recursive3d.model_terms(mech, n)
+    tau, f_ext = ca.SX.sym("tau", 3 * n), ca.SX.sym("f_ext", 3 * n)
+    x, u = ca.vertcat(mech.q, mech.qd), ca.vertcat(tau, f_ext)
+    inlined = ca.Function("f", [x, u, mech.p], [forward(tau, f_ext)])
+    split = recursive3d.SplitRecursion(mech, n)
+    X, U, P = ca.MX.sym("x", 6 * n), ca.MX.sym("u", 6 * n), ca.MX.sym("p", mech.p.numel())
+    dyn = ca.Function("g", [X, U, P], [split.qdd(X, U, P)])
+    arm = ca.MX.sym("a", 3 * n)
+    b = ca.MX.sym("b", 3 * n)
+    _, F = split.start(X, U, P, arm)
+    solve = ca.Function("s", [X, U, P, arm, b], [split.solve(F, b)])
+    B = ca.Function("B", [mech.q, mech.p], [terms.B])
+    rng = np.random.default_rng(16)
+    for straight in (False, True):
+        q = rng.uniform(-0.5, 0.5, 3 * n)
+        q[2::3] *= 0.2
+        if straight:
+            q[0::3] = q[1::3] = 0.0
+        xv, uv = np.r_[q, rng.normal(size=3 * n)], rng.normal(size=6 * n)
+        p = random_params(n, rng).vector()
+        assert _rel(dyn(xv, uv, p), inlined(xv, uv, p)) <= TOL
+        a, rhs = rng.uniform(0, 1, 3 * n), rng.normal(size=3 * n)
+        ref = np.linalg.solve(np.asarray(B(q, p)) + np.diag(a), rhs)
+        assert _rel(solve(xv, uv, p, a, rhs), ref) <= 1e-12
+
+
+def test_build_segments_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
+    from softfmu.cli import main
+
+    assert main(["build", "--segments", "4", "17", "--out", "/nonexistent"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["softfmu: error: --segments must be in 1..16, got 17."]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [12, 16])
+def test_long_chain_free_response_dissipates(n: int) -> None:
+    """The compiled n = 12, 16 robot released from a bent state: its energy never grows
+    (damping, no input) by more than the integrator's tolerance, and it stays finite."""
+    from softfmu import Robot3DParams, SoftRobot3D
+
+    robot = SoftRobot3D(Robot3DParams.uniform(n, inertia=1.0 / 12.0, g=(0.0, 0.0, 9.81)), backend="c")
+    q0 = np.tile([0.3, -0.2, 0.0], n)
+    tr = robot.simulate(q0, np.zeros(3 * n), 0.5, 0.01)
+    E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(tr.q, tr.qd, strict=True)])
+    assert np.isfinite(E).all()
+    assert np.diff(E).max() <= 1e-6 * np.abs(E).max()
+    assert E[-1] < E[0]
