@@ -5,7 +5,9 @@ ROS34PW2 substep, h = 1 ms) of the production formulation (kind ``robot3d``: O(n
 recursions) and of the expanded Lagrangian it replaced (kind ``robot3d_lagrangian``, the test
 oracle), at one bent, moving state of scenario 3's segments with the slender-rod inertia.
 Timing blocks of every (n, formulation, kernel) are interleaved round by round, so load that
-comes and goes hits all alike; minimum and median per call are reported, and the ratios of the
+comes and goes hits all alike; the time is the thread's CPU time (``time.thread_time``), which
+leaves out the time other processes hold the core (on a loaded machine wall-clock minima favour
+the short blocks of small n); minimum and median per call are reported, and the ratios of the
 minima.  A kernel that is not in the cache is compiled first; its compile time is printed (the
 symbolic build of the kind's functions included where it happens then).
 """
@@ -67,10 +69,10 @@ def run(segments: list[int], rounds: int, lagrangian_max: int) -> dict[tuple[int
         for k, fn in fns.items():
             n, _, key = k
             number = max(20, (20000 if key == "dyn" else 4000) // n)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             for _ in range(number):
                 fn.eval()
-            times[k].append((time.perf_counter() - t0) / number * 1e6)
+            times[k].append((time.thread_time() - t0) / number * 1e6)
     return times
 
 
@@ -78,7 +80,7 @@ def main_kernels(args: argparse.Namespace) -> None:
     segments = list(args.segments)
     print(
         "3D robot kernels, recursive (robot3d) against expanded Lagrangian (robot3d_lagrangian):"
-        f" µs per call, {args.repeat} interleaved rounds, min / median"
+        f" CPU µs per call (thread time), {args.repeat} interleaved rounds, min / median"
     )
     times = run(segments, args.repeat, args.lagrangian_max)
 
