@@ -142,6 +142,7 @@ def test_inverse_dynamics_inverts_forward_dynamics() -> None:
     assert _rel(f(*args), args[2]) <= 1e-13
 
 
+@pytest.mark.slow
 def test_split_equals_inlined_at_sixteen_segments() -> None:
     """n = 16 (beyond the oracle's reach): the split MX graphs of dyn and step against the
     inlined SX recursion, which the oracle tests hold to the Lagrangian for n ≤ 8."""
