@@ -71,15 +71,21 @@ def _check(n: int, split: bool = False) -> None:
         for a, b, name in zip(oracle["energy"](x, p), new["energy"](x, p), ("T", "U_g", "U_e"), strict=True):
             assert _rel(b, a) <= TOL, f"{name}: {where}"
         assert _rel(new["C"](q, qd, p), oracle["C"](q, qd, p)) <= TOL, f"C: {where}"
+        B = np.asarray(oracle["terms"](q, qd, p)[0])
+        if np.linalg.cond(B) > 1e8:
+            # straight point-mass chains of n ≥ 5 reach cond(B) ≈ 1e10: neither solve keeps 8
+            # digits there and the step's Cholesky (either formulation's) may fail; the terms
+            # above are what can be compared
+            continue
         # forward dynamics: the solve amplifies rounding by cond(B); the oracle's own Cholesky
         # error is of the same size, so compare the backward error B Δq̈ against the forces
         qdd_o = np.asarray(oracle["dyn"](x, u, p)).ravel()
         qdd_n = np.asarray(new["dyn"](x, u, p)).ravel()
-        # (1e-12 with the rod inertia, cond(B) ≤ 1e4 here; point masses reach cond(B) ≈ 1e7,
-        # where either formulation's solve is only good to ~ε cond(B))
-        B = np.asarray(oracle["terms"](q, qd, p)[0])
+        # q̈ and the step are solves, good to ~ε cond(B) in either formulation: 1e-12 while
+        # cond(B) ≤ 4e2 (the rod inertia at n ≤ 4 stays within 1e-12 up to cond 1e4), point
+        # masses reach cond(B) ≈ 1e7 at n = 4, the rod inertia 1e5 at n = 8
         points = params.inertia[0] == 0
-        solve_tol = max(TOL, 10 * np.finfo(float).eps * np.linalg.cond(B)) if points else TOL
+        solve_tol = max(TOL, 10 * np.finfo(float).eps * np.linalg.cond(B)) if points or n > 4 else TOL
         B_dq = B @ (qdd_n - qdd_o)
         scale = np.abs(B).max() * np.abs(qdd_o).max() if points else np.abs(B @ qdd_o).max()
         assert np.abs(B_dq).max() <= TOL * scale, f"dyn: {where}"
