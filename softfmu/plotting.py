@@ -186,6 +186,9 @@ def _plot_group(
     ax.legend(fontsize=7, loc="upper right", ncol=min(4, len(idx) + (dashed is not None)))
 
 
+MAX_PLOT_ROWS = 200_000  # samples drawn per curve at most (a longer run is thinned)
+
+
 def closed_loop_figure(
     res: Any,
     title: str = "",
@@ -197,7 +200,10 @@ def closed_loop_figure(
     e = q_d − q per unit, its total ‖e(t)‖₂ (the paper's Fig. 5), π̂ and τ per unit.  ``res``: a
     :class:`softfmu.sim.closed_loop.ClosedLoopResult`; ``model``: the plant's model (names and
     units; None: q[j] in SI); ``windows``: the metric windows and disturbance onset to mark
-    (:meth:`softfmu.scenarios.Scenario.windows`; None: none marked)."""
+    (:meth:`softfmu.scenarios.Scenario.windows`; None: none marked).  A run of more than
+    MAX_PLOT_ROWS samples is drawn from every k-th of them (read from disk block by block)."""
+    if hasattr(res, "thinned"):
+        res = res.thinned(MAX_PLOT_ROWS)
     t = res.t
     q_d = res["reference.q_d"][:, :max_channels]
     nc = q_d.shape[1]

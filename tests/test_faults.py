@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import io
 import json
 import math
 import os
@@ -16,9 +17,12 @@ import sqlite3
 import subprocess
 import sys
 import time
+import tracemalloc
 import zipfile
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from softfmu import tempdirs
@@ -286,6 +290,98 @@ def test_validate_reports_every_file(ssps: Path, tmp_path: Path) -> None:
     assert r.returncode == 1
     assert r.stdout.count(f"{folder}: ok") == 2 and "missing.ssp: 1 problem" in r.stdout
     assert "1 of 3 invalid" in r.stderr
+
+
+# -- 6. bounded resources: rows stream to disk, steps and times are checked ----------------------
+def _peak_bytes(fn: Any) -> tuple[Any, int]:
+    """fn()'s result and the peak of the memory Python and numpy allocated while it ran."""
+    tracemalloc.start()
+    try:
+        out = fn()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_master_rows_stream_to_disk_and_the_csv_is_written_as_the_run_goes(
+    ssps: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from softfmu import recording
+    from softfmu.campaign.store import pack_series
+    from softfmu.cosim import CosimResult, run_ssp
+
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 16 * 8 * 64)  # 64 rows of 16 values per chunk
+    csv = tmp_path / "run.csv"
+    seen: list[int] = []
+
+    def progress(frac: float) -> None:  # the CSV on disk in the middle of the run
+        if 0.45 < frac < 0.55 and not seen:
+            seen.append(csv.stat().st_size)
+
+    def run(steps: int) -> Any:
+        return run_ssp(
+            ssps / "pendulum_pcc.ssp", stop_time=steps * 0.02, csv=csv, progress=progress, log=None
+        )
+
+    run(200)
+    short, peak_short = _peak_bytes(lambda: run(200))
+    seen.clear()
+    res, peak_long = _peak_bytes(lambda: run(2000))
+    # the rows of 2000 steps (16 values each) are 250 kB: they are not in memory
+    assert peak_long - peak_short < 64_000, (peak_short, peak_long)
+    lines = csv.read_text(encoding="utf-8").splitlines(keepends=True)
+    assert len(lines) == 2002
+    # in the middle of the run, its first chunks of 64 rows were on disk, not the rest
+    assert seen and len("".join(lines[:65])) <= seen[0] < len("".join(lines[:1940])), seen
+    assert len(res.t) == 2001 and res.status == "ok" and not res.data.flags.writeable
+    copy = tmp_path / "copy.csv"
+    res.to_csv(copy)
+    assert copy.read_bytes() == csv.read_bytes()  # bit for bit what to_csv writes
+    back = CosimResult.from_csv(csv)
+    np.testing.assert_array_equal(back.data, res.data)
+    np.testing.assert_array_equal(back.t, 0.02 * np.arange(2001))
+    in_memory = CosimResult(np.array(res.t), res.names, np.array(res.data))
+    with (
+        np.load(io.BytesIO(pack_series(res, 100))) as a,
+        np.load(io.BytesIO(pack_series(in_memory, 100))) as b,
+    ):
+        assert a.files == b.files
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k])
+    thin = res.thinned(300)
+    assert len(thin.t) <= 301 and thin.t[-1] == res.t[-1]
+    np.testing.assert_array_equal(thin.data, res.data[recording.thin_index(2001, 300)])
+
+
+@pytest.mark.parametrize("loop", ["sampled", "continuous"])
+def test_library_loops_stream_their_rows_to_disk(
+    loop: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from softfmu import recording
+    from softfmu.scenarios import load as load_scenario
+    from softfmu.sim.closed_loop import ClosedLoopResult, metrics, simulate
+    from softfmu.sim.continuous import simulate_continuous
+
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 8 * 8 * 64)
+    sc = load_scenario("pendulum")
+
+    def run(t_end: float, csv: Path | None = None) -> Any:
+        fn = simulate if loop == "sampled" else simulate_continuous
+        return fn(sc.plant(), sc.controller(), sc.reference(), sc.h, t_end, csv=csv)  # type: ignore[operator]
+
+    run(20 * sc.h)
+    _, peak_short = _peak_bytes(lambda: run(100 * sc.h, tmp_path / "r.csv"))
+    res, peak_long = _peak_bytes(lambda: run(1000 * sc.h, tmp_path / "r.csv"))
+    width = sum(v.shape[1] for v in res.signals.values()) + 1
+    assert res.rows is not None and res.rows.n_rows == len(res.t) == 1001
+    assert not res.t.flags.writeable and not res["plant.q_true"].flags.writeable  # memory maps
+    if loop == "sampled":  # (the stiff loop's kernels churn small arrays: tracemalloc is noisy there)
+        assert peak_long - peak_short < 900 * width * 8 / 4, (peak_short, peak_long, width)
+    in_memory = ClosedLoopResult(np.array(res.t), {k: np.array(v) for k, v in res.signals.items()})
+    in_memory.to_csv(tmp_path / "m.csv")
+    assert (tmp_path / "m.csv").read_bytes() == (tmp_path / "r.csv").read_bytes()
+    w = sc.windows()
+    np.testing.assert_equal(metrics(res, **w).as_dict(), metrics(in_memory, **w).as_dict())
 
 
 # -- 7. clear errors for a damaged or unwritable store --------------------------------------------

@@ -22,6 +22,7 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 import traceback  # noqa: E402
 from pathlib import Path  # noqa: E402
+from types import SimpleNamespace  # noqa: E402
 from typing import Any  # noqa: E402
 
 from ..cliutil import emit_result  # noqa: E402
@@ -52,14 +53,15 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     else:
         raise ParameterError(f"job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
     t1 = time.perf_counter()
-    if "controller.pi_hat" not in res.signals:
-        import numpy as np
-
-        res.signals["controller.pi_hat"] = np.zeros((res.t.size, 0))
     w = job["windows"]
     m = metrics(res, w["t_transient"], w.get("t_dist", math.inf), w["t_recover"])
     signals = tuple(job["signals"]) if job.get("signals") is not None else None
-    data = pack_series(res, job["max_samples"], signals)
+    sig = res.signals  # views of the rows on disk
+    if "controller.pi_hat" not in sig:  # a controller without estimates: an empty π̂
+        import numpy as np
+
+        sig["controller.pi_hat"] = np.zeros((len(res.t), 0))
+    data = pack_series(SimpleNamespace(t=res.t, signals=sig), job["max_samples"], signals)
     from .store import write_atomic
 
     write_atomic(Path(job["series_path"]), data)

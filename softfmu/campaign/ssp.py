@@ -144,9 +144,7 @@ class SspPlan:
 
 
 def run_ssp_job(job: dict[str, Any], timings: dict[str, float]) -> Any:
-    """One SSP run (in the run's own process, :mod:`.child`): a ClosedLoopResult."""
-    from ..sim.closed_loop import ClosedLoopResult
-
+    """One SSP run (in the run's own process, :mod:`.child`): its CosimResult (rows on disk)."""
     cosim = _cosim()
     t0 = time.perf_counter()
     first: list[tuple[float, float]] = []
@@ -173,4 +171,4 @@ def run_ssp_job(job: dict[str, Any], timings: dict[str, float]) -> Any:
         timings["sim_s"] = stepping
     else:
         timings["sim_s"] = t1 - t0
-    return ClosedLoopResult(res.t, dict(res.signals), res.status, res.message, dict(res.info))
+    return res

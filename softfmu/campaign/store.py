@@ -35,6 +35,7 @@ import numpy as np
 
 from .. import fileio
 from ..errors import ParameterError, SoftFMUError
+from ..recording import thin_index
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -343,20 +344,17 @@ def pack_series(res: Any, max_samples: int = 1000, signals: tuple[str, ...] | No
     ``component.variable`` (rows: samples), every ⌈N/max_samples⌉-th sample (the last one
     always kept), float32; plus ``e_rms``, the RMS over channels of q_d − q_true at every
     kept sample, from the full-rate data (float64)."""
-    t = np.asarray(res.t)
-    n = t.size
-    stride = max(1, math.ceil(n / max_samples))
-    keep = np.arange(0, n, stride)
-    if n and keep[-1] != n - 1:
-        keep = np.append(keep, n - 1)
-    arrays: dict[str, np.ndarray] = {"time": t[keep]}
-    for name, v in res.signals.items():
+    n = len(res.t)
+    keep = thin_index(n, max_samples)  # only these rows are read (a long run's stay on disk)
+    arrays: dict[str, np.ndarray] = {"time": np.asarray(res.t)[keep]}
+    sig = res.signals
+    for name, v in sig.items():
         if signals is None or name in signals:
             arrays[name] = np.asarray(v)[keep].astype(np.float32)
-    if "reference.q_d" in res.signals and "plant.q_true" in res.signals:
-        qd = np.asarray(res.signals["reference.q_d"])
-        e = qd - np.asarray(res.signals["plant.q_true"])[:, : qd.shape[1]]
-        arrays["e_rms"] = np.sqrt(np.mean(e**2, axis=1))[keep]
+    if "reference.q_d" in sig and "plant.q_true" in sig:
+        qd = np.asarray(sig["reference.q_d"])[keep]
+        e = qd - np.asarray(sig["plant.q_true"])[keep][:, : qd.shape[1]]
+        arrays["e_rms"] = np.sqrt(np.mean(e**2, axis=1))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()

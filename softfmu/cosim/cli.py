@@ -120,8 +120,12 @@ def write_outputs(
     from ..progress import fraction_bar
 
     out.mkdir(parents=True, exist_ok=True)
-    big = len(res.t) * (len(res.names) + 1) > 2_000_000  # about a second of writing: show it
-    files = [res.to_csv(out / f"{tag}.csv", fraction_bar(f"writing {tag}.csv", quiet=quiet or not big))]
+    csv = out / f"{tag}.csv"
+    if res.info.get("csv") and Path(res.info["csv"]).resolve() == csv.resolve():
+        files = [csv]  # written by the master as the run went
+    else:
+        big = len(res.t) * (len(res.names) + 1) > 2_000_000  # about a second of writing: show it
+        files = [res.to_csv(csv, fraction_bar(f"writing {tag}.csv", quiet=quiet or not big))]
     summary: dict[str, Any] = {
         "status": res.status,
         "message": res.message,
@@ -164,6 +168,20 @@ def _run(args: argparse.Namespace) -> int:
 
     path = Path(args.ssp)
     label = path.name.removesuffix(".ssp")
+
+    def tag_of(system: str) -> str:
+        return args.tag or "_".join(
+            x
+            for x in (
+                system or label,
+                args.parameter_set or "",
+                "gs" if args.algorithm == "gauss-seidel" else "",
+            )
+            if x
+        )
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     res = run_ssp(
         path,
         args.parameter_set,
@@ -179,17 +197,10 @@ def _run(args: argparse.Namespace) -> int:
         record=args.record or None,
         allow_external=args.allow_external,
         max_steps=args.max_steps,
+        csv=lambda system: out / f"{tag_of(system)}.csv",  # written as the run goes
     )
     name = res.info["system"] or label
-    tag = args.tag or "_".join(
-        x
-        for x in (
-            name,
-            res.info["parameter_set"] if args.parameter_set else "",
-            "gs" if args.algorithm == "gauss-seidel" else "",
-        )
-        if x
-    )
+    tag = tag_of(res.info["system"])
     title = name
     if res.info.get("scenario"):
         from ..scenarios import load
@@ -265,7 +276,7 @@ def validate_fmu(path: Path) -> list[str]:
 def validate_ssp(path: Path, allow_external: bool = False) -> tuple[list[str], list[str]]:
     """(problems, warnings) of an SSP: schema, structure against its FMUs, every parameter set,
     its FMUs; a softfmu-generated one also against the scenario data of now."""
-    from .master import load_fmus
+    from .master import check_initialization, load_fmus
     from .ssp import check, open_ssp
 
     warnings: list[str] = []
@@ -274,6 +285,8 @@ def validate_ssp(path: Path, allow_external: bool = False) -> tuple[list[str], l
             warnings += system.warnings
             fmus = load_fmus(system)
             problems = check(system, fmus)
+            if not problems:  # every parameter set's values, as the FMUs judge them
+                problems += check_initialization(system, fmus)
             for c in system.components.values():
                 problems += [f"{c.source}: {p}" for p in validate_fmu(c.path)]
             if system.scenario:

@@ -27,6 +27,7 @@ arrays that share memory with numpy (the exchange is one ``numpy.take``); one ex
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import logging
 import math
@@ -41,6 +42,7 @@ import numpy as np
 
 from .. import interrupts
 from ..errors import FMUError, SSPError
+from ..recording import RowWriter, csv_lines
 from ..variables import convert
 from .instance import STATUS, Instance, Port
 from .result import CosimResult, LogMessage
@@ -116,6 +118,40 @@ def applied_parameters(
     return _parameters(system, fmus, parameter_set, dict(overrides or {}))
 
 
+def check_initialization(system: SystemStructure, fmus: dict[str, FmuInfo]) -> list[str]:
+    """What goes wrong when every component is initialized with each parameter set's values
+    (instantiate, set, enter and exit initialization mode, terminate, free): one line per
+    failure, naming the set, the component and what the FMU said (a NaN or negative mass, say)."""
+    problems: list[str] = []
+    sets: list[str | None] = list(system.parameter_sets()) or [None]
+    fmi_log = _FmiLog(None)
+    for set_name in sets:
+        where = f"parameter set {set_name!r}" if set_name else "the default parameters"
+        try:
+            values = _parameters(system, fmus, set_name, {})
+        except SSPError as exc:
+            problems.append(f"{where}: {exc}")
+            continue
+        exp = system.set_experiments.get(set_name or "")
+        t0 = float(system.start_time)
+        stop = (exp.stop_time if exp else None) or system.stop_time or t0 + 1.0
+        for name in system.components:
+            inst = None
+            fmi_log.clear()
+            try:
+                inst = Instance(name, fmus[name], fmi_log.callbacks, fmi_log.of)
+                inst.initialize(t0, float(stop), values[name])
+                errors = fmi_log.of(name)
+                if errors:  # pythonfmu cannot fail exitInitializationMode: it logs an error instead
+                    problems.append(f"{where}: component {name!r} does not initialize: {errors}")
+            except (FMUError, SSPError) as exc:
+                problems.append(f"{where}: {exc}")
+            finally:
+                if inst is not None:
+                    inst.close()
+    return problems
+
+
 def _pattern_match(name: str, patterns: Sequence[str]) -> bool:
     return any(fnmatch.fnmatchcase(name, p) or fnmatch.fnmatchcase(name, p + "[[]*[]]") for p in patterns)
 
@@ -136,6 +172,7 @@ def run_ssp(
     allow_unconnected: bool = False,
     allow_external: bool = False,
     max_steps: int = MAX_STEPS,
+    csv: str | Path | Callable[[str], str | Path] | None = None,
 ) -> CosimResult:
     """Run an SSP (``.ssp`` archive, folder with SystemStructure.ssd, or ``.ssd``).
 
@@ -158,8 +195,14 @@ def run_ssp(
         value); by default that is an error
     allow_external : let the SSP's ``source`` attributes point outside its archive or folder
         (refused by default: an SSP is closed; an FMU runs native code, so only for SSPs you trust)
-    max_steps : the most communication steps a run may take (its rows are kept in memory:
-        raise it explicitly for very long runs)
+    max_steps : the most communication steps a run may take (raise it explicitly for very
+        long runs)
+    csv : write the result's CSV (as :meth:`CosimResult.to_csv`) to this path as the run goes,
+        chunk by chunk; or a function of the system's name giving the path.  The file is
+        opened when the stepping starts; whatever way the run ends, it holds the rows up to there
+
+    The rows are recorded on disk as the run goes (:mod:`softfmu.recording`): the memory a run
+    needs does not grow with its length; the result's arrays are read-only memory maps of them.
 
     Ctrl-C and SIGTERM (in the main thread) stop the run between two steps: the result holds
     the rows so far, with status ``"interrupted"`` (:mod:`softfmu.interrupts`).
@@ -197,6 +240,7 @@ def run_ssp(
             progress,
             log,
             allow_unconnected,
+            csv,
         )
 
 
@@ -266,6 +310,7 @@ def _run(
     progress: Callable[[float], None] | None,
     log: Callable[[LogMessage], None] | None,
     allow_unconnected: bool,
+    csv: str | Path | Callable[[str], str | Path] | None = None,
 ) -> CosimResult:
     fmus = load_fmus(system)
     problems = check(system, fmus, parameter_set, allow_unconnected)
@@ -292,8 +337,20 @@ def _run(
                     f"Component {name!r} ({system.components[name].source}) failed to initialize: {errors}"
                 )
         ports, y, rec_names, rec_idx = _layout(system, fmus, instances, loop.record)
-        rows, status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress)
-        t_grid = loop.t0 + loop.h * np.arange(len(rows))
+        csv_path = Path(csv(system.name or Path(shown).stem) if callable(csv) else csv) if csv else None
+        with contextlib.ExitStack() as stack:
+            fh = None
+            if csv_path is not None:
+                fh = stack.enter_context(csv_path.open("w", newline="", encoding="utf-8"))
+                fh.write(",".join(["time", *rec_names]) + "\n")
+            writer = RowWriter(
+                1 + rec_idx.size, None if fh is None else lambda b: fh.writelines(csv_lines(b))
+            )
+            try:
+                status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress, writer)
+            finally:  # an error too keeps the rows up to there in the CSV
+                rows = writer.close()
+        t_last = loop.t0 + loop.h * (rows.n_rows - 1)
         info = {
             "ssp": shown,
             "system": system.name,
@@ -308,10 +365,10 @@ def _run(
             "start_time": loop.t0,
             "stop_time": stop,
             "n_steps": loop.n_steps,
-            "steps_done": len(rows) - 1,
+            "steps_done": rows.n_rows - 1,
             "loop_s": loop_s,
             "wall_s": time.perf_counter() - wall0,
-            "real_time_factor": (float(t_grid[-1]) - loop.t0) / loop_s if loop_s > 0 else math.inf,
+            "real_time_factor": (t_last - loop.t0) / loop_s if loop_s > 0 else math.inf,
             "components": {
                 c: {
                     "source": system.components[c].source,
@@ -321,7 +378,9 @@ def _run(
                 for c in instances
             },
         }
-        return CosimResult(t_grid, rec_names, rows, status, message, info, fmi_log.messages, values)
+        if csv_path is not None:
+            info["csv"] = str(csv_path)
+        return CosimResult.recorded(rows, rec_names, status, message, info, fmi_log.messages, values)
     finally:
         for inst in reversed(list(instances.values())):
             inst.close()
@@ -468,14 +527,16 @@ def _step(
     rec_idx: np.ndarray,
     fmi_log: _FmiLog,
     progress: Callable[[float], None] | None,
-) -> tuple[np.ndarray, str, str, float]:
-    """The communication steps: the recorded rows (up to a discarded step), status, message
-    and the loop's wall time [s]."""
+    rows: RowWriter,
+) -> tuple[str, str, float]:
+    """The communication steps, each row (time, the recorded outputs) appended to ``rows``
+    (up to a discarded step): status, message and the loop's wall time [s]."""
     seq = [ports[c] for c in loop.order]
     fmi_log.clear()
     _exchange(list(ports.values()), y)
-    rows = np.full((loop.n_steps + 1, rec_idx.size), np.nan)
-    rows[0] = y[rec_idx]
+    row = rows.row()
+    row[0] = loop.t0
+    np.take(y, rec_idx, out=row[1:])
     every = max(1, loop.n_steps // 200)
     jacobi = loop.algorithm == "jacobi"
     h, pending = loop.h, fmi_log.pending
@@ -485,7 +546,7 @@ def _step(
         if interrupts.pending:  # Ctrl-C or SIGTERM, acted on between two steps
             why = interrupts.describe(interrupts.pending)
             message = f"{why} at step {k} of {loop.n_steps} (t = {t:.6g} s)"
-            return rows[: k + 1], "interrupted", message, time.perf_counter() - loop0
+            return "interrupted", message, time.perf_counter() - loop0
         if pending:
             pending.clear()
         done = True
@@ -499,10 +560,12 @@ def _step(
                 p.read()
         if not done:
             message = f"t = {t:.6g} s: " + (fmi_log.failures() or "a step was discarded")
-            return rows[: k + 1], "diverged", message, time.perf_counter() - loop0
+            return "diverged", message, time.perf_counter() - loop0
         if jacobi:
             _exchange(seq, y)
-        np.take(y, rec_idx, out=rows[k + 1])
+        row = rows.row()
+        row[0] = loop.t0 + (k + 1) * h  # t_k = t0 + k h from the integer k
+        np.take(y, rec_idx, out=row[1:])
         if progress is not None and ((k + 1) % every == 0 or k + 1 == loop.n_steps):
             progress((k + 1) / loop.n_steps)
-    return rows, "ok", "", time.perf_counter() - loop0
+    return "ok", "", time.perf_counter() - loop0

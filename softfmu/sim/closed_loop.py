@@ -24,9 +24,10 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,7 @@ from ..control.reference import Reference
 from ..control.slotine_li import Controller
 from ..errors import ParameterError, StateError
 from ..fileio import atomic_path
+from ..recording import BLOCK_ROWS, RowFile, RowWriter, thin_index
 from .plant import Plant
 
 SCHEMES = ("jacobi", "gauss-seidel")
@@ -41,16 +43,34 @@ SCHEMES = ("jacobi", "gauss-seidel")
 
 @dataclass
 class ClosedLoopResult:
-    """t (N+1,); signals["component.variable"] (N+1, size); status "ok" or "diverged"."""
+    """t (N+1,); signals["component.variable"] (N+1, size); status "ok" or "diverged".
+
+    A result of :func:`simulate` or :func:`~softfmu.sim.continuous.simulate_continuous` keeps
+    its rows on disk (``rows``, :mod:`softfmu.recording`): ``t`` and the signals are read-only
+    memory maps of them, and :meth:`blocks`, :meth:`thinned` and :meth:`to_csv` read them in
+    bounded blocks."""
 
     t: np.ndarray
     signals: dict[str, np.ndarray]
     status: str = "ok"
     message: str = ""
     info: dict[str, object] = field(default_factory=dict)
+    rows: RowFile | None = field(default=None, repr=False, compare=False)
+    layout: dict[str, slice] = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def recorded(
+        cls, rows: RowFile, layout: dict[str, slice], status: str, message: str, info: dict[str, object]
+    ) -> ClosedLoopResult:
+        """A result over rows on disk: column 0 the time, ``layout`` each signal's columns."""
+        a = rows.array
+        return cls(a[:, 0], {n: a[:, sl] for n, sl in layout.items()}, status, message, info, rows, layout)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.signals
 
     def columns(self) -> list[str]:
         """CSV column names: ``time`` then ``component.variable[k]`` (1-based)."""
@@ -63,20 +83,59 @@ class ClosedLoopResult:
     def table(self) -> np.ndarray:
         return np.column_stack([self.t, *self.signals.values()])
 
+    def _on_disk(self) -> bool:
+        """The rows on disk are this result's signals (none replaced or added since)."""
+        return self.rows is not None and list(self.signals) == list(self.layout)
+
+    def blocks(
+        self, names: Sequence[str], rows: int = BLOCK_ROWS
+    ) -> Iterator[tuple[np.ndarray, dict[str, np.ndarray]]]:
+        """(t, {name: values}) for consecutive blocks of at most ``rows`` rows, read from disk
+        block by block (the memory a reader needs does not grow with the run)."""
+        if self.rows is not None and all(n in self.layout for n in names):
+            for _, block in self.rows.blocks(rows):
+                yield block[:, 0], {n: block[:, self.layout[n]] for n in names}
+            return
+        for start in range(0, len(self.t), rows):
+            sl = slice(start, start + rows)
+            yield self.t[sl], {n: self.signals[n][sl] for n in names}
+
+    def thinned(self, max_rows: int) -> ClosedLoopResult:
+        """This result, or (if it has more than ``max_rows`` rows) every ⌈N/max_rows⌉-th row
+        and the last, in memory (for figures of very long runs)."""
+        if len(self.t) <= max_rows:
+            return self
+        keep = thin_index(len(self.t), max_rows)
+        info = {**self.info, "thinned_from": len(self.t)}
+        if self.rows is not None and self._on_disk():
+            table = self.rows.take(keep)
+            sig = {n: table[:, sl] for n, sl in self.layout.items()}
+            return ClosedLoopResult(table[:, 0], sig, self.status, self.message, info)
+        sig = {n: np.asarray(v)[keep] for n, v in self.signals.items()}
+        return ClosedLoopResult(self.t[keep], sig, self.status, self.message, info)
+
     def to_csv(self, path: str | Path) -> Path:
-        """Write atomically (a temporary file renamed into place)."""
+        """Write atomically (a temporary file renamed into place), block by block."""
         path = Path(path)
         with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(self.columns())
-            w.writerows(self.table().tolist())
+            if self.rows is not None and self._on_disk():
+                for _, block in self.rows.blocks(20_000):
+                    w.writerows(block.tolist())
+            else:
+                for start in range(0, len(self.t), 20_000):
+                    sl = slice(start, start + 20_000)
+                    w.writerows(
+                        np.column_stack([self.t[sl], *(v[sl] for v in self.signals.values())]).tolist()
+                    )
         return path
 
 
-def signal_buffers(rows: int, n: int, nc: int, nu: int, npi: int) -> dict[str, np.ndarray]:
-    """The recorded signals of a closed-loop run, NaN until written: (rows, width) each, for n
-    plant coordinates, nc controlled ones, nu inputs and npi estimates."""
-    width = {
+def signal_widths(n: int, nc: int, nu: int, npi: int) -> dict[str, int]:
+    """The recorded signals of a closed-loop run and their widths, for n plant coordinates,
+    nc controlled ones, nu inputs and npi estimates."""
+    return {
         "plant.q": n,
         "plant.qd": n,
         "plant.q_true": n,
@@ -88,7 +147,47 @@ def signal_buffers(rows: int, n: int, nc: int, nu: int, npi: int) -> dict[str, n
         "controller.pi_hat": npi,
         "controller.e": nc,
     }
-    return {name: np.full((rows, k), np.nan) for name, k in width.items()}
+
+
+class SignalRecorder:
+    """The rows of a closed-loop run on disk (:class:`~softfmu.recording.RowWriter`): the time,
+    then each signal's columns (``layout``); ``csv``: also written there as the run goes."""
+
+    def __init__(self, widths: dict[str, int], csv_path: str | Path | None = None) -> None:
+        self.layout: dict[str, slice] = {}
+        pos = 1
+        for name, k in widths.items():
+            self.layout[name] = slice(pos, pos + k)
+            pos += k
+        self._fh: Any = None
+        on_block = None
+        if csv_path is not None:
+            self._fh = Path(csv_path).open("w", newline="", encoding="utf-8")
+            w = csv.writer(self._fh)
+            cols = ["time"] + [f"{name}[{k + 1}]" for name, width in widths.items() for k in range(width)]
+            w.writerow(cols)
+
+            def on_block(block: np.ndarray) -> None:
+                w.writerows(block.tolist())
+
+        self.writer = RowWriter(pos, on_block)
+
+    def result(self, status: str, message: str, info: dict[str, object]) -> ClosedLoopResult:
+        try:
+            rows = self.writer.close()
+        finally:
+            if self._fh is not None:
+                self._fh.close()
+        return ClosedLoopResult.recorded(rows, self.layout, status, message, info)
+
+    def abandon(self) -> None:
+        """The run failed: keep the CSV's rows so far, drop the rest."""
+        try:
+            self.writer.flush()
+        finally:
+            self.writer.discard()
+            if self._fh is not None:
+                self._fh.close()
 
 
 def simulate(
@@ -100,9 +199,12 @@ def simulate(
     scheme: str = "jacobi",
     progress: Callable[[float], None] | None = None,
     record_every: int = 1,
+    csv: str | Path | None = None,
 ) -> ClosedLoopResult:
     """Run the loop from the plant's current time for round(t_end/h) steps of h, recording the
-    outputs at every ``record_every``-th communication point (and the last)."""
+    outputs at every ``record_every``-th communication point (and the last).  The rows go to
+    disk as the run goes (the memory it needs does not grow with its length); ``csv``: the
+    result's CSV (:meth:`ClosedLoopResult.to_csv`), also written as the run goes."""
     if scheme not in SCHEMES:
         raise ParameterError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     if not (math.isfinite(h) and h > 0):
@@ -122,44 +224,41 @@ def simulate(
             f"({plant.nq} coordinates, {plant.model.nu} inputs)"
         )
     t0 = plant.t
-    rows = np.unique(np.r_[np.arange(0, n_steps + 1, every), n_steps])  # recorded steps
-    N1 = rows.size
     n, nu, npi = plant.nq, controller.nu, controller.n_pi
-    sig = signal_buffers(N1, n, nc, nu, npi)
+    rec = SignalRecorder(signal_widths(n, nc, nu, npi), csv)
+    L = rec.layout
+    s_q, s_qd, s_qt, s_qdt = L["plant.q"], L["plant.qd"], L["plant.q_true"], L["plant.qd_true"]
+    s_r = (L["reference.q_d"], L["reference.qd_d"], L["reference.qdd_d"])
+    s_tau, s_pi, s_e = L["controller.tau"], L["controller.pi_hat"], L["controller.e"]
     tau_out = np.zeros(nu)  # the controller's outputs before its first step
     e_out = np.zeros(nc)
-    status, message, k_last = "ok", "", N1 - 1
-    row = 0
-    for k in range(n_steps + 1):
-        t = t0 + k * h
-        r = reference.sample(t)
-        if k == rows[row]:
-            sig["plant.q"][row], sig["plant.qd"][row] = plant.q, plant.qd
-            sig["plant.q_true"][row], sig["plant.qd_true"][row] = plant.q_true, plant.qd_true
-            sig["reference.q_d"][row], sig["reference.qd_d"][row], sig["reference.qdd_d"][row] = r
-            sig["controller.tau"][row], sig["controller.pi_hat"][row], sig["controller.e"][row] = (
-                tau_out,
-                controller.pi_hat,
-                e_out,
-            )
-            row += 1
-        if k == n_steps:
-            break
-        try:
-            out = controller.step(plant.q[:nc], plant.qd[:nc], *r, h)
-            plant.step(h, out.tau if scheme == "gauss-seidel" else tau_out)
-        except StateError as exc:
-            status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", row - 1
-            break
-        tau_out, e_out = out.tau, out.e
-        plant.t = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
-        if progress is not None:
-            progress((k + 1) / n_steps)
-    t_grid = t0 + h * rows
-    if status != "ok":
-        t_grid = t_grid[: k_last + 1]
-        sig = {key: v[: k_last + 1] for key, v in sig.items()}
-    return ClosedLoopResult(t_grid, sig, status, message, {"h": h, "scheme": scheme, "record_every": every})
+    status, message = "ok", ""
+    try:
+        for k in range(n_steps + 1):
+            t = t0 + k * h
+            r = reference.sample(t)
+            if k % every == 0 or k == n_steps:  # a recorded step
+                row = rec.writer.row()
+                row[0] = t0 + h * k
+                row[s_q], row[s_qd], row[s_qt], row[s_qdt] = plant.q, plant.qd, plant.q_true, plant.qd_true
+                row[s_r[0]], row[s_r[1]], row[s_r[2]] = r
+                row[s_tau], row[s_pi], row[s_e] = tau_out, controller.pi_hat, e_out
+            if k == n_steps:
+                break
+            try:
+                out = controller.step(plant.q[:nc], plant.qd[:nc], *r, h)
+                plant.step(h, out.tau if scheme == "gauss-seidel" else tau_out)
+            except StateError as exc:
+                status, message = "diverged", f"t = {t:.6g} s: {exc}"
+                break
+            tau_out, e_out = out.tau, out.e
+            plant.t = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
+            if progress is not None:
+                progress((k + 1) / n_steps)
+    except BaseException:
+        rec.abandon()
+        raise
+    return rec.result(status, message, {"h": h, "scheme": scheme, "record_every": every})
 
 
 @dataclass(frozen=True)
@@ -196,29 +295,65 @@ def error_norm(res: ClosedLoopResult) -> np.ndarray:
     return np.asarray(np.linalg.norm(tracking_error(res), axis=1))
 
 
-def metrics(
-    res: ClosedLoopResult, t_transient: float, t_dist: float = math.inf, t_recover: float = 0.0
-) -> Metrics:
-    t = res.t
-    e = tracking_error(res)
-    en = np.sqrt(np.mean(e**2, axis=1))  # RMS over channels at each sample
-    e2 = error_norm(res)
+def blocks(res: Any, names: Sequence[str]) -> Iterator[tuple[np.ndarray, dict[str, np.ndarray]]]:
+    """(t, {name: values}) of a result in bounded blocks (:meth:`ClosedLoopResult.blocks`,
+    :meth:`softfmu.cosim.CosimResult.blocks`); any other result in one block."""
+    if hasattr(res, "blocks"):
+        yield from res.blocks(names)
+    else:
+        yield np.asarray(res.t), {n: np.asarray(res[n]) for n in names}
 
-    def rms(mask: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(en[mask] ** 2))) if mask.any() else math.nan
 
-    pre = (t >= t_transient) & (t < t_dist)
-    post = t >= t_dist + t_recover
-    after = t >= t_dist
-    pi = res["controller.pi_hat"]
+def metrics(res: Any, t_transient: float, t_dist: float = math.inf, t_recover: float = 0.0) -> Metrics:
+    """The metrics of a result, read in blocks (a long run's rows on disk are never all in
+    memory); a run of up to BLOCK_ROWS samples gives exactly the values of the whole arrays."""
+    names = ["reference.q_d", "plant.q_true", "controller.tau"]
+    has_pi = "controller.pi_hat" in res
+    if has_pi:
+        names.append("controller.pi_hat")
+    sq = {"pre": [0.0, 0], "post": [0.0, 0]}  # sum of en², count
+    norm = {"pre": [0.0, 0], "post": [0.0, 0]}  # sum of ‖e‖₂, count
+    peak = tau_peak = pi_max = -math.inf
+    any_after, e_end, tau_seen = False, math.nan, False
+    for t, v in blocks(res, names):
+        if not len(t):
+            continue
+        q_d = v["reference.q_d"]
+        e = q_d - v["plant.q_true"][:, : q_d.shape[1]]
+        en = np.sqrt(np.mean(e**2, axis=1))  # RMS over channels at each sample
+        e2 = np.linalg.norm(e, axis=1)  # the paper's ‖e(t)‖₂
+        for key, mask in (("pre", (t >= t_transient) & (t < t_dist)), ("post", t >= t_dist + t_recover)):
+            if mask.any():
+                sq[key][0] += float(np.sum(en[mask] ** 2))
+                sq[key][1] += int(mask.sum())
+                norm[key][0] += float(np.sum(e2[mask]))
+                norm[key][1] += int(mask.sum())
+        after = t >= t_dist
+        if after.any():
+            any_after = True
+            peak = max(peak, float(np.abs(e[after]).max()))
+        tau = np.abs(v["controller.tau"])
+        if tau.size and not np.isnan(tau).all():
+            tau_seen = True
+            tau_peak = max(tau_peak, float(np.nanmax(tau)))
+        if has_pi and v["controller.pi_hat"].shape[1]:
+            pi_max = max(pi_max, float(np.linalg.norm(v["controller.pi_hat"], axis=1).max()))
+        e_end = float(e2[-1])
+
+    def mean(acc: list[Any], root: bool = False) -> float:
+        if not acc[1]:
+            return math.nan
+        m = acc[0] / acc[1]
+        return float(np.sqrt(m)) if root else float(m)
+
     return Metrics(
-        rms_e=rms(pre),
-        rms_e_dist=rms(post),
-        e_dist_peak=float(np.abs(e[after]).max()) if after.any() else math.nan,
-        pi_hat_max=float(np.linalg.norm(pi, axis=1).max()) if pi.shape[1] else 0.0,
-        tau_peak=float(np.nanmax(np.abs(res["controller.tau"]))),
+        rms_e=mean(sq["pre"], root=True),
+        rms_e_dist=mean(sq["post"], root=True),
+        e_dist_peak=peak if any_after else math.nan,
+        pi_hat_max=pi_max if pi_max > -math.inf else 0.0,
+        tau_peak=tau_peak if tau_seen else math.nan,
         diverged=res.status != "ok",
-        e_norm=float(e2[pre].mean()) if pre.any() else math.nan,
-        e_norm_dist=float(e2[post].mean()) if post.any() else math.nan,
-        e_norm_end=float(e2[-1]),
+        e_norm=mean(norm["pre"]),
+        e_norm_dist=mean(norm["post"]),
+        e_norm_end=e_end,
     )

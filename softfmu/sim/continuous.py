@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +26,7 @@ from ..control.reference import Reference
 from ..control.slotine_li import SlotineLi
 from ..errors import ParameterError, StateError
 from ..runtime.integrator import Integrator, IntegratorSettings
-from .closed_loop import ClosedLoopResult, signal_buffers
+from .closed_loop import ClosedLoopResult, SignalRecorder, signal_widths
 from .continuous_kernel import LoopKernelSet
 from .plant import Plant
 
@@ -63,9 +65,11 @@ def simulate_continuous(
     t_end: float,
     settings: IntegratorSettings | None = None,
     progress: Callable[[float], None] | None = None,
+    csv: str | Path | None = None,
 ) -> ClosedLoopResult:
     """Integrate the closed loop from the plant's and the controller's current state, recording
-    every h up to t_end (settings: the loop integrator's tolerances; default the plant's)."""
+    every h up to t_end (settings: the loop integrator's tolerances; default the plant's).  The
+    rows go to disk as the run goes; ``csv``: the result's CSV, also written as the run goes."""
     if not isinstance(controller, SlotineLi):
         raise ParameterError(
             "continuous loop: the controller must be Slotine–Li (kind slotine_li or pd), "
@@ -121,21 +125,53 @@ def simulate_continuous(
     jac = ks["W"].clone()
     t0 = plant.t
     z = np.concatenate([plant.x, controller.pi_hat, [t0]])
-    N1 = n_steps + 1
-    sig = signal_buffers(N1, n, nc, nu, lay.n_pi)
+    rec = SignalRecorder(signal_widths(n, nc, nu, lay.n_pi), csv)
     w = np.zeros(lay.nw)
-    status, message, k_last = "ok", "", n_steps
-    for k in range(N1):
+    try:
+        status, message = _integrate(
+            plant, controller, z, w, c, cw, integ, out_fn, jac, rec, h, n_steps, progress
+        )
+    except BaseException:
+        rec.abandon()
+        raise
+    st = integ.stats
+    info = {"h": h, "scheme": "continuous", "substeps": st.accepted, "rejected": st.rejected}
+    return rec.result(status, message, info)
+
+
+def _integrate(
+    plant: Plant,
+    controller: SlotineLi,
+    z: np.ndarray,
+    w: np.ndarray,
+    c: np.ndarray,
+    cw: np.ndarray,
+    integ: Integrator,
+    out_fn: Any,
+    jac: Any,
+    rec: SignalRecorder,
+    h: float,
+    n_steps: int,
+    progress: Callable[[float], None] | None,
+) -> tuple[str, str]:
+    """The output intervals, each row recorded: status and message."""
+    n, nc = plant.model.nq, controller.nq
+    nq2 = n * n
+    L = rec.layout
+    t0 = plant.t
+    for k in range(n_steps + 1):
         t = t0 + k * h
         y = plant.y  # the measurement at t_k (drawn when the plant reached t_k)
         w[:nc] = y[:nc] - plant.x[:nc]
         w[nc : 2 * nc] = y[n : n + nc] - plant.x[n : n + nc]
         w[2 * nc :] = plant._f_dist if plant.disturbance.active(t, h) else 0.0
         tau, e, q_d, qd_d, qdd_d = out_fn(z, w, c)
-        sig["plant.q"][k], sig["plant.qd"][k] = y[:n], y[n:]
-        sig["plant.q_true"][k], sig["plant.qd_true"][k] = plant.x[:n], plant.x[n:]
-        sig["reference.q_d"][k], sig["reference.qd_d"][k], sig["reference.qdd_d"][k] = q_d, qd_d, qdd_d
-        sig["controller.tau"][k], sig["controller.pi_hat"][k], sig["controller.e"][k] = tau, z[2 * n : -1], e
+        row = rec.writer.row()
+        row[0] = t0 + h * k
+        row[L["plant.q"]], row[L["plant.qd"]] = y[:n], y[n:]
+        row[L["plant.q_true"]], row[L["plant.qd_true"]] = plant.x[:n], plant.x[n:]
+        row[L["reference.q_d"]], row[L["reference.qd_d"]], row[L["reference.qdd_d"]] = q_d, qd_d, qdd_d
+        row[L["controller.tau"]], row[L["controller.pi_hat"]], row[L["controller.e"]] = tau, z[2 * n : -1], e
         if k == n_steps:
             break
         try:
@@ -147,8 +183,7 @@ def simulate_continuous(
             integ.set_parameters(cw)
             z = integ.advance(z, w, h)
         except StateError as exc:
-            status, message, k_last = "diverged", f"t = {t:.6g} s: {exc}", k
-            break
+            return "diverged", f"t = {t:.6g} s: {exc}"
         z[-1] = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
         plant.x = z[: 2 * n].copy()
         plant.t = t0 + (k + 1) * h
@@ -156,10 +191,4 @@ def simulate_continuous(
         controller.set_state(z[2 * n : -1])
         if progress is not None:
             progress((k + 1) / n_steps)
-    t_grid = t0 + h * np.arange(N1)
-    if status != "ok":
-        t_grid = t_grid[: k_last + 1]
-        sig = {key: v[: k_last + 1] for key, v in sig.items()}
-    st = integ.stats
-    info = {"h": h, "scheme": "continuous", "substeps": st.accepted, "rejected": st.rejected}
-    return ClosedLoopResult(t_grid, sig, status, message, info)
+    return "ok", ""
