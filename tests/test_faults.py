@@ -50,6 +50,16 @@ def softfmu(
     )
 
 
+def cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``softfmu ARGS`` in this process (faster than a subprocess): status, stdout, stderr."""
+    from softfmu.cli import main
+
+    capsys.readouterr()
+    rc = main(list(args))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
 def private_tmp(tmp_path: Path) -> tuple[Path, dict[str, str]]:
     t = tmp_path / "TMPDIR"
     t.mkdir()
@@ -205,6 +215,17 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
     assert leftovers(tmp) == []
 
 
+def test_an_error_exit_leaves_no_temporary_files(ssps: Path, tmp_path: Path) -> None:
+    tmp, env = private_tmp(tmp_path)
+    # the FMUs are unpacked and instantiated, then the plant refuses its mass: exit 1
+    r = softfmu(
+        "run", str(ssps / "planar.ssp"), "--set", "plant.m[1]=-1", "--out", str(tmp_path / "o"), "-q", env=env
+    )
+    assert r.returncode == 1 and "m must be > 0 kg, got -1" in r.stderr, r.stderr
+    assert r.stderr.count("softfmu: error:") == 1 and "Traceback" not in r.stderr
+    assert leftovers(tmp) == []
+
+
 def test_sweep_spares_live_processes_and_other_files(tmp_path: Path) -> None:
     live = tmp_path / f"softfmu-{os.getpid()}-{tempdirs._start_ticks(os.getpid())}"
     reused = tmp_path / f"softfmu-{os.getpid()}-1"  # this PID, but another process's start time
@@ -282,6 +303,14 @@ def test_archive_size_limits_and_damaged_deflate_data(
     broken.write_bytes(bytes(data))
     with pytest.raises(SSPError, match="damaged SSP archive"), open_ssp(broken):
         pass
+    from softfmu.cosim import run_ssp
+
+    with pytest.raises(SSPError, match="damaged SSP archive"):  # the Python API: SSPError, not zlib.error
+        run_ssp(broken, log=None)
+    ssd = folder / "SystemStructure.ssd"  # a schema violation: SSPError, not lxml's exception
+    ssd.write_text(ssd.read_text(encoding="utf-8").replace("<ssd:System ", "<ssd:System bogus='1' ", 1))
+    with pytest.raises(SSPError, match="bogus"):
+        run_ssp(folder, log=None)
 
 
 def test_validate_reports_every_file(ssps: Path, tmp_path: Path) -> None:
@@ -384,6 +413,60 @@ def test_library_loops_stream_their_rows_to_disk(
     np.testing.assert_equal(metrics(res, **w).as_dict(), metrics(in_memory, **w).as_dict())
 
 
+@pytest.mark.parametrize(
+    ("args", "text"),
+    [
+        (("--stop-time", "2e4", "--step-size", "1e-3"), "is 2e+07 communication steps, more than the limit"),
+        (("--stop-time", "1e6"), "is 5e+07 communication steps, more than the limit of 10000000"),
+        (("--stop-time", "1e300"), "more than the limit of 10000000 (allow it with max_steps, --max-steps"),
+        (("--stop-time", "inf"), "stop time must be a finite number of seconds, got inf"),
+        (("--stop-time", "nan"), "stop time must be a finite number of seconds, got nan"),
+        (("--start-time=-inf",), "start time must be a finite number of seconds, got -inf"),
+        (("--stop-time", "2", "--max-steps", "50"), "is 100 communication steps, more than the limit of 50"),
+    ],
+)
+def test_stop_times_and_step_counts_are_checked_before_anything_is_allocated(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: tuple[str, ...], text: str
+) -> None:
+    rc, out, err = cli(capsys, "run", str(ssps / "pendulum_pcc.ssp"), *args, "--out", str(tmp_path), "-q")
+    assert rc == 1 and text in err, err
+    assert err.count("\n") == 1 and "internal error" not in err and "MemoryError" not in err
+
+
+def test_max_steps_lets_a_longer_run_through(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--stop-time", "2", "--max-steps", "100",
+        "--out", str(tmp_path), "--no-plots", "-q",
+    )  # fmt: skip
+    assert rc == 0, err
+    assert "100 of 100 steps" in out
+
+
+# -- 4. and 9. integers in range, no Booleans for Reals -----------------------------------------------
+@pytest.mark.parametrize(
+    ("assignment", "text"),
+    [
+        ("plant.noise_seed=4294967296", "4294967296 is outside the range of an FMI Integer"),
+        ("reference.kind[1]=4294967296", "4294967296 is outside the range of an FMI Integer"),
+        ("plant.noise_seed=2147483648", "2147483648 is outside the range of an FMI Integer [-2147483648,"),
+        ("plant.noise_seed=-2147483649", "-2147483649 is outside the range of an FMI Integer"),
+        ("plant.noise_seed=1.5", "1.5 is not a valid Integer (an integral number)"),
+        ("plant.m[1]=true", "is not a valid Real (a number)"),
+    ],
+)
+def test_out_of_range_integers_and_booleans_for_reals_are_refused(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], assignment: str, text: str
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--set", assignment, "--out", str(tmp_path), "-q"
+    )
+    name = assignment.partition("=")[0]
+    assert rc == 1 and f"override {name!r}: " in err and text in err, err
+    assert "got -2147483648" not in err and err.count("\n") == 1
+
+
 # -- 7. clear errors for a damaged or unwritable store --------------------------------------------
 def test_a_corrupt_index_is_refused_and_restart_starts_over(tmp_path: Path) -> None:
     folder = tmp_path / "c"
@@ -439,6 +522,72 @@ def test_summary_json_has_no_bare_nan(reference: Path) -> None:
     json.loads((reference / "summary.json").read_text(), parse_constant=refuse)
 
 
+# -- 9. the smaller ones --------------------------------------------------------------------------
+def _with_plant_mass(ssps: Path, tmp_path: Path, value: str, name: str) -> Path:
+    folder = tmp_path / name
+    shutil.copytree(ssps / "pendulum_pcc", folder)
+    ssv = folder / "resources" / "plant_nominal.ssv"
+    text = ssv.read_text(encoding="utf-8")
+    start = text.index('<ssv:Parameter name="m[1]">')
+    at = text.index('value="', start) + len('value="')
+    ssv.write_text(text[:at] + value + text[text.index('"', at) :], encoding="utf-8")
+    return folder
+
+
+def test_validate_initializes_the_parameter_sets(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    nan = _with_plant_mass(ssps, tmp_path, "NaN", "nan_mass")
+    negative = _with_plant_mass(ssps, tmp_path, "-1.0", "negative_mass")
+    rc, out, err = cli(capsys, "validate", str(nan), str(negative), str(ssps / "pendulum_pcc"))
+    assert rc == 1 and "2 of 3 invalid" in err
+    assert f"{nan}: 1 problem:\n  parameter set 'nominal': component 'plant' does not initialize: " in out
+    assert "segment 1: m must be a finite number > 0 kg, got nan" in out
+    assert "segment 1: m must be > 0 kg, got -1" in out
+    assert f"{ssps / 'pendulum_pcc'}: ok" in out
+
+
+def test_a_bad_mass_reads_the_same_in_the_library_and_both_fmu_kinds(ssp_folders: list[Path]) -> None:
+    from softfmu.cosim import run_ssp
+    from softfmu.errors import FMUError, ParameterError
+    from softfmu.params import Robot3DParams
+
+    if len(ssp_folders) < 2:
+        pytest.skip("no native FMUs on this platform")
+    for value, text in (
+        (math.nan, "segment 1: m must be a finite number > 0 kg, got nan"),
+        (-math.inf, "segment 1: m must be a finite number > 0 kg, got -inf"),
+        (-1.0, "segment 1: m must be > 0 kg, got -1"),
+    ):
+        with pytest.raises(ParameterError) as lib:
+            Robot3DParams.uniform(1).replace(m=[value])
+        assert str(lib.value) == text
+        for folder in ssp_folders:  # the pythonfmu plant, then its native twin
+            with pytest.raises(FMUError) as fmu:
+                run_ssp(
+                    next(folder.rglob("pendulum_pcc.ssp")),
+                    stop_time=0.04,
+                    overrides={"plant.m[1]": value},
+                    log=None,
+                )
+            assert str(fmu.value).endswith(f"initialization failed: {text}"), (folder, str(fmu.value))
+
+
+def test_a_run_that_diverges_at_t0_says_so(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--stop-time", "1",
+        "--set", "plant.dist_magnitude=1e15", "--set", "plant.dist_start=0",
+        "--out", str(tmp_path), "--no-plots", "-q",
+    )  # fmt: skip
+    assert rc == 2, err
+    assert "pendulum_pcc: diverged (t = 0 s: plant: " in out and "; 0 of 50 steps of 0.02 s to t = 0 s" in out
+    summary = json.loads((tmp_path / "pendulum_pcc_summary.json").read_text())
+    assert summary["status"] == "diverged" and summary["steps_done"] == 0 and summary["n_steps"] == 50
+    assert (tmp_path / "pendulum_pcc.csv").read_text().count("\n") == 2  # the header and t = 0
+
+
 # -- Dask as a user deploys it ----------------------------------------------------------------------
 def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, reference: Path) -> None:
     """A `dask scheduler` and two `dask worker` processes started from the command line; one
@@ -447,7 +596,8 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
     import psutil
 
     dask = Path(sys.executable).with_name("dask")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    tmp, env = private_tmp(tmp_path)
+    env["PYTHONPATH"] = str(ROOT)
     sched_file = tmp_path / "scheduler.json"
     procs = [
         subprocess.Popen(
@@ -485,7 +635,16 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
                 )
             )
         spec, folder = short_spec(tmp_path), tmp_path / "dask"
-        camp = _start(spec, folder, "--scheduler", address)
+        camp = subprocess.Popen(
+            [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet"]
+            + ["--scheduler", address],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            cwd=ROOT,
+            env=env,
+        )
         # kill a worker while one of its runs is in flight (its run process is a child of it)
         victim = None
         t0 = time.monotonic()
@@ -508,6 +667,10 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.pid, signal.SIGKILL)
             p.wait()
+    # the killed worker's (and, killed at the end, the others') run folders: swept at the next start
+    r = softfmu("campaign", str(spec), "--out", str(folder), "--report-only", env=env)
+    assert r.returncode == 0, r.stderr
+    assert leftovers(tmp) == []
 
 
 def test_parameter_messages_for_infinite_and_boolean_values() -> None:

@@ -517,7 +517,7 @@ def add_commands(sub: Any) -> None:
         "--max-steps",
         type=int,
         default=MAX_STEPS,
-        help=f"the most communication steps a run may take (default {MAX_STEPS}; rows are kept in memory)",
+        help=f"the most communication steps a run may take (default {MAX_STEPS}; against endless runs)",
     )
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     r.add_argument("-v", "--verbose", action="store_true", help="show the FMUs' informational messages too")

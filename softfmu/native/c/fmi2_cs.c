@@ -110,7 +110,10 @@ const char *sf_repr(double v, char *buf, size_t size)
 
 const char *sf_g(double v, char *buf, size_t size)
 {
-    snprintf(buf, size, "%g", v);
+    if (isnan(v)) /* as Python's format: "nan" whatever the sign bit (C prints "-nan") */
+        snprintf(buf, size, "nan");
+    else
+        snprintf(buf, size, "%g", v);
     return buf;
 }
 
@@ -172,7 +175,9 @@ int sf_model_params(sf_instance *inst, double *p)
                 char label[96], num[40];
                 element_label(f, k, label, sizeof label);
                 const int unit = f->rule != SF_RULE_FINITE && f->unit[0] != '\0';
-                return sf_fail(inst, "%s: %s must be %s%s%s, got %s", label, f->name, rule_text[f->rule],
+                /* as the library: "a finite number > 0 kg, got nan", not "> 0 kg, got inf" */
+                const char *finite = (!isfinite(v) && f->rule != SF_RULE_FINITE) ? "a finite number " : "";
+                return sf_fail(inst, "%s: %s must be %s%s%s%s, got %s", label, f->name, finite, rule_text[f->rule],
                                unit ? " " : "", unit ? f->unit : "", sf_g(v, num, sizeof num));
             }
             p[at++] = v;
