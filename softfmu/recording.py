@@ -43,7 +43,7 @@ class RowWriter:
         self.buf = np.empty((max(16, CHUNK_BYTES // (8 * max(1, self.width))), self.width))
         self.n_buf = 0
         self.n_rows = 0
-        self._file: Any = tempfile.TemporaryFile(prefix="rows-", dir=tempdirs.process_dir())
+        self._file: Any = None  # created when the first chunk is full (a short run stays in memory)
         self._on_block = on_block
 
     def row(self) -> np.ndarray:
@@ -62,6 +62,8 @@ class RowWriter:
     def flush(self) -> None:
         block = self.buf[: self.n_buf]
         if self.n_buf:
+            if self._file is None:
+                self._file = tempfile.TemporaryFile(prefix="rows-", dir=tempdirs.process_dir())
             self._file.write(block.tobytes())
             if self._on_block is not None:
                 self._on_block(block)
@@ -69,23 +71,32 @@ class RowWriter:
         self.n_buf = 0
 
     def close(self) -> RowFile:
+        if self._file is None:  # fewer rows than a chunk: they stay in memory (no file, no descriptor)
+            if self._on_block is not None and self.n_buf:
+                self._on_block(self.buf[: self.n_buf])
+            return RowFile(None, self.n_buf, self.width, self.buf[: self.n_buf].copy())
         self.flush()
         self._file.flush()
         return RowFile(self._file, self.n_rows, self.width)
 
     def discard(self) -> None:
-        self._file.close()
+        if self._file is not None:
+            self._file.close()
 
 
 class RowFile:
-    """(n_rows, width) float64 rows in an anonymous file: ``array`` a read-only memory map of
-    them; ``blocks`` and ``take`` read them in bounded blocks."""
+    """(n_rows, width) float64 rows in an anonymous file (or, fewer than a chunk, in memory:
+    ``data``): ``array`` a read-only memory map of them; ``blocks`` and ``take`` read them in
+    bounded blocks."""
 
-    def __init__(self, file: Any, n_rows: int, width: int) -> None:
+    def __init__(self, file: Any, n_rows: int, width: int, data: np.ndarray | None = None) -> None:
         self._file = file
         self.n_rows, self.width = int(n_rows), int(width)
         self._map: mmap.mmap | None = None
         self._array: np.ndarray | None = None
+        if data is not None:
+            data.flags.writeable = False
+            self._array = data
 
     @property
     def array(self) -> np.ndarray:
@@ -106,6 +117,8 @@ class RowFile:
         start, stop = max(0, start), min(self.n_rows, stop)
         if stop <= start:
             return np.empty((0, self.width))
+        if self._file is None:
+            return self.array[start:stop]
         size = (stop - start) * self.width * 8
         data = os.pread(self._file.fileno(), size, start * self.width * 8)
         if len(data) != size:
