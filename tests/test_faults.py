@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import io
 import json
 import math
 import os
@@ -16,9 +17,12 @@ import sqlite3
 import subprocess
 import sys
 import time
+import tracemalloc
 import zipfile
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from softfmu import tempdirs
@@ -44,6 +48,16 @@ def softfmu(
         env=env,
         timeout=timeout,
     )
+
+
+def cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``softfmu ARGS`` in this process (faster than a subprocess): status, stdout, stderr."""
+    from softfmu.cli import main
+
+    capsys.readouterr()
+    rc = main(list(args))
+    out, err = capsys.readouterr()
+    return rc, out, err
 
 
 def private_tmp(tmp_path: Path) -> tuple[Path, dict[str, str]]:
@@ -201,6 +215,17 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
     assert leftovers(tmp) == []
 
 
+def test_an_error_exit_leaves_no_temporary_files(ssps: Path, tmp_path: Path) -> None:
+    tmp, env = private_tmp(tmp_path)
+    # the FMUs are unpacked and instantiated, then the plant refuses its mass: exit 1
+    r = softfmu(
+        "run", str(ssps / "planar.ssp"), "--set", "plant.m[1]=-1", "--out", str(tmp_path / "o"), "-q", env=env
+    )
+    assert r.returncode == 1 and "m must be > 0 kg, got -1" in r.stderr, r.stderr
+    assert r.stderr.count("softfmu: error:") == 1 and "Traceback" not in r.stderr
+    assert leftovers(tmp) == []
+
+
 def test_sweep_spares_live_processes_and_other_files(tmp_path: Path) -> None:
     live = tmp_path / f"softfmu-{os.getpid()}-{tempdirs._start_ticks(os.getpid())}"
     reused = tmp_path / f"softfmu-{os.getpid()}-1"  # this PID, but another process's start time
@@ -278,6 +303,14 @@ def test_archive_size_limits_and_damaged_deflate_data(
     broken.write_bytes(bytes(data))
     with pytest.raises(SSPError, match="damaged SSP archive"), open_ssp(broken):
         pass
+    from softfmu.cosim import run_ssp
+
+    with pytest.raises(SSPError, match="damaged SSP archive"):  # the Python API: SSPError, not zlib.error
+        run_ssp(broken, log=None)
+    ssd = folder / "SystemStructure.ssd"  # a schema violation: SSPError, not lxml's exception
+    ssd.write_text(ssd.read_text(encoding="utf-8").replace("<ssd:System ", "<ssd:System bogus='1' ", 1))
+    with pytest.raises(SSPError, match="bogus"):
+        run_ssp(folder, log=None)
 
 
 def test_validate_reports_every_file(ssps: Path, tmp_path: Path) -> None:
@@ -286,6 +319,152 @@ def test_validate_reports_every_file(ssps: Path, tmp_path: Path) -> None:
     assert r.returncode == 1
     assert r.stdout.count(f"{folder}: ok") == 2 and "missing.ssp: 1 problem" in r.stdout
     assert "1 of 3 invalid" in r.stderr
+
+
+# -- 6. bounded resources: rows stream to disk, steps and times are checked ----------------------
+def _peak_bytes(fn: Any) -> tuple[Any, int]:
+    """fn()'s result and the peak of the memory Python and numpy allocated while it ran."""
+    tracemalloc.start()
+    try:
+        out = fn()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_master_rows_stream_to_disk_and_the_csv_is_written_as_the_run_goes(
+    ssps: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from softfmu import recording
+    from softfmu.campaign.store import pack_series
+    from softfmu.cosim import CosimResult, run_ssp
+
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 16 * 8 * 64)  # 64 rows of 16 values per chunk
+    csv = tmp_path / "run.csv"
+    seen: list[int] = []
+
+    def progress(frac: float) -> None:  # the CSV on disk in the middle of the run
+        if 0.45 < frac < 0.55 and not seen:
+            seen.append(csv.stat().st_size)
+
+    def run(steps: int) -> Any:
+        return run_ssp(
+            ssps / "pendulum_pcc.ssp", stop_time=steps * 0.02, csv=csv, progress=progress, log=None
+        )
+
+    run(200)
+    short, peak_short = _peak_bytes(lambda: run(200))
+    seen.clear()
+    res, peak_long = _peak_bytes(lambda: run(2000))
+    # the rows of 2000 steps (16 values each) are 250 kB: they are not in memory
+    assert peak_long - peak_short < 64_000, (peak_short, peak_long)
+    lines = csv.read_text(encoding="utf-8").splitlines(keepends=True)
+    assert len(lines) == 2002
+    # in the middle of the run, its first chunks of 64 rows were on disk, not the rest
+    assert seen and len("".join(lines[:65])) <= seen[0] < len("".join(lines[:1940])), seen
+    assert len(res.t) == 2001 and res.status == "ok" and not res.data.flags.writeable
+    copy = tmp_path / "copy.csv"
+    res.to_csv(copy)
+    assert copy.read_bytes() == csv.read_bytes()  # bit for bit what to_csv writes
+    back = CosimResult.from_csv(csv)
+    np.testing.assert_array_equal(back.data, res.data)
+    np.testing.assert_array_equal(back.t, 0.02 * np.arange(2001))
+    in_memory = CosimResult(np.array(res.t), res.names, np.array(res.data))
+    with (
+        np.load(io.BytesIO(pack_series(res, 100))) as a,
+        np.load(io.BytesIO(pack_series(in_memory, 100))) as b,
+    ):
+        assert a.files == b.files
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k])
+    thin = res.thinned(300)
+    assert len(thin.t) <= 301 and thin.t[-1] == res.t[-1]
+    np.testing.assert_array_equal(thin.data, res.data[recording.thin_index(2001, 300)])
+
+
+@pytest.mark.parametrize("loop", ["sampled", "continuous"])
+def test_library_loops_stream_their_rows_to_disk(
+    loop: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from softfmu import recording
+    from softfmu.scenarios import load as load_scenario
+    from softfmu.sim.closed_loop import ClosedLoopResult, metrics, simulate
+    from softfmu.sim.continuous import simulate_continuous
+
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 8 * 8 * 64)
+    sc = load_scenario("pendulum")
+
+    def run(t_end: float, csv: Path | None = None) -> Any:
+        fn = simulate if loop == "sampled" else simulate_continuous
+        return fn(sc.plant(), sc.controller(), sc.reference(), sc.h, t_end, csv=csv)  # type: ignore[operator]
+
+    run(20 * sc.h)
+    _, peak_short = _peak_bytes(lambda: run(100 * sc.h, tmp_path / "r.csv"))
+    res, peak_long = _peak_bytes(lambda: run(1000 * sc.h, tmp_path / "r.csv"))
+    width = sum(v.shape[1] for v in res.signals.values()) + 1
+    assert res.rows is not None and res.rows.n_rows == len(res.t) == 1001
+    assert not res.t.flags.writeable and not res["plant.q_true"].flags.writeable  # memory maps
+    if loop == "sampled":  # (the stiff loop's kernels churn small arrays: tracemalloc is noisy there)
+        assert peak_long - peak_short < 900 * width * 8 / 4, (peak_short, peak_long, width)
+    in_memory = ClosedLoopResult(np.array(res.t), {k: np.array(v) for k, v in res.signals.items()})
+    in_memory.to_csv(tmp_path / "m.csv")
+    assert (tmp_path / "m.csv").read_bytes() == (tmp_path / "r.csv").read_bytes()
+    w = sc.windows()
+    np.testing.assert_equal(metrics(res, **w).as_dict(), metrics(in_memory, **w).as_dict())
+
+
+@pytest.mark.parametrize(
+    ("args", "text"),
+    [
+        (("--stop-time", "2e4", "--step-size", "1e-3"), "is 2e+07 communication steps, more than the limit"),
+        (("--stop-time", "1e6"), "is 5e+07 communication steps, more than the limit of 10000000"),
+        (("--stop-time", "1e300"), "more than the limit of 10000000 (allow it with max_steps, --max-steps"),
+        (("--stop-time", "inf"), "stop time must be a finite number of seconds, got inf"),
+        (("--stop-time", "nan"), "stop time must be a finite number of seconds, got nan"),
+        (("--start-time=-inf",), "start time must be a finite number of seconds, got -inf"),
+        (("--stop-time", "2", "--max-steps", "50"), "is 100 communication steps, more than the limit of 50"),
+    ],
+)
+def test_stop_times_and_step_counts_are_checked_before_anything_is_allocated(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: tuple[str, ...], text: str
+) -> None:
+    rc, out, err = cli(capsys, "run", str(ssps / "pendulum_pcc.ssp"), *args, "--out", str(tmp_path), "-q")
+    assert rc == 1 and text in err, err
+    assert err.count("\n") == 1 and "internal error" not in err and "MemoryError" not in err
+
+
+def test_max_steps_lets_a_longer_run_through(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--stop-time", "2", "--max-steps", "100",
+        "--out", str(tmp_path), "--no-plots", "-q",
+    )  # fmt: skip
+    assert rc == 0, err
+    assert "100 of 100 steps" in out
+
+
+# -- 4. and 9. integers in range, no Booleans for Reals -----------------------------------------------
+@pytest.mark.parametrize(
+    ("assignment", "text"),
+    [
+        ("plant.noise_seed=4294967296", "4294967296 is outside the range of an FMI Integer"),
+        ("reference.kind[1]=4294967296", "4294967296 is outside the range of an FMI Integer"),
+        ("plant.noise_seed=2147483648", "2147483648 is outside the range of an FMI Integer [-2147483648,"),
+        ("plant.noise_seed=-2147483649", "-2147483649 is outside the range of an FMI Integer"),
+        ("plant.noise_seed=1.5", "1.5 is not a valid Integer (an integral number)"),
+        ("plant.m[1]=true", "is not a valid Real (a number)"),
+    ],
+)
+def test_out_of_range_integers_and_booleans_for_reals_are_refused(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], assignment: str, text: str
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--set", assignment, "--out", str(tmp_path), "-q"
+    )
+    name = assignment.partition("=")[0]
+    assert rc == 1 and f"override {name!r}: " in err and text in err, err
+    assert "got -2147483648" not in err and err.count("\n") == 1
 
 
 # -- 7. clear errors for a damaged or unwritable store --------------------------------------------
@@ -343,6 +522,72 @@ def test_summary_json_has_no_bare_nan(reference: Path) -> None:
     json.loads((reference / "summary.json").read_text(), parse_constant=refuse)
 
 
+# -- 9. the smaller ones --------------------------------------------------------------------------
+def _with_plant_mass(ssps: Path, tmp_path: Path, value: str, name: str) -> Path:
+    folder = tmp_path / name
+    shutil.copytree(ssps / "pendulum_pcc", folder)
+    ssv = folder / "resources" / "plant_nominal.ssv"
+    text = ssv.read_text(encoding="utf-8")
+    start = text.index('<ssv:Parameter name="m[1]">')
+    at = text.index('value="', start) + len('value="')
+    ssv.write_text(text[:at] + value + text[text.index('"', at) :], encoding="utf-8")
+    return folder
+
+
+def test_validate_initializes_the_parameter_sets(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    nan = _with_plant_mass(ssps, tmp_path, "NaN", "nan_mass")
+    negative = _with_plant_mass(ssps, tmp_path, "-1.0", "negative_mass")
+    rc, out, err = cli(capsys, "validate", str(nan), str(negative), str(ssps / "pendulum_pcc"))
+    assert rc == 1 and "2 of 3 invalid" in err
+    assert f"{nan}: 1 problem:\n  parameter set 'nominal': component 'plant' does not initialize: " in out
+    assert "segment 1: m must be a finite number > 0 kg, got nan" in out
+    assert "segment 1: m must be > 0 kg, got -1" in out
+    assert f"{ssps / 'pendulum_pcc'}: ok" in out
+
+
+def test_a_bad_mass_reads_the_same_in_the_library_and_both_fmu_kinds(ssp_folders: list[Path]) -> None:
+    from softfmu.cosim import run_ssp
+    from softfmu.errors import FMUError, ParameterError
+    from softfmu.params import Robot3DParams
+
+    if len(ssp_folders) < 2:
+        pytest.skip("no native FMUs on this platform")
+    for value, text in (
+        (math.nan, "segment 1: m must be a finite number > 0 kg, got nan"),
+        (-math.inf, "segment 1: m must be a finite number > 0 kg, got -inf"),
+        (-1.0, "segment 1: m must be > 0 kg, got -1"),
+    ):
+        with pytest.raises(ParameterError) as lib:
+            Robot3DParams.uniform(1).replace(m=[value])
+        assert str(lib.value) == text
+        for folder in ssp_folders:  # the pythonfmu plant, then its native twin
+            with pytest.raises(FMUError) as fmu:
+                run_ssp(
+                    next(folder.rglob("pendulum_pcc.ssp")),
+                    stop_time=0.04,
+                    overrides={"plant.m[1]": value},
+                    log=None,
+                )
+            assert str(fmu.value).endswith(f"initialization failed: {text}"), (folder, str(fmu.value))
+
+
+def test_a_run_that_diverges_at_t0_says_so(
+    ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, out, err = cli(
+        capsys, "run", str(ssps / "pendulum_pcc.ssp"), "--stop-time", "1",
+        "--set", "plant.dist_magnitude=1e15", "--set", "plant.dist_start=0",
+        "--out", str(tmp_path), "--no-plots", "-q",
+    )  # fmt: skip
+    assert rc == 2, err
+    assert "pendulum_pcc: diverged (t = 0 s: plant: " in out and "; 0 of 50 steps of 0.02 s to t = 0 s" in out
+    summary = json.loads((tmp_path / "pendulum_pcc_summary.json").read_text())
+    assert summary["status"] == "diverged" and summary["steps_done"] == 0 and summary["n_steps"] == 50
+    assert (tmp_path / "pendulum_pcc.csv").read_text().count("\n") == 2  # the header and t = 0
+
+
 # -- Dask as a user deploys it ----------------------------------------------------------------------
 def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, reference: Path) -> None:
     """A `dask scheduler` and two `dask worker` processes started from the command line; one
@@ -351,7 +596,8 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
     import psutil
 
     dask = Path(sys.executable).with_name("dask")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    tmp, env = private_tmp(tmp_path)
+    env["PYTHONPATH"] = str(ROOT)
     sched_file = tmp_path / "scheduler.json"
     procs = [
         subprocess.Popen(
@@ -389,7 +635,16 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
                 )
             )
         spec, folder = short_spec(tmp_path), tmp_path / "dask"
-        camp = _start(spec, folder, "--scheduler", address)
+        camp = subprocess.Popen(
+            [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet"]
+            + ["--scheduler", address],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            cwd=ROOT,
+            env=env,
+        )
         # kill a worker while one of its runs is in flight (its run process is a child of it)
         victim = None
         t0 = time.monotonic()
@@ -412,6 +667,10 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.pid, signal.SIGKILL)
             p.wait()
+    # the killed worker's (and, killed at the end, the others') run folders: swept at the next start
+    r = softfmu("campaign", str(spec), "--out", str(folder), "--report-only", env=env)
+    assert r.returncode == 0, r.stderr
+    assert leftovers(tmp) == []
 
 
 def test_parameter_messages_for_infinite_and_boolean_values() -> None:
