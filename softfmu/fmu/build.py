@@ -49,6 +49,7 @@ RUNTIME_FILES = (
     "runtime/__init__.py",
     "runtime/kernel.py",
     "runtime/cache.py",
+    "runtime/cachedir.py",
     "runtime/integrator.py",
     "runtime/driver.py",
     "runtime/noise.py",

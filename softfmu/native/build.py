@@ -260,7 +260,7 @@ def kernel_object(ks: KernelSet, key: str) -> tuple[Path, Path, str]:
     obj = ks.dir / "native" / f"{key}-{tag}.o"
     if not obj.exists():
         obj.parent.mkdir(parents=True, exist_ok=True)
-        with kcache._locked(obj.parent):
+        with kcache.locked(obj.parent):
             if not obj.exists():
                 fd, tmp = tempfile.mkstemp(suffix=".o", dir=obj.parent)
                 os.close(fd)

@@ -13,24 +13,21 @@ there, else the VM).
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import fcntl
 import functools
 import hashlib
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
 from ..errors import BuildError, NotFoundError, ParameterError
 from ..fileio import atomic_path, write_atomic
 from . import driver
+from .cachedir import cache_root, compiler, locked
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
 Backend = Literal["auto", "c", "casadi"]
@@ -40,10 +37,6 @@ BACKENDS: tuple[str, ...] = ("auto", "c", "casadi")
 CFLAGS = ("-O1", "-fPIC", "-shared")
 _PKG = Path(__file__).resolve().parent.parent
 _SOURCES = ("symbolic", "params.py", "ros34pw2.py")
-
-
-def cache_root() -> Path:
-    return Path(os.environ.get("SOFTFMU_CACHE", Path.home() / ".cache" / "softfmu"))
 
 
 @functools.cache
@@ -67,21 +60,6 @@ def source_hash() -> str:
         h.update(b"no-casadi")
     h.update(" ".join(CFLAGS).encode())
     return h.hexdigest()[:16]
-
-
-def compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-
-
-@contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_suffix(".lock"), "w", encoding="utf-8") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _signature(f: Any) -> Signature:
@@ -118,7 +96,7 @@ class KernelSet:
         if self._meta is None:
             meta_path = self.dir / "meta.json"
             if not meta_path.exists():
-                with _locked(self.dir):
+                with locked(self.dir):
                     if not meta_path.exists():
                         self._build_symbolic()
             self._meta = json.loads(meta_path.read_text(encoding="utf-8"))
@@ -167,7 +145,7 @@ class KernelSet:
         so = self.dir / f"{key}.so"
         if not so.exists():
             self.meta  # noqa: B018 - load (or build) first: building takes the same lock
-            with _locked(self.dir):
+            with locked(self.dir):
                 if not so.exists():
                     self._compile(key, so)
         return so

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BuildError
+from .cachedir import cache_root, compiler, locked
 
 _HERE = Path(__file__).resolve().parent
 #: the C sources compiled into the library, and the headers they include
@@ -126,14 +127,12 @@ _SIGNATURES: tuple[tuple[str, Any, list[Any]], ...] = (
 
 def cached_library() -> Path | None:
     """The library in the kernel cache, compiled there on first use; None without a compiler."""
-    from .cache import _locked, cache_root, compiler
-
     so = cache_root() / f"driver-{source_hash()}" / LIBRARY
     if not so.exists():
         cc = compiler()
         if cc is None:
             return None
-        with _locked(so.parent):
+        with locked(so.parent):
             if not so.exists():
                 compile_library(so, cc)
     return so
