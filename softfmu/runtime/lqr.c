@@ -172,6 +172,21 @@ static double ell(idx n, const double *A, double nrmA, int m, double *absA, doub
     return e > 0.0 ? e : 0.0;
 }
 
+/* one half of the degree-13 Pade sums: P = A6 (c12 A6 + c10 A4 + c8 A2) + c6 A6 + c4 A4 + c2 A2
+   + c0 I, with c = b (V) or c = b + 1 (U / A); E is work */
+static void pade13_half(idx n, const double *c, const double *A2, const double *A4, const double *A6,
+                        double *E, double *P)
+{
+    const idx nn = n * n;
+    for (idx i = 0; i < nn; i++)
+        E[i] = c[12] * A6[i] + c[10] * A4[i] + c[8] * A2[i];
+    mul(n, n, n, A6, E, P);
+    for (idx i = 0; i < nn; i++)
+        P[i] += c[6] * A6[i] + c[4] * A4[i] + c[2] * A2[i];
+    for (idx i = 0; i < n; i++)
+        P[i * n + i] += c[0];
+}
+
 /* E = expm(M), n x n, by Al-Mohy & Higham (2009), Algorithm 3.1, with exact 1-norms of the
    powers: the Pade degree m in {3, 5, 7, 9, 13} and the scaling 2^-s from
    d_p = ||A^p||_1^(1/p) and the backward-error correction ell; r_m = (V - U)^-1 (V + U),
@@ -245,22 +260,10 @@ static int expm(idx n, const double *M, double *E, double *w)
             A6[i] *= sc2 * sc2 * sc2;
         }
         /* U = A [A6 (b13 A6 + b11 A4 + b9 A2) + b7 A6 + b5 A4 + b3 A2 + b1 I] */
-        for (idx i = 0; i < nn; i++)
-            E[i] = b[13] * A6[i] + b[11] * A4[i] + b[9] * A2[i];
-        mul(n, n, n, A6, E, V);
-        for (idx i = 0; i < nn; i++)
-            V[i] += b[7] * A6[i] + b[5] * A4[i] + b[3] * A2[i];
-        for (idx i = 0; i < n; i++)
-            V[i * n + i] += b[1];
+        pade13_half(n, b + 1, A2, A4, A6, E, V);
         mul(n, n, n, A, V, U);
         /* V = A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I */
-        for (idx i = 0; i < nn; i++)
-            E[i] = b[12] * A6[i] + b[10] * A4[i] + b[8] * A2[i];
-        mul(n, n, n, A6, E, V);
-        for (idx i = 0; i < nn; i++)
-            V[i] += b[6] * A6[i] + b[4] * A4[i] + b[2] * A2[i];
-        for (idx i = 0; i < n; i++)
-            V[i * n + i] += b[0];
+        pade13_half(n, b, A2, A4, A6, E, V);
     } else {
         /* powers A2, A4, A6, A8 (X); U = A sum_odd b_k A^(k-1), V = sum_even b_k A^k */
         const double *c = m == 3 ? b3 : m == 5 ? b5 : m == 7 ? b7 : b9;
