@@ -93,18 +93,6 @@ def _is_user_error(exc: Exception) -> bool:
     return isinstance(exc, SoftFMUError)
 
 
-def _windows(sc: Any) -> dict[str, float]:
-    """Scenario.metrics' windows (t_transient, t_dist, t_recover) for a run computed elsewhere."""
-    exp = sc.experiment
-    dist = sc.data["plant"].get("disturbance", {})
-    t_dist = float(dist.get("start", math.inf)) if dist.get("magnitude", 0.0) else math.inf
-    return {
-        "t_transient": float(exp.get("t_transient", 0.0)),
-        "t_dist": t_dist,
-        "t_recover": float(exp.get("t_recover", 0.0)),
-    }
-
-
 def _monolithic(task: dict[str, Any]) -> dict[str, Any]:
     from ..scenarios import load
     from ..sim.closed_loop import simulate
@@ -147,7 +135,7 @@ def _fmu_job(task: dict[str, Any]) -> dict[str, Any]:
         "step_size": sc.h,
         "algorithm": sc.experiment.get("scheme", "jacobi"),
         "overrides": run_overrides(sc, system),
-        "windows": _windows(sc),
+        "windows": sc.windows(),
         "max_samples": task["max_samples"],
         "signals": task.get("signals"),
     }
