@@ -4,8 +4,10 @@ import importlib.util
 import json
 import os
 import shutil
+import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,8 @@ from softfmu.cliutil import parse_result
 from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
 from softfmu.fmu.spec import plant_spec
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="session")
@@ -152,3 +156,98 @@ def run_host(
     assert res is not None, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert res["ok"], res.get("error")
     return res
+
+
+# -- the short campaign (tests/test_campaign.py, tests/test_faults.py, tests/test_native_cosim.py) --
+# a short planar campaign: 6 runs of 10 s through the FMUs (about 1 s each)
+SHORT = """
+name = "short"
+seed = 5
+runs = 6
+[target]
+scenario = "planar"
+backend = "{backend}"
+stop_time = 10.0
+[metrics]
+t_transient = 5.0
+[parameters]
+"plant.params.m" = {{ dist = "uniform", rel = 0.3 }}
+"plant.params.k" = {{ dist = "loguniform", factor = [0.5, 2.0] }}
+"plant.noise.seed" = {{ dist = "index", offset = 40 }}
+[[criteria]]
+metric = "diverged"
+equals = false
+[[criteria]]
+metric = "rms_e"
+max_vs_nominal = 3.0
+"""
+
+
+def short_spec(tmp: Path, backend: str = "fmu", extra: str = "") -> Path:
+    p = tmp / f"short_{backend}.toml"
+    p.write_text(SHORT.format(backend=backend) + extra, encoding="utf-8")
+    return p
+
+
+def rows(folder: Path) -> dict[int, tuple[Any, ...]]:
+    """Every stored run: index → (status, params, metrics) as stored (JSON text)."""
+    with sqlite3.connect(folder / "runs.sqlite") as db:
+        return {r[0]: r[1:] for r in db.execute("SELECT idx, status, params, metrics FROM runs")}
+
+
+def series(folder: Path) -> dict[int, dict[str, np.ndarray]]:
+    from softfmu.campaign.store import Store
+
+    with Store(folder) as st:
+        return {r.idx: st.series(r) for r in st.records()}  # type: ignore[misc]
+
+
+def assert_same_results(a: Path, b: Path) -> None:
+    ra, rb = rows(a), rows(b)
+    assert sorted(ra) == sorted(rb)
+    assert ra == rb  # same status, parameters and metrics, to the last bit
+    sa, sb = series(a), series(b)
+    for i in sa:
+        assert sa[i].keys() == sb[i].keys()
+        for k in sa[i]:
+            np.testing.assert_array_equal(sa[i][k], sb[i][k])
+
+
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short campaign, uninterrupted, on the local pool (read only: copy it to change it)."""
+    from softfmu.campaign.engine import run_campaign
+    from softfmu.campaign.spec import load
+
+    tmp = tmp_path_factory.mktemp("reference")
+    out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
+    assert out.counts == {"ok": 6} and out.passed
+    return tmp / "run"
+
+
+def start_campaign(spec: Path, folder: Path, *extra: str) -> subprocess.Popen[str]:
+    """``softfmu campaign SPEC --out FOLDER --quiet`` started in a session of its own."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=ROOT,
+    )
+
+
+def wait_stored(folder: Path, n: int, proc: subprocess.Popen[str], timeout: float = 120.0) -> int:
+    """Wait until ``folder`` stores at least n runs (asserting that ``proc`` still runs)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if (folder / "runs.sqlite").exists():
+            try:
+                k = len(rows(folder))
+            except sqlite3.OperationalError:
+                k = 0
+            if k >= n:
+                return k
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} runs stored after {timeout} s")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -27,68 +26,10 @@ from softfmu.campaign.spec import load, parse
 from softfmu.campaign.store import Store
 from softfmu.scenarios import load as load_scenario
 
+from .conftest import SHORT, assert_same_results, rows, series, short_spec, start_campaign, wait_stored
+
 ROOT = Path(__file__).resolve().parent.parent
 CAMPAIGNS = ROOT / "campaigns"
-
-# a short planar campaign: 6 runs of 10 s through the FMUs (about 1 s each)
-SHORT = """
-name = "short"
-seed = 5
-runs = 6
-[target]
-scenario = "planar"
-backend = "{backend}"
-stop_time = 10.0
-[metrics]
-t_transient = 5.0
-[parameters]
-"plant.params.m" = {{ dist = "uniform", rel = 0.3 }}
-"plant.params.k" = {{ dist = "loguniform", factor = [0.5, 2.0] }}
-"plant.noise.seed" = {{ dist = "index", offset = 40 }}
-[[criteria]]
-metric = "diverged"
-equals = false
-[[criteria]]
-metric = "rms_e"
-max_vs_nominal = 3.0
-"""
-
-
-def short_spec(tmp: Path, backend: str = "fmu", extra: str = "") -> Path:
-    p = tmp / f"short_{backend}.toml"
-    p.write_text(SHORT.format(backend=backend) + extra, encoding="utf-8")
-    return p
-
-
-def rows(folder: Path) -> dict[int, tuple[Any, ...]]:
-    """Every stored run: index → (status, params, metrics) as stored (JSON text)."""
-    with sqlite3.connect(folder / "runs.sqlite") as db:
-        return {r[0]: r[1:] for r in db.execute("SELECT idx, status, params, metrics FROM runs")}
-
-
-def series(folder: Path) -> dict[int, dict[str, np.ndarray]]:
-    with Store(folder) as st:
-        return {r.idx: st.series(r) for r in st.records()}  # type: ignore[misc]
-
-
-def assert_same_results(a: Path, b: Path) -> None:
-    ra, rb = rows(a), rows(b)
-    assert sorted(ra) == sorted(rb)
-    assert ra == rb  # same status, parameters and metrics, to the last bit
-    sa, sb = series(a), series(b)
-    for i in sa:
-        assert sa[i].keys() == sb[i].keys()
-        for k in sa[i]:
-            np.testing.assert_array_equal(sa[i][k], sb[i][k])
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The short campaign, uninterrupted, on the local pool."""
-    tmp = tmp_path_factory.mktemp("reference")
-    out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
-    assert out.counts == {"ok": 6} and out.passed
-    return tmp / "run"
 
 
 # -- the campaign file and its sampling ------------------------------------------------------------
@@ -212,43 +153,17 @@ def test_fmu_runs_equal_library_runs(tmp_path: Path) -> None:
 
 
 # -- nothing lost -----------------------------------------------------------------------------------
-def _start(spec: Path, folder: Path, *extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        cwd=ROOT,
-    )
-
-
-def _wait_stored(folder: Path, n: int, proc: subprocess.Popen[str], timeout: float = 120.0) -> int:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if (folder / "runs.sqlite").exists():
-            try:
-                k = len(rows(folder))
-            except sqlite3.OperationalError:
-                k = 0
-            if k >= n:
-                return k
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
-    raise AssertionError(f"fewer than {n} runs stored after {timeout} s")
-
-
 def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path, reference: Path) -> None:
     """SIGKILL to the whole campaign (coordinator, pool, run processes) mid-way, then the same
     command again: every run exactly once, results identical to the uninterrupted campaign."""
     spec, folder = short_spec(tmp_path), tmp_path / "run"
-    proc = _start(spec, folder)
-    stored = _wait_stored(folder, 3, proc)
+    proc = start_campaign(spec, folder)
+    stored = wait_stored(folder, 3, proc)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     before = rows(folder)
     assert stored <= len(before) < 7  # interrupted mid-way, what was stored stays
-    again = _start(spec, folder)
+    again = start_campaign(spec, folder)
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     after = rows(folder)
@@ -267,8 +182,8 @@ def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
 
     spec = short_spec(tmp_path)
     folder = tmp_path / "worker"
-    proc = _start(spec, folder)
-    _wait_stored(folder, 1, proc)
+    proc = start_campaign(spec, folder)
+    wait_stored(folder, 1, proc)
     pool = [c for c in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(c.cmdline())]
     assert pool, "no pool processes found"
     pool[0].kill()
@@ -278,14 +193,14 @@ def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
     assert_same_results(folder, reference)
 
     folder = tmp_path / "ctrl_c"
-    proc = _start(spec, folder)
-    _wait_stored(folder, 2, proc)
+    proc = start_campaign(spec, folder)
+    wait_stored(folder, 2, proc)
     os.kill(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "run the same command again to continue" in err
     assert len(rows(folder)) < 7
-    again = _start(spec, folder)
+    again = start_campaign(spec, folder)
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     assert_same_results(folder, reference)

@@ -28,7 +28,7 @@ from softfmu.campaign.spec import load
 from softfmu.campaign.store import Store, StoreError
 from softfmu.cosim.ssp import SSPError, open_ssp
 
-from .test_campaign import _start, _wait_stored, assert_same_results, rows, short_spec
+from .conftest import assert_same_results, rows, short_spec, start_campaign, wait_stored
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -56,20 +56,11 @@ def leftovers(tmp: Path) -> list[str]:
     return sorted(p.name for p in tmp.iterdir() if "softfmu" in p.name or p.name.startswith(("fmu-", "ssp-")))
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The short campaign (6 planar runs through the FMUs), uninterrupted."""
-    tmp = tmp_path_factory.mktemp("reference")
-    out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
-    assert out.counts == {"ok": 6} and out.passed
-    return tmp / "run"
-
-
 # -- 1. one writer per campaign folder ----------------------------------------------------------
 def test_a_second_writer_is_refused_and_a_stale_lock_is_taken_over(tmp_path: Path, reference: Path) -> None:
     spec, folder = short_spec(tmp_path), tmp_path / "run"
-    first = _start(spec, folder)
-    _wait_stored(folder, 1, first)
+    first = start_campaign(spec, folder)
+    wait_stored(folder, 1, first)
     second = softfmu("campaign", str(spec), "--out", str(folder), "--quiet", "--restart")
     assert second.returncode == 1, second.stderr
     assert f"is in use by another campaign process (PID {first.pid} " in second.stderr
@@ -191,7 +182,7 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
         text=True,
         start_new_session=True,
     )
-    _wait_stored(folder, 2, proc)
+    wait_stored(folder, 2, proc)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     time.sleep(0.2)
@@ -389,7 +380,7 @@ def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, referen
                 )
             )
         spec, folder = short_spec(tmp_path), tmp_path / "dask"
-        camp = _start(spec, folder, "--scheduler", address)
+        camp = start_campaign(spec, folder, "--scheduler", address)
         # kill a worker while one of its runs is in flight (its run process is a child of it)
         victim = None
         t0 = time.monotonic()

@@ -127,7 +127,7 @@ def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> N
     from softfmu.campaign.spec import load as load_campaign
     from softfmu.campaign.store import Store
 
-    from .test_campaign import series, short_spec
+    from .conftest import series, short_spec
 
     a = run_campaign(
         load_campaign(short_spec(tmp_path, "native")).with_runs(2), tmp_path / "n", progress=None
