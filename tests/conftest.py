@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from softfmu import FmuSpec, Robot3DParams, SoftRobot3D, default_specs
+from softfmu import MODELS, FmuSpec, Model, ModelParams, Robot3DParams, SoftRobot3D, default_specs
 from softfmu.cliutil import parse_result
 from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
@@ -44,15 +44,22 @@ def Bdot(model: Any, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.nda
     return np.asarray((model.B(q + eps * qd) - model.B(q - eps * qd)) / (2 * eps))
 
 
-_MODELS: dict[tuple[int, str], SoftRobot3D] = {}
+_MODELS: dict[tuple[str, int, str], Model] = {}
+
+
+def model(kind: str, n: int = 1, backend: str = "casadi", params: ModelParams | None = None) -> Any:
+    """The model ``kind`` of n segments with its default values (``Params.uniform``), built once
+    per session and back-end; with ``params``, that model with these values (``with_params``)."""
+    key = (kind, n, backend)
+    if key not in _MODELS:
+        cls = MODELS[kind]
+        _MODELS[key] = cls(cls.Params.uniform(n), backend=backend)  # type: ignore[arg-type]
+    base = _MODELS[key]
+    return base if params is None else base.with_params(params)
 
 
 def robot(n: int, backend: str = "casadi", params: Robot3DParams | None = None) -> SoftRobot3D:
-    key = (n, backend)
-    if key not in _MODELS:
-        _MODELS[key] = SoftRobot3D(Robot3DParams.uniform(n), backend=backend)  # type: ignore[arg-type]
-    base = _MODELS[key]
-    return base if params is None else base.with_params(params)  # type: ignore[return-value]
+    return model("robot3d", n, backend, params)  # type: ignore[no-any-return]
 
 
 # -- FMUs, built once per session (tests/test_fmus.py, tests/test_cosim.py) --------------------

@@ -22,28 +22,20 @@ from softfmu import (
 )
 from softfmu.symbolic import pendulum as sym
 
+from .conftest import model
+
 #: the open-loop upright equilibrium of the affine pendulum is stable iff k/(m g L) > this
 RHO_AFFINE = (13 + 2 * math.sqrt(31)) / 60
 #: … and of the constant-curvature one iff k/(m g L) > 1/3
 RHO_PCC = 1 / 3
 
-_MODELS: dict[tuple[str, str], Model] = {}
-
 
 def affine(backend: str = "casadi", params: AffinePendulumParams | None = None) -> AffinePendulum:
-    key = ("affine", backend)
-    if key not in _MODELS:
-        _MODELS[key] = AffinePendulum(AffinePendulumParams.uniform(), backend=backend)  # type: ignore[arg-type]
-    base = _MODELS[key]
-    return base if params is None else base.with_params(params)  # type: ignore[return-value]
+    return model("pendulum_affine", 1, backend, params)  # type: ignore[no-any-return]
 
 
 def pcc(backend: str = "casadi", params: PendulumParams | None = None) -> PCCPendulum:
-    key = ("pcc", backend)
-    if key not in _MODELS:
-        _MODELS[key] = PCCPendulum(PendulumParams.uniform(), backend=backend)  # type: ignore[arg-type]
-    base = _MODELS[key]
-    return base if params is None else base.with_params(params)  # type: ignore[return-value]
+    return model("pendulum_pcc", 1, backend, params)  # type: ignore[no-any-return]
 
 
 def random_params(rng: np.random.Generator) -> AffinePendulumParams:

@@ -9,18 +9,13 @@ from scipy.integrate import solve_ivp
 
 from softfmu import IntegratorSettings, ParameterError, PlanarParams, PlanarPCC
 
-from .conftest import Bdot
+from .conftest import Bdot, model
 
 NS = [1, 2, 4]
-_MODELS: dict[tuple[int, str], PlanarPCC] = {}
 
 
 def planar(n: int, backend: str = "casadi", params: PlanarParams | None = None) -> PlanarPCC:
-    key = (n, backend)
-    if key not in _MODELS:
-        _MODELS[key] = PlanarPCC(PlanarParams.uniform(n), backend=backend)  # type: ignore[arg-type]
-    base = _MODELS[key]
-    return base if params is None else base.with_params(params)  # type: ignore[return-value]
+    return model("planar", n, backend, params)  # type: ignore[no-any-return]
 
 
 def random_params(n: int, rng: np.random.Generator) -> PlanarParams:

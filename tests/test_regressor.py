@@ -9,37 +9,17 @@ import numpy as np
 import pytest
 
 from softfmu import (
-    AffinePendulum,
     AffinePendulumParams,
     Model,
     ModelParams,
     ParameterError,
-    PCCPendulum,
     PendulumParams,
-    PlanarParams,
-    PlanarPCC,
     Robot3DParams,
 )
 from softfmu.models.base import regressor_rank
 
-from .conftest import random_params, robot
+from .conftest import model, random_params
 from .test_planar import random_params as planar_random_params
-
-_MODELS: dict[tuple[str, int], Model] = {}
-
-
-def model(kind: str, n: int) -> Model:
-    """The model kind with n segments (its default parameters, CasADi back-end)."""
-    if (kind, n) not in _MODELS:
-        if kind == "robot3d":
-            _MODELS[kind, n] = robot(n)
-        elif kind == "planar":
-            _MODELS[kind, n] = PlanarPCC(PlanarParams.uniform(n), backend="casadi")
-        elif kind == "pendulum_pcc":
-            _MODELS[kind, n] = PCCPendulum(PendulumParams.uniform(), backend="casadi")
-        else:
-            _MODELS[kind, n] = AffinePendulum(AffinePendulumParams.uniform(), backend="casadi")
-    return _MODELS[kind, n]
 
 
 def _pendulum_params(cls: type[ModelParams]) -> Callable[[int, np.random.Generator], ModelParams]:
