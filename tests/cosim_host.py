@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import os
 import sys
 import traceback
 from pathlib import Path
@@ -19,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-# run as a script from tests/: the ECOS loader of the FMU host serves both
-from fmu_host import _ecospy  # noqa: E402
+# run as a script from tests/: the ECOS loader and the answer of the FMU host serve both
+from fmu_host import _ecospy, answer  # noqa: E402
 
 
 def _jsonable(x: Any) -> Any:
@@ -181,16 +180,7 @@ def task_cli(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def main() -> None:
-    job = json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))
-    try:
-        result = globals()["task_" + job["task"]](job)
-        result["ok"] = True
-    except Exception:
-        result = {"ok": False, "error": traceback.format_exc()}
-    sys.stdout.write("\n" + json.dumps(result, allow_nan=True) + "\n")
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    answer(globals(), json.loads(Path(sys.argv[1]).read_text(encoding="utf-8")))
 
 
 if __name__ == "__main__":

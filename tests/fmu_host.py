@@ -14,6 +14,7 @@ import shutil
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from ctypes import byref
 from pathlib import Path
 from typing import Any
@@ -328,13 +329,24 @@ def main() -> None:
                 return None
 
         sys.meta_path.insert(0, Blocker())
+    answer(globals(), job, after=_remove_extracted)
+
+
+def _remove_extracted() -> None:
+    for d in {d for _, d in Fmu._extracted.values()}:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def answer(tasks: dict[str, Any], job: dict[str, Any], after: Callable[[], None] | None = None) -> None:
+    """Run the job's ``task_<name>`` of ``tasks``, print its JSON result as the last line (ok,
+    or the traceback) and end the process with ``os._exit`` after flushing (both hosts)."""
     try:
-        result = globals()["task_" + job["task"]](job)
+        result = tasks["task_" + job["task"]](job)
         result["ok"] = True
     except Exception:
         result = {"ok": False, "error": traceback.format_exc()}
-    for d in {d for _, d in Fmu._extracted.values()}:
-        shutil.rmtree(d, ignore_errors=True)
+    if after is not None:
+        after()
     sys.stdout.write("\n" + json.dumps(result, allow_nan=True) + "\n")
     sys.stdout.flush()
     sys.stderr.flush()

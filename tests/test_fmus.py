@@ -278,6 +278,20 @@ def _library_plant(s: FmuSpec, params: dict[str, Any]) -> Plant:
     )
 
 
+def _library_plant_rows(s: FmuSpec, params: dict[str, Any], inputs: list[Any], h: float) -> np.ndarray:
+    """The library plant's outputs (q, q̇, q_true, q̇_true) at t = 0 and after each step of a
+    plant job's inputs, the rows a plant FMU's run records."""
+    plant = _library_plant(s, params)
+    rows = [np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true]]
+    for k, inp in enumerate(inputs):
+        plant.t = k * h
+        tau = np.array([v for key, v in inp.items() if key.startswith("tau")])
+        f_ext = np.array([v for key, v in inp.items() if key.startswith("f_ext")])
+        plant.step(h, tau, f_ext)
+        rows.append(np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true])
+    return np.array(rows)
+
+
 @pytest.mark.parametrize(
     "name", ["Plant_robot3d_n4", "Plant_planar_n4", "Plant_pendulum_pcc", "Plant_pendulum_affine"]
 )
@@ -289,16 +303,9 @@ def test_plant_fmu_equals_library_plant(
     job["fmu"] = str(fmus[name])
     res = host(job, tmp_path)
     assert res["status"] == ["ok"] * steps
-    plant = _library_plant(s, job["params"])
-    rows = [np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true]]
-    for k, inp in enumerate(inputs):
-        plant.t = k * h
-        tau = np.array([v for key, v in inp.items() if key.startswith("tau")])
-        f_ext = np.array([v for key, v in inp.items() if key.startswith("f_ext")])
-        plant.step(h, tau, f_ext)
-        rows.append(np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true])
-    np.testing.assert_allclose(np.array(res["rows"]), np.array(rows), rtol=0, atol=1e-12)
-    assert np.abs(np.array(rows)[-1] - np.array(rows)[0]).max() > 1e-4  # it moved
+    rows = _library_plant_rows(s, job["params"], inputs, h)
+    np.testing.assert_allclose(np.array(res["rows"]), rows, rtol=0, atol=1e-12)
+    assert np.abs(rows[-1] - rows[0]).max() > 1e-4  # it moved
 
 
 def _library_controller(s: FmuSpec) -> Any:

@@ -30,7 +30,15 @@ from softfmu.fmu.controllers import ScipyLQR
 from softfmu.fmu.spec import FmuSpec
 
 from .fmu_host import Fmu, task_run, task_simulate_one_twice, task_state
-from .test_fmus import BAD, _library_controller, _library_plant, _plant_job, host, named, values
+from .test_fmus import (
+    BAD,
+    _library_controller,
+    _library_plant_rows,
+    _plant_job,
+    host,
+    named,
+    values,
+)
 
 QUIET = {"noise_q_std": 0.0, "noise_qd_std": 0.0}
 PLANTS = ["Plant_robot3d_n4", "Plant_planar_n4", "Plant_pendulum_pcc", "Plant_pendulum_affine"]
@@ -89,16 +97,9 @@ def test_native_plant_equals_twin_and_library(
     native = _native_run(native_fmus[name], job)
     assert native["status"] == ["ok"] * steps, native["messages"]
     twin = host(dict(job, fmu=str(fmus[name])), tmp_path)
-    plant = _library_plant(s, job["params"])
-    rows = [np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true]]
-    for k, inp in enumerate(inputs):
-        plant.t = k * h
-        tau = np.array([v for key, v in inp.items() if key.startswith("tau")])
-        f_ext = np.array([v for key, v in inp.items() if key.startswith("f_ext")])
-        plant.step(h, tau, f_ext)
-        rows.append(np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true])
+    rows = _library_plant_rows(s, job["params"], inputs, h)
     rows_n = np.array(native["rows"])
-    np.testing.assert_allclose(rows_n, np.array(rows), rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(rows_n, rows, rtol=1e-12, atol=1e-300)
     np.testing.assert_array_equal(rows_n, np.array(twin["rows"]))
     assert np.abs(rows_n[-1] - rows_n[0]).max() > 1e-4  # it moved
 
