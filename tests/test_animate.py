@@ -30,10 +30,10 @@ def test_each_model_animates_with_the_frames_asked_for(kind: str, n: int, tmp_pa
     model = model_for(kind, n)
     t = np.linspace(0.0, 2.0, 101)
     q = 0.6 * np.sin(np.outer(t, np.arange(1, model.nq + 1)))  # every coordinate moves
-    path = animate(model, t, q, tmp_path / f"{kind}.gif", max_frames=8, fps=10)
+    path = animate(model, t, q, tmp_path / f"{kind}.gif", max_frames=4, fps=10)  # each ~0.5 s of CPU
     fr = frames(path)
-    assert len(fr) == 8
-    assert len(set(fr)) == 8  # no two frames alike: the robot moves and the time label changes
+    assert len(fr) == 4
+    assert len(set(fr)) == 4  # no two frames alike: the robot moves and the time label changes
     assert not list(tmp_path.glob(".*tmp*"))
 
 
@@ -51,75 +51,52 @@ def test_frame_selection_and_bad_requests(tmp_path: Path) -> None:
         model_for("octopus", 1)
 
 
+def softfmu(*args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m softfmu.cli ARGS`` from the repository."""
+    return subprocess.run(
+        [sys.executable, "-m", "softfmu.cli", *args], capture_output=True, text=True, cwd=ROOT, timeout=600
+    )
+
+
 def test_run_writes_an_animation_and_animate_reads_its_csv(ssps: Path, tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "softfmu.cli"]
-    r = subprocess.run(
-        [
-            *cmd,
-            "run",
-            str(ssps / "pendulum_affine.ssp"),
-            "--stop-time",
-            "2",
-            "--out",
-            str(tmp_path),
-            "--animate",
-            "--frames",
-            "6",
-            "--no-plots",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
+    ssp = str(ssps / "pendulum_affine.ssp")
+    r = softfmu(
+        "run",
+        ssp,
+        "--stop-time",
+        "2",
+        "--out",
+        str(tmp_path),
+        "--animate",
+        "--frames",
+        "6",
+        "--no-plots",
+        "--quiet",
     )
     assert r.returncode == 0, r.stderr
     assert len(frames(tmp_path / "pendulum_affine.gif")) == 6
-    r = subprocess.run(
-        [
-            *cmd,
-            "animate",
-            str(tmp_path / "pendulum_affine.csv"),
-            "--frames",
-            "5",
-            "--out",
-            str(tmp_path / "a.gif"),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
+    r = softfmu(
+        "animate", str(tmp_path / "pendulum_affine.csv"), "--frames", "5", "--out", str(tmp_path / "a.gif")
     )
     assert r.returncode == 0, r.stderr
     assert len(set(frames(tmp_path / "a.gif"))) == 5
-    r = subprocess.run(
-        [*cmd, "animate", str(tmp_path / "nothing.csv")], capture_output=True, text=True, cwd=ROOT
-    )
+    r = softfmu("animate", str(tmp_path / "nothing.csv"))
     assert r.returncode == 1 and "no such result file" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "softfmu.cli",
-            "scenario",
-            "run",
-            "pendulum",
-            "--set",
-            "experiment.stop=2",
-            "--out",
-            str(tmp_path),
-            "--animate",
-            "--frames",
-            "4",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
+    r = softfmu(
+        "scenario",
+        "run",
+        "pendulum",
+        "--set",
+        "experiment.stop=2",
+        "--out",
+        str(tmp_path),
+        "--animate",
+        "--frames",
+        "4",
+        "--quiet",
     )
     assert r.returncode == 0, r.stderr
     gif = next(tmp_path.glob("*.gif"))

@@ -331,11 +331,12 @@ def _library_controller(s: FmuSpec) -> Any:
     return ScipyLQR(model, h, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
 
 
-def test_controller_fmus_equal_library_controllers(
-    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
-) -> None:
+def _controller_jobs(
+    specs: dict[str, FmuSpec], fmus: dict[str, Path], h: float, steps: int
+) -> tuple[list[str], list[dict[str, Any]], list[np.ndarray]]:
+    """Every controller FMU's run job (random inputs every step, seed 3) and the library
+    controller's rows of it (τ, e and, for Slotine–Li and PD+, π̂): names, jobs, expected rows."""
     rng = np.random.default_rng(3)
-    h, steps = 1e-3, 8
     names = [n for n, s in specs.items() if s.role == "controller"]
     jobs, expected = [], []
     for name in names:
@@ -352,6 +353,14 @@ def test_controller_fmus_equal_library_controllers(
             outs += s.group("pi_hat").names()
         jobs.append({"task": "run", "fmu": str(fmus[name]), "h": h, "inputs": inputs, "outputs": outs})
         expected.append(np.array(rows)[:, : len(outs)])
+    return names, jobs, expected
+
+
+def test_controller_fmus_equal_library_controllers(
+    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
+) -> None:
+    h, steps = 1e-3, 8
+    names, jobs, expected = _controller_jobs(specs, fmus, h, steps)
     res = host({"task": "runs", "jobs": jobs}, tmp_path)["results"]
     for name, r, e in zip(names, res, expected, strict=True):
         assert r["status"] == ["ok"] * steps, (name, r["messages"])

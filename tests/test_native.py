@@ -26,18 +26,16 @@ from fmpy.validation import validate_fmu
 from lxml import etree
 
 from softfmu.control.reference import Reference, ReferenceChannel
-from softfmu.fmu.controllers import ScipyLQR
 from softfmu.fmu.spec import FmuSpec
 
 from .fmu_host import Fmu, task_run, task_simulate_one_twice, task_state
 from .test_fmus import (
     BAD,
-    _library_controller,
+    _controller_jobs,
     _library_plant_rows,
     _plant_job,
     host,
     named,
-    values,
 )
 
 QUIET = {"noise_q_std": 0.0, "noise_qd_std": 0.0}
@@ -107,26 +105,9 @@ def test_native_plant_equals_twin_and_library(
 def test_native_controllers_equal_twins_and_library(
     fmus: dict[str, Path], native_fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
 ) -> None:
-    rng = np.random.default_rng(3)
     h, steps = 1e-3, 25
-    names = [n for n, s in specs.items() if s.role == "controller"]
-    jobs, expected = [], []
-    for name in names:
-        s = specs[name]
-        c = _library_controller(s)
-        if s.controller == "lqr":  # the FMUs' design (sf_dlqr_gain), not python-control's (~1e-8 off)
-            c = ScipyLQR(c.model, c.h, *(values(s, k) for k in ("Q_q", "Q_qd", "R", "q_star")))
-        inputs, rows = [], [np.r_[np.zeros(c.nu), np.zeros(c.nq), c.pi_hat]]
-        for _ in range(steps):
-            sig = {key: rng.normal(0, 0.1, c.nq) for key in ("q", "qd", "q_d", "qd_d", "qdd_d")}
-            inputs.append({k: v for key, vec in sig.items() for k, v in named(key, vec).items()})
-            out = c.step(*sig.values(), h)
-            rows.append(np.r_[out.tau, out.e, c.pi_hat])
-        outs = [*s.group("tau").names(), *s.group("e").names()]
-        if s.controller in ("slotine_li", "pd_plus"):
-            outs += s.group("pi_hat").names()
-        jobs.append({"task": "run", "fmu": str(fmus[name]), "h": h, "inputs": inputs, "outputs": outs})
-        expected.append(np.array(rows)[:, : len(outs)])
+    # the library's LQR is the FMUs' design (ScipyLQR, sf_dlqr_gain), not python-control's (~1e-8 off)
+    names, jobs, expected = _controller_jobs(specs, fmus, h, steps)
     twins = host({"task": "runs", "jobs": jobs}, tmp_path)["results"]
     for name, job, twin, e in zip(names, jobs, twins, expected, strict=True):
         r = _native_run(native_fmus[name], job)
