@@ -8,6 +8,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -62,7 +63,27 @@ def robot(n: int, backend: str = "casadi", params: Robot3DParams | None = None) 
     return model("robot3d", n, backend, params)  # type: ignore[no-any-return]
 
 
-# -- FMUs, built once per session (tests/test_fmus.py, tests/test_cosim.py) --------------------
+# -- FMUs, built once per test run (tests/test_fmus.py, tests/test_cosim.py, …) ------------------
+def built_once(
+    tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], list[Path]]
+) -> list[Path]:
+    """``build(folder)``'s paths, built once per test run: with pytest-xdist the first worker
+    builds into a folder every worker of the run shares (under a file lock) and the others take
+    its result; without it, into this session's temporary folder."""
+    from softfmu.runtime.cachedir import locked
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the run's folder, above the workers' own
+    folder, done = root / name, root / f"{name}.json"
+    with locked(folder):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir(parents=True)
+            done.write_text(json.dumps([str(p) for p in build(folder)]), encoding="utf-8")
+    return [Path(p) for p in json.loads(done.read_text(encoding="utf-8"))]
+
+
 @pytest.fixture(scope="session")
 def specs() -> dict[str, FmuSpec]:
     out = {s.identifier: s for s in default_specs()}
@@ -73,8 +94,7 @@ def specs() -> dict[str, FmuSpec]:
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    paths = build_all(out, specs.values(), log=False)
+    paths = built_once(tmp_path_factory, "fmus", lambda out: build_all(out, specs.values(), log=False))
     return {p.stem: p for p in paths}
 
 
@@ -83,9 +103,11 @@ def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Pat
     """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
     from softfmu.cosim.generate import build_ssps
 
-    out = tmp_path_factory.mktemp("ssp")
-    build_ssps(out, next(iter(fmus.values())).parent, log=None)
-    return out
+    def build(out: Path) -> list[Path]:
+        build_ssps(out, next(iter(fmus.values())).parent, log=None)
+        return [out]
+
+    return built_once(tmp_path_factory, "ssp", build)[0]
 
 
 @pytest.fixture(scope="session")
@@ -108,9 +130,12 @@ def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folder
         import importlib
 
         native_ssp = importlib.import_module("softfmu.native.ssp")
-        folder = tmp_path_factory.mktemp("native_ssp")
-        native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
-        out.append(folder)
+
+        def build(folder: Path) -> list[Path]:
+            native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
+            return [folder]
+
+        out += built_once(tmp_path_factory, "native_ssp", build)
     return out
 
 
@@ -121,9 +146,10 @@ def native_fmus(
     """The native twin of every FMU of ``fmus`` (tests/test_native.py)."""
     from softfmu.native.build import build_all_native, supported
 
-    out = tmp_path_factory.mktemp("native")
-    paths = build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
-    return {p.stem: p for p in paths}
+    def build(out: Path) -> list[Path]:
+        return build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
+
+    return {p.stem: p for p in built_once(tmp_path_factory, "native", build)}
 
 
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
@@ -226,10 +252,26 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from softfmu.campaign.engine import run_campaign
     from softfmu.campaign.spec import load
 
-    tmp = tmp_path_factory.mktemp("reference")
-    out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
-    assert out.counts == {"ok": 6} and out.passed
-    return tmp / "run"
+    def build(tmp: Path) -> list[Path]:
+        out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
+        assert out.counts == {"ok": 6} and out.passed
+        return [tmp / "run"]
+
+    return built_once(tmp_path_factory, "reference", build)[0]
+
+
+def short_runs(tmp: Path, backend: str) -> tuple[dict[int, Any], dict[int, dict[str, np.ndarray]]]:
+    """The short campaign's nominal run and its first 2 runs on ``backend`` (into
+    ``tmp/<backend>``): their metrics and series by run index."""
+    from softfmu.campaign.engine import run_campaign
+    from softfmu.campaign.spec import load
+    from softfmu.campaign.store import Store
+
+    out = run_campaign(load(short_spec(tmp, backend)).with_runs(2), tmp / backend, progress=None)
+    assert out.counts == {"ok": 2}
+    with Store(tmp / backend) as st:
+        metrics = {r.idx: r.metrics for r in st.records()}
+    return metrics, series(tmp / backend)
 
 
 def start_campaign(spec: Path, folder: Path, *extra: str) -> subprocess.Popen[str]:

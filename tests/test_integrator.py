@@ -3,6 +3,9 @@ tight-tolerance Radau solution, energy conservation, and its error handling."""
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -81,6 +84,25 @@ def test_compiled_step_converges_at_order_3() -> None:
     assert np.all(orders > 2.5), (errs, orders)
 
 
+@functools.cache
+def _radau_free_response(inertia: float) -> Any:
+    """The free response of test_free_response_matches_radau by Radau at rtol 1e-10 (dense
+    output), once per inertia for the cases that share it."""
+    r = robot(4, "c", Robot3DParams.uniform(4, inertia=inertia, g=(0, 0, 9.81)))
+    u, dyn = np.zeros(24), r.kernels["dyn"]
+    ref = solve_ivp(
+        lambda t, x: np.r_[x[12:], dyn(x, u, r.p)[0]],
+        (0, 1.0),
+        np.r_[Q0, np.zeros(12)],
+        method="Radau",
+        rtol=1e-10,
+        atol=1e-12,
+        dense_output=True,
+    )
+    assert ref.success
+    return ref.sol
+
+
 @pytest.mark.parametrize(
     "inertia, H, rtol, bound",
     [
@@ -97,23 +119,13 @@ def test_free_response_matches_radau(inertia: float, H: float, rtol: float, boun
     robot whips and stays predictable for about 1.5 s). Max |q − q_ref| over all samples."""
     r = robot(4, "c", Robot3DParams.uniform(4, inertia=inertia, g=(0, 0, 9.81)))
     u = np.zeros(24)
-    dyn = r.kernels["dyn"]
     x0 = np.r_[Q0, np.zeros(12)]
-    ref = solve_ivp(
-        lambda t, x: np.r_[x[12:], dyn(x, u, r.p)[0]],
-        (0, 1.0),
-        x0,
-        method="Radau",
-        rtol=1e-10,
-        atol=1e-12,
-        dense_output=True,
-    )
-    assert ref.success
+    ref = _radau_free_response(inertia)
     integ = r.integrator(IntegratorSettings(rtol=rtol, atol=rtol * 1e-2))
     x, err = x0, 0.0
     for k in range(int(round(1.0 / H))):
         x = integ.advance(x, u, H)
-        err = max(err, float(np.abs(x[:12] - ref.sol((k + 1) * H)[:12]).max()))
+        err = max(err, float(np.abs(x[:12] - ref((k + 1) * H)[:12]).max()))
     assert err < bound
 
 

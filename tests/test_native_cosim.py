@@ -15,22 +15,22 @@ from typing import Any
 import numpy as np
 import pytest
 
-from softfmu.cosim.generate import SYSTEMS, build_ssps
+from softfmu.cosim.generate import SYSTEMS
 from softfmu.cosim.master import run_ssp
-from softfmu.native.ssp import build_native_ssps
 from softfmu.scenarios import load
 
 from .test_cosim import _record, host, master
 
 
 @pytest.fixture(scope="module")
-def systems(
-    tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path], native_fmus: dict[str, Path]
-) -> Path:
-    """``<dir>/<system>.ssp`` (pythonfmu) and ``<dir>/native/<system>.ssp``."""
+def systems(tmp_path_factory: pytest.TempPathFactory, ssps: Path, ssp_folders: list[Path]) -> Path:
+    """``<dir>/<system>.ssp`` (pythonfmu) and ``<dir>/native/<system>.ssp``: links to the
+    session's systems (conftest.py builds both kinds once per run)."""
+    assert len(ssp_folders) == 2, "no native systems built"
     out = tmp_path_factory.mktemp("systems")
-    build_ssps(out, next(iter(fmus.values())).parent, log=None)
-    build_native_ssps(out, next(iter(native_fmus.values())).parent, log=None)
+    for p in ssps.glob("*.ssp"):
+        (out / p.name).symlink_to(p)
+    (out / "native").symlink_to(ssp_folders[1] / "native", target_is_directory=True)
     return out
 
 
@@ -123,24 +123,10 @@ def test_ecos_command_line_runs_the_native_ssp_without_environment_lines(
 def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> None:
     """Campaign back-end ``native``: the short planar campaign's runs (nominal and 2 sampled)
     through the native FMUs = the library's closed loop."""
-    from softfmu.campaign.engine import run_campaign
-    from softfmu.campaign.spec import load as load_campaign
-    from softfmu.campaign.store import Store
+    from .conftest import short_runs
 
-    from .conftest import series, short_spec
-
-    a = run_campaign(
-        load_campaign(short_spec(tmp_path, "native")).with_runs(2), tmp_path / "n", progress=None
-    )
-    b = run_campaign(
-        load_campaign(short_spec(tmp_path, "monolithic")).with_runs(2), tmp_path / "lib", progress=None
-    )
-    assert a.counts == b.counts == {"ok": 2}
-    assert (tmp_path / "n" / "system-native" / "fmus.json").is_file()
-    sa, sb = series(tmp_path / "n"), series(tmp_path / "lib")
-    with Store(tmp_path / "n") as fa, Store(tmp_path / "lib") as fb:
-        ma = {r.idx: r.metrics for r in fa.records()}
-        mb = {r.idx: r.metrics for r in fb.records()}
+    (ma, sa), (mb, sb) = short_runs(tmp_path, "native"), short_runs(tmp_path, "monolithic")
+    assert (tmp_path / "native" / "system-native" / "fmus.json").is_file()
     for i in (-1, 0, 1):
         for k, v in ma[i].items():
             assert v == pytest.approx(mb[i][k], rel=1e-12, abs=1e-14, nan_ok=True), (i, k)
