@@ -2,7 +2,8 @@
 """The project's two entry points, usable on a fresh machine with only Python 3.11 and pip.
 
     python3 tasks.py main    # set up, build the FMUs and SSPs, run scenario 3 through the native ones (out/)
-    python3 tasks.py test    # set up, then lint, type-check and run the test suite
+    python3 tasks.py test    # set up, then lint, type-check and run the test suite (2 workers)
+    python3 tasks.py integration  # set up, then the second tier of tests (CI runs both)
     python3 tasks.py bench   # set up, then run the benchmark
     python3 tasks.py validate  # set up, then the long batch validation (campaigns/paper_*.toml)
 
@@ -21,6 +22,8 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 PY = VENV / "bin" / "python"
 STAMP = VENV / ".softfmu-installed"
+#: pytest-xdist: two worker processes (the tests are safe in parallel; FMUs are built once per run)
+WORKERS = ("-n", "2")
 
 
 def run(*cmd: str | Path) -> None:
@@ -40,7 +43,7 @@ def setup() -> None:
 
 def main() -> int:
     task, args = (sys.argv[1] if len(sys.argv) > 1 else "help"), sys.argv[2:]
-    if task not in ("main", "test", "bench", "validate"):
+    if task not in ("main", "test", "integration", "bench", "validate"):
         print(__doc__)
         return 2
     setup()
@@ -61,10 +64,12 @@ def main() -> int:
                     failed.append(f.stem)
             print("validation: " + (f"FAILED {', '.join(failed)}" if failed else "every campaign passed"))
             return 1 if failed else 0
+        elif task == "integration":  # what the default run leaves out (marker integration)
+            run(PY, "-m", "pytest", "-q", *WORKERS, "-m", "integration", *args)
         else:
             run(env_bin / "ruff", "check", "softfmu", "tests", "examples", "tasks.py")
             run(env_bin / "mypy")
-            run(PY, "-m", "pytest", "-q", *args)
+            run(PY, "-m", "pytest", "-q", *WORKERS, *args)
     except subprocess.CalledProcessError as exc:
         return exc.returncode or 1
     return 0

@@ -74,6 +74,29 @@ def all_ssps(folder: Path) -> list[Path]:
     return sorted(folder.rglob("*.ssp"))
 
 
+#: the two tiers of a test over every FMU or SSP: one of each kind in the default run, the rest
+#: in the integration tier (together: every one)
+TIERS = ("representatives", pytest.param("the rest", marks=pytest.mark.integration))
+
+
+def _kind(path: Path) -> tuple[str, str]:
+    """(folder, role) of an FMU (plant, reference or controller, from its name) or (folder, "")
+    of an SSP: the kinds of which the default tier takes one each."""
+    if path.suffix == ".ssp":
+        return str(path.parent), ""
+    role = path.stem.split("_")[0]
+    return str(path.parent), role if role in ("Plant", "Reference") else "controller"
+
+
+def tier(paths: list[Path], which: str) -> list[Path]:
+    """The first path (sorted) of each kind, or all the others."""
+    first: dict[tuple[str, str], Path] = {}
+    for p in sorted(paths):
+        first.setdefault(_kind(p), p)
+    chosen = set(first.values())
+    return [p for p in sorted(paths) if (p in chosen) == (which == "representatives")]
+
+
 def default_step(fmu: Path) -> float:
     with zipfile.ZipFile(fmu) as z:
         doc = etree.fromstring(z.read("modelDescription.xml"))

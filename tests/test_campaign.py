@@ -26,7 +26,15 @@ from softfmu.campaign.spec import load, parse
 from softfmu.campaign.store import Store
 from softfmu.scenarios import load as load_scenario
 
-from .conftest import SHORT, assert_same_results, rows, series, short_spec, start_campaign, wait_stored
+from .conftest import (
+    SHORT,
+    assert_same_results,
+    rows,
+    short_runs,
+    short_spec,
+    start_campaign,
+    wait_stored,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 CAMPAIGNS = ROOT / "campaigns"
@@ -110,6 +118,7 @@ def test_bad_campaign_files_are_refused_with_the_reason(data: dict[str, Any], ne
 
 
 # -- the three scenarios ---------------------------------------------------------------------------
+@pytest.mark.integration  # the scenarios' full experiments: 20-90 s of CPU each
 @pytest.mark.parametrize("scenario", ["robot3d", "planar", "pendulum"])
 def test_scenario_campaign_meets_its_acceptance_criteria(scenario: str, tmp_path: Path) -> None:
     """4 runs of the full scenario through the FMUs with parameter errors (±20 %, the pendulum
@@ -124,27 +133,28 @@ def test_scenario_campaign_meets_its_acceptance_criteria(scenario: str, tmp_path
     assert out.passed, detail
     nominal = s["nominal"]["metrics"]
     assert s["nominal"]["status"] == "ok" and np.isfinite(nominal["rms_e_dist"])
-    # the report: criteria, distributions, worst runs, figures embedded in one page
-    page = (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert_report_is_complete(tmp_path)
+
+
+def assert_report_is_complete(folder: Path) -> None:
+    """The report: criteria, distributions, worst runs and figures embedded in one page, nothing
+    fetched from elsewhere, and every file of the campaign folder."""
+    page = (folder / "report.html").read_text(encoding="utf-8")
     for text in ("Acceptance criteria", "Metric distributions", "Worst runs", "data:image/png;base64,"):
         assert text in page
     assert "src='http" not in page and 'src="http' not in page
     for f in ("report.md", "envelope.png", "histograms.png", "runs.csv", "summary.json"):
-        assert (tmp_path / f).stat().st_size > 0
+        assert (folder / f).stat().st_size > 0
+
+
+def test_the_short_campaign_report_is_complete(reference: Path) -> None:
+    """The report of the default run's campaign (the scenario campaigns' in the integration tier)."""
+    assert_report_is_complete(reference)
 
 
 def test_fmu_runs_equal_library_runs(tmp_path: Path) -> None:
     """The FMU back-end is the monolithic closed loop of the same scenario (Jacobi, same sampling)."""
-    extra = "\n"
-    a = run_campaign(load(short_spec(tmp_path, "fmu", extra)).with_runs(2), tmp_path / "fmu", progress=None)
-    b = run_campaign(
-        load(short_spec(tmp_path, "monolithic", extra)).with_runs(2), tmp_path / "lib", progress=None
-    )
-    assert a.counts == b.counts == {"ok": 2}
-    sa, sb = series(tmp_path / "fmu"), series(tmp_path / "lib")
-    with Store(tmp_path / "fmu") as fa, Store(tmp_path / "lib") as fb:
-        ma = {r.idx: r.metrics for r in fa.records()}
-        mb = {r.idx: r.metrics for r in fb.records()}
+    (ma, sa), (mb, sb) = short_runs(tmp_path, "fmu"), short_runs(tmp_path, "monolithic")
     for i in (-1, 0, 1):
         for k, v in ma[i].items():
             assert v == pytest.approx(mb[i][k], rel=1e-9, abs=1e-12, nan_ok=True), (i, k)

@@ -164,14 +164,18 @@ def test_pendulum_systems_differ_only_in_the_plant(ssps: Path) -> None:
 
 
 # -- the master against the library ---------------------------------------------------------------
-def test_robot3d_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> None:
-    """Scenario 3, 100 s (20 000 steps) through the three FMUs, Jacobi, and 10 s Gauss–Seidel
+@pytest.mark.parametrize(
+    ("stop", "steps"), [(2.0, 400), pytest.param(100.0, 20000, marks=pytest.mark.integration)]
+)
+def test_robot3d_through_fmus_equals_the_library(stop: float, steps: int, ssps: Path, tmp_path: Path) -> None:
+    """Scenario 3 through the three FMUs, Jacobi (the default run: its first 2 s; the integration
+    tier: all 100 s, 20 000 steps, the payload from 50 s), and Gauss–Seidel for up to 10 s
     (element order controller, plant, reference) = simulate() with the same sampling; measured
     max error relative to each signal's scale: ~3e-14."""
     csv = tmp_path / "robot3d.csv"
-    res, out = master(tmp_path, ssps / "robot3d.ssp", csv=str(csv))
-    assert res.status == "ok" and out["info"]["n_steps"] == 20000 and res.t[-1] == 100.0
-    lib = library("robot3d")
+    res, out = master(tmp_path, ssps / "robot3d.ssp", csv=str(csv), stop_time=stop)
+    assert res.status == "ok" and out["info"]["n_steps"] == steps and res.t[-1] == stop
+    lib = library("robot3d", **{"experiment.stop": stop})
     np.testing.assert_array_equal(res.t, lib.t)
     assert max_rel_error(res, lib) < 1e-9
     # the CSV has the library's column names (and the plant's FMU-only columns are the same ones)
@@ -179,8 +183,8 @@ def test_robot3d_through_fmus_equals_the_library(ssps: Path, tmp_path: Path) -> 
     assert header == ["time", *res.names] and set(lib.columns()) <= set(header)
     back = CosimResult.from_csv(csv)
     np.testing.assert_array_equal(back.data, res.data)
-    gs, _ = master(tmp_path, ssps / "robot3d", algorithm="gauss-seidel", stop_time=10.0)
-    lib_gs = library("robot3d", scheme="gauss-seidel", **{"experiment.stop": 10.0})
+    gs, _ = master(tmp_path, ssps / "robot3d", algorithm="gauss-seidel", stop_time=min(stop, 10.0))
+    lib_gs = library("robot3d", scheme="gauss-seidel", **{"experiment.stop": min(stop, 10.0)})
     assert max_rel_error(gs, lib_gs) < 1e-9
     # and Jacobi is not Gauss–Seidel (one sample of delay)
     k = len(gs.t)

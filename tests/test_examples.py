@@ -107,17 +107,22 @@ def test_custom_scenario_runs(tmp_path: Path) -> None:
         assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
 
 
-def test_notebook_executes_and_is_stripped(tmp_path: Path) -> None:
-    """examples/notebook.ipynb runs top to bottom (nbclient, a short stop); the committed file
-    carries no outputs."""
+def test_notebook_is_valid_and_stripped() -> None:
+    """The committed examples/notebook.ipynb is a valid notebook and carries no outputs."""
     nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    path = EXAMPLES / "notebook.ipynb"
-    nb = nbformat.read(path, as_version=4)
+    nb = nbformat.read(EXAMPLES / "notebook.ipynb", as_version=4)
     nbformat.validate(nb)
     for cell in nb.cells:
         if cell.cell_type == "code":
             assert cell.outputs == [] and cell.execution_count is None, "strip the notebook's outputs"
+
+
+@pytest.mark.integration  # a Jupyter kernel running scenario 3, its figures and its animation
+def test_notebook_executes(tmp_path: Path) -> None:
+    """examples/notebook.ipynb runs top to bottom (nbclient, a short stop)."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(EXAMPLES / "notebook.ipynb", as_version=4)
     os.environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     old = os.environ.get("SOFTFMU_EXAMPLE_STOP")
     os.environ["SOFTFMU_EXAMPLE_STOP"] = "2"

@@ -335,6 +335,7 @@ def test_summary_json_has_no_bare_nan(reference: Path) -> None:
 
 
 # -- Dask as a user deploys it ----------------------------------------------------------------------
+@pytest.mark.integration  # a scheduler and two workers from the command line (the default run: LocalCluster)
 def test_a_dask_worker_killed_mid_campaign_loses_nothing(tmp_path: Path, reference: Path) -> None:
     """A `dask scheduler` and two `dask worker` processes started from the command line; one
     worker is killed (SIGKILL) while it holds runs: they are resubmitted, every run is stored

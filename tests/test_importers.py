@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from . import importers as imp
 from .conftest import run_host
@@ -34,14 +35,18 @@ def fmu_dir(fmus: dict[str, Path]) -> Path:
     return next(iter(fmus.values())).parent
 
 
+@pytest.mark.parametrize("which", imp.TIERS)
 def test_compliance_checker_passes_every_fmu(
-    fmus: dict[str, Path], fmu_folders: list[Path], tmp_path: Path
+    which: str, fmus: dict[str, Path], fmu_folders: list[Path], tmp_path: Path
 ) -> None:
     """fmuCheck -k xml and -k cs (20 steps of the FMU's DefaultExperiment step, the C locale,
     pythonfmu FMUs with the `softfmu env` lines): exit 0 (no crash at teardown), no error and
-    no warning from the checker or the FMU."""
+    no warning from the checker or the FMU.  Default run: a plant, a controller and a
+    reference of each FMU kind; the integration tier: every other FMU."""
     paths = [p for d in fmu_folders for p in imp.all_fmus(d)]
     assert len(paths) >= len(fmus)
+    paths = imp.tier(paths, which)
+    assert paths
     bad = []
     for path in paths:
         for mode in ("xml", "cs"):
@@ -70,13 +75,17 @@ def _master(
     return z["t"], {str(n): z["data"][:, i] for i, n in enumerate(z["names"])}
 
 
-def test_omsimulator_runs_every_ssp_like_the_master(ssp_folders: list[Path], tmp_path: Path) -> None:
+@pytest.mark.parametrize("which", imp.TIERS)
+def test_omsimulator_runs_every_ssp_like_the_master(
+    which: str, ssp_folders: list[Path], tmp_path: Path
+) -> None:
     """Every .ssp in OMSimulator (1 s, its step from the system's oms annotation): exit 0, no
     algebraic loop reported, every output equal to the softfmu master's run of the same system
-    (nominal set, run in the C locale) within OMS_BOUND."""
+    (nominal set, run in the C locale) within OMS_BOUND.  Default run: one system of each FMU
+    kind; the integration tier: every other one."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")} | imp.C_LOCALE
     report = {}
-    paths = [p for d in ssp_folders for p in imp.all_ssps(d)]
+    paths = imp.tier([p for d in ssp_folders for p in imp.all_ssps(d)], which)
     assert paths
     for ssp in paths:
         oms = imp.omsimulator(ssp, tmp_path, 1.0)
