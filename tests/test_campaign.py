@@ -184,6 +184,7 @@ def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path
         assert all(r.attempts == 1 for r in st.records())
 
 
+@pytest.mark.integration  # ~60 s of CPU: three campaigns and a resume (the default run kills and resumes one)
 def test_killed_worker_and_ctrl_c(tmp_path: Path, reference: Path) -> None:
     """A pool process killed mid-campaign: its runs are run again by a new pool, the campaign
     completes.  Ctrl-C: the campaign stops (exit 130) with what finished stored; run again, it
