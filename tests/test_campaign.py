@@ -247,6 +247,7 @@ def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path
     assert run_campaign(load(camp), out, workers=1, progress=None, report=False).ran == 0
 
 
+@pytest.mark.integration  # ~20 s of CPU: the campaign's system of FMUs is built twice
 def test_restart_rebuilds_the_fmus_a_resume_keeps(tmp_path: Path) -> None:
     """The fmu back-end writes its system once: a resumed campaign keeps running those FMUs,
     --restart discards them with the runs (after an upgrade they are rebuilt from the new code)."""

@@ -57,6 +57,7 @@ def leftovers(tmp: Path) -> list[str]:
 
 
 # -- 1. one writer per campaign folder ----------------------------------------------------------
+@pytest.mark.integration  # ~25 s of CPU: a campaign killed and run again (the default run: the lock itself)
 def test_a_second_writer_is_refused_and_a_stale_lock_is_taken_over(tmp_path: Path, reference: Path) -> None:
     spec, folder = short_spec(tmp_path), tmp_path / "run"
     first = start_campaign(spec, folder)
