@@ -321,6 +321,7 @@ def _record(res: CosimResult) -> list[list[str]]:
     return [n.split(".", 1) for n in res.names if n.startswith(("plant.q_true", "controller.tau"))]
 
 
+@pytest.mark.integration  # ~22 s of CPU (the default tier: the native system in both, test_native_cosim.py)
 def test_same_ssp_in_libcosim_and_ecos(ssps: Path, tmp_path: Path) -> None:
     """robot3d, 10 s (2000 steps), nominal set (libcosim: first binding; ECOS: by name), and a
     copy with ssc:LinearTransformation on two connections: libcosim and ECOS = the master to

@@ -79,32 +79,32 @@ def test_example_scripts_run(
         assert out.count("mass error") == 6
 
 
-def test_custom_scenario_runs(tmp_path: Path) -> None:
-    """The command in examples/custom_scenario.toml (short), and its variant."""
+@pytest.mark.parametrize("extra", [[], pytest.param(["--variant", "stiff"], marks=pytest.mark.integration)])
+def test_custom_scenario_runs(extra: list[str], tmp_path: Path) -> None:
+    """The command in examples/custom_scenario.toml (short), and its variant (integration tier)."""
     exe = str(Path(sys.executable).with_name("softfmu"))
     toml = str(EXAMPLES / "custom_scenario.toml")
     env = dict(os.environ, MPLBACKEND="Agg")
-    for extra in ([], ["--variant", "stiff"]):
-        out = tmp_path / ("base" if not extra else "stiff")
-        _run(
-            [
-                exe,
-                "scenario",
-                "run",
-                toml,
-                *extra,
-                "--set",
-                "experiment.stop=1",
-                "--out",
-                str(out),
-                "--quiet",
-            ],
-            env,
-            "custom_scenario.toml " + " ".join(extra),
-        )
-        (found,) = out.glob("custom_scenario*_metrics.json")
-        metrics = json.loads(found.read_text(encoding="utf-8"))
-        assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
+    out = tmp_path / ("base" if not extra else "stiff")
+    _run(
+        [
+            exe,
+            "scenario",
+            "run",
+            toml,
+            *extra,
+            "--set",
+            "experiment.stop=1",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        env,
+        "custom_scenario.toml " + " ".join(extra),
+    )
+    (found,) = out.glob("custom_scenario*_metrics.json")
+    metrics = json.loads(found.read_text(encoding="utf-8"))
+    assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
 
 
 def test_notebook_is_valid_and_stripped() -> None:
