@@ -4,19 +4,24 @@ import importlib.util
 import json
 import os
 import shutil
+import sqlite3
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from softfmu import FmuSpec, Robot3DParams, SoftRobot3D, default_specs
+from softfmu import MODELS, FmuSpec, Model, ModelParams, Robot3DParams, SoftRobot3D, default_specs
 from softfmu.cliutil import parse_result
 from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
 from softfmu.fmu.spec import plant_spec
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="session")
@@ -40,18 +45,45 @@ def Bdot(model: Any, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.nda
     return np.asarray((model.B(q + eps * qd) - model.B(q - eps * qd)) / (2 * eps))
 
 
-_MODELS: dict[tuple[int, str], SoftRobot3D] = {}
+_MODELS: dict[tuple[str, int, str], Model] = {}
+
+
+def model(kind: str, n: int = 1, backend: str = "casadi", params: ModelParams | None = None) -> Any:
+    """The model ``kind`` of n segments with its default values (``Params.uniform``), built once
+    per session and back-end; with ``params``, that model with these values (``with_params``)."""
+    key = (kind, n, backend)
+    if key not in _MODELS:
+        cls = MODELS[kind]
+        _MODELS[key] = cls(cls.Params.uniform(n), backend=backend)  # type: ignore[arg-type]
+    base = _MODELS[key]
+    return base if params is None else base.with_params(params)
 
 
 def robot(n: int, backend: str = "casadi", params: Robot3DParams | None = None) -> SoftRobot3D:
-    key = (n, backend)
-    if key not in _MODELS:
-        _MODELS[key] = SoftRobot3D(Robot3DParams.uniform(n), backend=backend)  # type: ignore[arg-type]
-    base = _MODELS[key]
-    return base if params is None else base.with_params(params)  # type: ignore[return-value]
+    return model("robot3d", n, backend, params)  # type: ignore[no-any-return]
 
 
-# -- FMUs, built once per session (tests/test_fmus.py, tests/test_cosim.py) --------------------
+# -- FMUs, built once per test run (tests/test_fmus.py, tests/test_cosim.py, …) ------------------
+def built_once(
+    tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], list[Path]]
+) -> list[Path]:
+    """``build(folder)``'s paths, built once per test run: with pytest-xdist the first worker
+    builds into a folder every worker of the run shares (under a file lock) and the others take
+    its result; without it, into this session's temporary folder."""
+    from softfmu.runtime.cachedir import locked
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the run's folder, above the workers' own
+    folder, done = root / name, root / f"{name}.json"
+    with locked(folder):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir(parents=True)
+            done.write_text(json.dumps([str(p) for p in build(folder)]), encoding="utf-8")
+    return [Path(p) for p in json.loads(done.read_text(encoding="utf-8"))]
+
+
 @pytest.fixture(scope="session")
 def specs() -> dict[str, FmuSpec]:
     out = {s.identifier: s for s in default_specs()}
@@ -62,8 +94,7 @@ def specs() -> dict[str, FmuSpec]:
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    paths = build_all(out, specs.values(), log=False)
+    paths = built_once(tmp_path_factory, "fmus", lambda out: build_all(out, specs.values(), log=False))
     return {p.stem: p for p in paths}
 
 
@@ -72,9 +103,11 @@ def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Pat
     """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
     from softfmu.cosim.generate import build_ssps
 
-    out = tmp_path_factory.mktemp("ssp")
-    build_ssps(out, next(iter(fmus.values())).parent, log=None)
-    return out
+    def build(out: Path) -> list[Path]:
+        build_ssps(out, next(iter(fmus.values())).parent, log=None)
+        return [out]
+
+    return built_once(tmp_path_factory, "ssp", build)[0]
 
 
 @pytest.fixture(scope="session")
@@ -97,9 +130,12 @@ def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folder
         import importlib
 
         native_ssp = importlib.import_module("softfmu.native.ssp")
-        folder = tmp_path_factory.mktemp("native_ssp")
-        native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
-        out.append(folder)
+
+        def build(folder: Path) -> list[Path]:
+            native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
+            return [folder]
+
+        out += built_once(tmp_path_factory, "native_ssp", build)
     return out
 
 
@@ -110,9 +146,10 @@ def native_fmus(
     """The native twin of every FMU of ``fmus`` (tests/test_native.py)."""
     from softfmu.native.build import build_all_native, supported
 
-    out = tmp_path_factory.mktemp("native")
-    paths = build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
-    return {p.stem: p for p in paths}
+    def build(out: Path) -> list[Path]:
+        return build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
+
+    return {p.stem: p for p in built_once(tmp_path_factory, "native", build)}
 
 
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
@@ -152,3 +189,117 @@ def run_host(
     assert res is not None, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert res["ok"], res.get("error")
     return res
+
+
+# -- the short campaign (tests/test_campaign.py, tests/test_faults.py, tests/test_native_cosim.py) --
+# a short planar campaign: 6 runs of 10 s through the FMUs (about 1 s each)
+SHORT = """
+name = "short"
+seed = 5
+runs = 6
+[target]
+scenario = "planar"
+backend = "{backend}"
+stop_time = 10.0
+[metrics]
+t_transient = 5.0
+[parameters]
+"plant.params.m" = {{ dist = "uniform", rel = 0.3 }}
+"plant.params.k" = {{ dist = "loguniform", factor = [0.5, 2.0] }}
+"plant.noise.seed" = {{ dist = "index", offset = 40 }}
+[[criteria]]
+metric = "diverged"
+equals = false
+[[criteria]]
+metric = "rms_e"
+max_vs_nominal = 3.0
+"""
+
+
+def short_spec(tmp: Path, backend: str = "fmu", extra: str = "") -> Path:
+    p = tmp / f"short_{backend}.toml"
+    p.write_text(SHORT.format(backend=backend) + extra, encoding="utf-8")
+    return p
+
+
+def rows(folder: Path) -> dict[int, tuple[Any, ...]]:
+    """Every stored run: index → (status, params, metrics) as stored (JSON text)."""
+    with sqlite3.connect(folder / "runs.sqlite") as db:
+        return {r[0]: r[1:] for r in db.execute("SELECT idx, status, params, metrics FROM runs")}
+
+
+def series(folder: Path) -> dict[int, dict[str, np.ndarray]]:
+    from softfmu.campaign.store import Store
+
+    with Store(folder) as st:
+        return {r.idx: st.series(r) for r in st.records()}  # type: ignore[misc]
+
+
+def assert_same_results(a: Path, b: Path) -> None:
+    ra, rb = rows(a), rows(b)
+    assert sorted(ra) == sorted(rb)
+    assert ra == rb  # same status, parameters and metrics, to the last bit
+    sa, sb = series(a), series(b)
+    for i in sa:
+        assert sa[i].keys() == sb[i].keys()
+        for k in sa[i]:
+            np.testing.assert_array_equal(sa[i][k], sb[i][k])
+
+
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short campaign, uninterrupted, on the local pool (read only: copy it to change it)."""
+    from softfmu.campaign.engine import run_campaign
+    from softfmu.campaign.spec import load
+
+    def build(tmp: Path) -> list[Path]:
+        out = run_campaign(load(short_spec(tmp)), tmp / "run", progress=None)
+        assert out.counts == {"ok": 6} and out.passed
+        return [tmp / "run"]
+
+    return built_once(tmp_path_factory, "reference", build)[0]
+
+
+def short_runs(tmp: Path, backend: str) -> tuple[dict[int, Any], dict[int, dict[str, np.ndarray]]]:
+    """The short campaign's nominal run and its first 2 runs on ``backend`` (into
+    ``tmp/<backend>``): their metrics and series by run index."""
+    from softfmu.campaign.engine import run_campaign
+    from softfmu.campaign.spec import load
+    from softfmu.campaign.store import Store
+
+    out = run_campaign(load(short_spec(tmp, backend)).with_runs(2), tmp / backend, progress=None)
+    assert out.counts == {"ok": 2}
+    with Store(tmp / backend) as st:
+        metrics = {r.idx: r.metrics for r in st.records()}
+    return metrics, series(tmp / backend)
+
+
+def start_campaign(
+    spec: Path, folder: Path, *extra: str, env: dict[str, str] | None = None
+) -> subprocess.Popen[str]:
+    """``softfmu campaign SPEC --out FOLDER --quiet`` started in a session of its own (in ``env``)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=ROOT,
+        env=env,
+    )
+
+
+def wait_stored(folder: Path, n: int, proc: subprocess.Popen[str], timeout: float = 120.0) -> int:
+    """Wait until ``folder`` stores at least n runs (asserting that ``proc`` still runs)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if (folder / "runs.sqlite").exists():
+            try:
+                k = len(rows(folder))
+            except sqlite3.OperationalError:
+                k = 0
+            if k >= n:
+                return k
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} runs stored after {timeout} s")

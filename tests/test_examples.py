@@ -79,45 +79,50 @@ def test_example_scripts_run(
         assert out.count("mass error") == 6
 
 
-def test_custom_scenario_runs(tmp_path: Path) -> None:
-    """The command in examples/custom_scenario.toml (short), and its variant."""
+@pytest.mark.parametrize("extra", [[], pytest.param(["--variant", "stiff"], marks=pytest.mark.integration)])
+def test_custom_scenario_runs(extra: list[str], tmp_path: Path) -> None:
+    """The command in examples/custom_scenario.toml (short), and its variant (integration tier)."""
     exe = str(Path(sys.executable).with_name("softfmu"))
     toml = str(EXAMPLES / "custom_scenario.toml")
     env = dict(os.environ, MPLBACKEND="Agg")
-    for extra in ([], ["--variant", "stiff"]):
-        out = tmp_path / ("base" if not extra else "stiff")
-        _run(
-            [
-                exe,
-                "scenario",
-                "run",
-                toml,
-                *extra,
-                "--set",
-                "experiment.stop=1",
-                "--out",
-                str(out),
-                "--quiet",
-            ],
-            env,
-            "custom_scenario.toml " + " ".join(extra),
-        )
-        (found,) = out.glob("custom_scenario*_metrics.json")
-        metrics = json.loads(found.read_text(encoding="utf-8"))
-        assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
+    out = tmp_path / ("base" if not extra else "stiff")
+    _run(
+        [
+            exe,
+            "scenario",
+            "run",
+            toml,
+            *extra,
+            "--set",
+            "experiment.stop=1",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        env,
+        "custom_scenario.toml " + " ".join(extra),
+    )
+    (found,) = out.glob("custom_scenario*_metrics.json")
+    metrics = json.loads(found.read_text(encoding="utf-8"))
+    assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
 
 
-def test_notebook_executes_and_is_stripped(tmp_path: Path) -> None:
-    """examples/notebook.ipynb runs top to bottom (nbclient, a short stop); the committed file
-    carries no outputs."""
+def test_notebook_is_valid_and_stripped() -> None:
+    """The committed examples/notebook.ipynb is a valid notebook and carries no outputs."""
     nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    path = EXAMPLES / "notebook.ipynb"
-    nb = nbformat.read(path, as_version=4)
+    nb = nbformat.read(EXAMPLES / "notebook.ipynb", as_version=4)
     nbformat.validate(nb)
     for cell in nb.cells:
         if cell.cell_type == "code":
             assert cell.outputs == [] and cell.execution_count is None, "strip the notebook's outputs"
+
+
+@pytest.mark.integration  # a Jupyter kernel running scenario 3, its figures and its animation
+def test_notebook_executes(tmp_path: Path) -> None:
+    """examples/notebook.ipynb runs top to bottom (nbclient, a short stop)."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(EXAMPLES / "notebook.ipynb", as_version=4)
     os.environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     old = os.environ.get("SOFTFMU_EXAMPLE_STOP")
     os.environ["SOFTFMU_EXAMPLE_STOP"] = "2"

@@ -278,6 +278,20 @@ def _library_plant(s: FmuSpec, params: dict[str, Any]) -> Plant:
     )
 
 
+def _library_plant_rows(s: FmuSpec, params: dict[str, Any], inputs: list[Any], h: float) -> np.ndarray:
+    """The library plant's outputs (q, q̇, q_true, q̇_true) at t = 0 and after each step of a
+    plant job's inputs, the rows a plant FMU's run records."""
+    plant = _library_plant(s, params)
+    rows = [np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true]]
+    for k, inp in enumerate(inputs):
+        plant.t = k * h
+        tau = np.array([v for key, v in inp.items() if key.startswith("tau")])
+        f_ext = np.array([v for key, v in inp.items() if key.startswith("f_ext")])
+        plant.step(h, tau, f_ext)
+        rows.append(np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true])
+    return np.array(rows)
+
+
 @pytest.mark.parametrize(
     "name", ["Plant_robot3d_n4", "Plant_planar_n4", "Plant_pendulum_pcc", "Plant_pendulum_affine"]
 )
@@ -289,16 +303,9 @@ def test_plant_fmu_equals_library_plant(
     job["fmu"] = str(fmus[name])
     res = host(job, tmp_path)
     assert res["status"] == ["ok"] * steps
-    plant = _library_plant(s, job["params"])
-    rows = [np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true]]
-    for k, inp in enumerate(inputs):
-        plant.t = k * h
-        tau = np.array([v for key, v in inp.items() if key.startswith("tau")])
-        f_ext = np.array([v for key, v in inp.items() if key.startswith("f_ext")])
-        plant.step(h, tau, f_ext)
-        rows.append(np.r_[plant.q, plant.qd, plant.q_true, plant.qd_true])
-    np.testing.assert_allclose(np.array(res["rows"]), np.array(rows), rtol=0, atol=1e-12)
-    assert np.abs(np.array(rows)[-1] - np.array(rows)[0]).max() > 1e-4  # it moved
+    rows = _library_plant_rows(s, job["params"], inputs, h)
+    np.testing.assert_allclose(np.array(res["rows"]), rows, rtol=0, atol=1e-12)
+    assert np.abs(rows[-1] - rows[0]).max() > 1e-4  # it moved
 
 
 def _library_controller(s: FmuSpec) -> Any:
@@ -324,11 +331,12 @@ def _library_controller(s: FmuSpec) -> Any:
     return ScipyLQR(model, h, values(s, "Q_q"), values(s, "Q_qd"), values(s, "R"), values(s, "q_star"))
 
 
-def test_controller_fmus_equal_library_controllers(
-    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
-) -> None:
+def _controller_jobs(
+    specs: dict[str, FmuSpec], fmus: dict[str, Path], h: float, steps: int
+) -> tuple[list[str], list[dict[str, Any]], list[np.ndarray]]:
+    """Every controller FMU's run job (random inputs every step, seed 3) and the library
+    controller's rows of it (τ, e and, for Slotine–Li and PD+, π̂): names, jobs, expected rows."""
     rng = np.random.default_rng(3)
-    h, steps = 1e-3, 8
     names = [n for n, s in specs.items() if s.role == "controller"]
     jobs, expected = [], []
     for name in names:
@@ -345,6 +353,14 @@ def test_controller_fmus_equal_library_controllers(
             outs += s.group("pi_hat").names()
         jobs.append({"task": "run", "fmu": str(fmus[name]), "h": h, "inputs": inputs, "outputs": outs})
         expected.append(np.array(rows)[:, : len(outs)])
+    return names, jobs, expected
+
+
+def test_controller_fmus_equal_library_controllers(
+    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
+) -> None:
+    h, steps = 1e-3, 8
+    names, jobs, expected = _controller_jobs(specs, fmus, h, steps)
     res = host({"task": "runs", "jobs": jobs}, tmp_path)["results"]
     for name, r, e in zip(names, res, expected, strict=True):
         assert r["status"] == ["ok"] * steps, (name, r["messages"])
