@@ -6,7 +6,7 @@ itself, on function pointers of its own with their C signatures, so that every c
 status goes through :meth:`Instance.check`.  That check is the only place a status is judged,
 as in FMPy's ``_call``:
 
-* ``ok`` and ``warning`` pass;
+* ``ok`` and ``warning`` pass (the hot loop calls it only for a status other than ``ok``);
 * ``discard`` from ``fmi2DoStep`` is returned (the caller ends the run as diverged);
 * anything else raises :class:`~softfmu.errors.FMUCallError` naming the component, the
   function and the status; ``fatal`` (or an unknown status) marks the instance fatal, and a
@@ -50,6 +50,7 @@ _SIGNATURES: dict[str, tuple[Any, ...]] = {
 _C_TYPES: dict[str, Any] = {"Real": c_double, "Integer": c_int, "Boolean": c_int, "String": c_char_p}
 
 _EXTRACTED: dict[str, str] = {}
+_TRUE = c_int(1)  # noSetFMUStatePriorToCurrentPoint
 
 
 def _cleanup() -> None:
@@ -84,7 +85,8 @@ class Instance:
     """One FMU instance: ``call(function, *args)`` calls an FMI function and checks its status.
 
     ``do_step``, ``get_real``, ``set_real`` are the raw functions of the hot loop (called with
-    ``c`` first, their status then given to :meth:`check`); ``log_of`` returns what this
+    ``c`` first and ctypes objects of the C types, their status then given to :meth:`check`
+    unless it is fmi2OK); ``log_of`` returns what this
     instance has logged since the master last cleared its log (for error messages).
     """
 
@@ -116,9 +118,18 @@ class Instance:
             fname: CFUNCTYPE(c_int, c_void_p, *args)((fname, self.fmu.dll))
             for fname, args in _SIGNATURES.items()
         }
-        self.do_step = self._fn["fmi2DoStep"]
-        self.get_real = self._fn["fmi2GetReal"]
-        self.set_real = self._fn["fmi2SetReal"]
+        # the hot loop's three functions without argtypes: called with ctypes objects of the
+        # exact C types only (c_void_p, c_double, c_int, c_size_t, ctypes arrays), which
+        # saves ctypes' conversion (~1 µs of ~2-3 µs per call, measured through fmpy's dll)
+        self.do_step = self._untyped("fmi2DoStep")  # (c, c_double t, c_double h, c_int)
+        self.get_real = self._untyped("fmi2GetReal")  # (c, c_uint array, c_size_t, c_double array)
+        self.set_real = self._untyped("fmi2SetReal")  # the same
+
+    def _untyped(self, fname: str) -> Any:
+        dll = self.fmu.dll
+        fn = dll._FuncPtr((fname, dll))
+        fn.restype = c_int
+        return fn
 
     def check(self, function: str, status: int) -> int:
         """The one judgement of an FMI status (see the module's docstring); returns it."""
@@ -179,9 +190,11 @@ class Port:
     __slots__ = (
         "inst",
         "n_out",
+        "n_out_c",
         "out_vr",
         "out_ct",
         "n_in",
+        "n_in_c",
         "in_vr",
         "in_idx",
         "u",
@@ -203,8 +216,10 @@ class Port:
     ) -> None:
         self.inst = inst
         self.n_out, self.out_vr = len(out_vrs), c_vrs(out_vrs)
+        self.n_out_c = c_size_t(self.n_out)
         self.out_ct = c_array(y_out)
         self.n_in, self.in_vr = len(in_vrs), c_vrs(in_vrs)
+        self.n_in_c = c_size_t(self.n_in)
         self.in_idx = np.array(in_idx, dtype=np.intp)
         self.u = np.zeros(self.n_in)
         self.u_ct = c_array(self.u)
@@ -215,19 +230,40 @@ class Port:
         """The outputs into y."""
         if self.n_out:
             s = self.inst
-            s.check("fmi2GetReal", s.get_real(s.c, self.out_vr, self.n_out, self.out_ct))
+            status = s.get_real(s.c, self.out_vr, self.n_out_c, self.out_ct)
+            if status:  # fmi2OK (0) needs no judgement: everything else goes to check
+                s.check("fmi2GetReal", status)
 
     def write(self, y: np.ndarray) -> None:
         """The inputs from y."""
         if self.n_in:
-            np.take(y, self.in_idx, out=self.u)
+            # the method with mode="clip" (the indices are valid): np.take(..., out=) costs
+            # ~5 µs per call (dispatch, and a buffered copy for mode="raise"), this ~0.5 µs
+            y.take(self.in_idx, None, self.u, "clip")
             if self.linear:
                 self.u *= self.factor
                 self.u += self.offset
             s = self.inst
-            s.check("fmi2SetReal", s.set_real(s.c, self.in_vr, self.n_in, self.u_ct))
+            status = s.set_real(s.c, self.in_vr, self.n_in_c, self.u_ct)
+            if status:
+                s.check("fmi2SetReal", status)
 
-    def step(self, t: float, h: float) -> bool:
-        """doStep(t, h); False when the FMU discarded the step."""
+    def step(self, t: c_double, h: c_double) -> bool:
+        """doStep(t, h) (ctypes doubles); False when the FMU discarded the step."""
         s = self.inst
-        return s.check("fmi2DoStep", s.do_step(s.c, t, h, 1)) != DISCARD
+        status = s.do_step(s.c, t, h, _TRUE)
+        return not status or s.check("fmi2DoStep", status) != DISCARD
+
+    def calls(self) -> tuple[tuple[Any, ...], tuple[Any, ...] | None, tuple[Any, ...] | None]:
+        """The master's hot loop's view of this port: its doStep, getReal and setReal with
+        their arguments bound once, ``(function, c, ..., instance)``; getReal None without
+        outputs, setReal None without inputs or with a linear transformation (then
+        :meth:`write`), setReal's tuple led by the gather (indices, buffer)."""
+        s = self.inst
+        get = (s.get_real, s.c, self.out_vr, self.n_out_c, self.out_ct, s) if self.n_out else None
+        put = (
+            (self.in_idx, self.u, s.set_real, s.c, self.in_vr, self.n_in_c, self.u_ct, s)
+            if self.n_in and not self.linear
+            else None
+        )
+        return (s.do_step, s.c, s), get, put

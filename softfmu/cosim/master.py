@@ -21,8 +21,8 @@ Semantics (the same as :func:`softfmu.sim.closed_loop.simulate`, libcosim and EC
   cannot fail ``exitInitializationMode``) stops the run with that message.
 
 Speed: one ``fmi2GetReal`` and one ``fmi2SetReal`` per FMU and step, on preallocated ctypes
-arrays that share memory with numpy (the exchange is one ``numpy.take``); one exchange
-(:class:`~.instance.Port` ``read``/``write``) for both algorithms.
+arrays that share memory with numpy (the exchange is one ``ndarray.take`` per component), the
+calls' arguments bound once, the rows in a preallocated table (see ``_step``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from ctypes import byref
+from ctypes import byref, c_double, c_int
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,7 +42,7 @@ import numpy as np
 from .. import interrupts
 from ..errors import FMUError, SSPError
 from ..variables import convert
-from .instance import STATUS, Instance, Port
+from .instance import DISCARD, STATUS, Instance, Port
 from .result import CosimResult, LogMessage
 from .ssp import MAX_STEPS, FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
@@ -292,7 +292,9 @@ def _run(
                     f"Component {name!r} ({system.components[name].source}) failed to initialize: {errors}"
                 )
         ports, y, rec_names, rec_idx = _layout(system, fmus, instances, loop.record)
+        cpu0 = time.thread_time()
         rows, status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress)
+        loop_cpu_s = time.thread_time() - cpu0
         t_grid = loop.t0 + loop.h * np.arange(len(rows))
         info = {
             "ssp": shown,
@@ -310,6 +312,7 @@ def _run(
             "n_steps": loop.n_steps,
             "steps_done": len(rows) - 1,
             "loop_s": loop_s,
+            "loop_cpu_s": loop_cpu_s,  # this thread's CPU time: what the loop costs on a busy machine
             "wall_s": time.perf_counter() - wall0,
             "real_time_factor": (float(t_grid[-1]) - loop.t0) / loop_s if loop_s > 0 else math.inf,
             "components": {
@@ -470,18 +473,33 @@ def _step(
     progress: Callable[[float], None] | None,
 ) -> tuple[np.ndarray, str, str, float]:
     """The communication steps: the recorded rows (up to a discarded step), status, message
-    and the loop's wall time [s]."""
+    and the loop's wall time [s].
+
+    The Jacobi loop is the hot path: per component and step one doStep, one getReal and one
+    setReal through ctypes on arguments bound once (:meth:`Port.calls`), each status given to
+    :meth:`Instance.check` unless it is fmi2OK, the inputs gathered with ``ndarray.take``
+    into preallocated buffers and the row copied into a preallocated table: no numpy array
+    is created per step."""
     seq = [ports[c] for c in loop.order]
     fmi_log.clear()
     _exchange(list(ports.values()), y)
-    rows = np.full((loop.n_steps + 1, rec_idx.size), np.nan)
+    rows = np.empty((loop.n_steps + 1, rec_idx.size))
+    everything = rec_idx.size == y.size and bool(np.all(rec_idx == np.arange(y.size)))
     rows[0] = y[rec_idx]
     every = max(1, loop.n_steps // 200)
+    h, t0, pending = loop.h, loop.t0, fmi_log.pending
+    calls = [p.calls() for p in seq]
+    steps = [c[0] for c in calls]
+    gets = [c[1] for c in calls if c[1] is not None]
+    puts = [c[2] for c in calls if c[2] is not None]
+    linear = [p for p, c in zip(seq, calls, strict=True) if p.n_in and c[2] is None]
+    take = y.take
     jacobi = loop.algorithm == "jacobi"
-    h, pending = loop.h, fmi_log.pending
+    t_c, h_c, true = c_double(t0), c_double(h), c_int(1)  # doStep's arguments
     loop0 = time.perf_counter()
     for k in range(loop.n_steps):
-        t = loop.t0 + k * h
+        t = t0 + k * h
+        t_c.value = t
         if interrupts.pending:  # Ctrl-C or SIGTERM, acted on between two steps
             why = interrupts.describe(interrupts.pending)
             message = f"{why} at step {k} of {loop.n_steps} (t = {t:.6g} s)"
@@ -489,20 +507,38 @@ def _step(
         if pending:
             pending.clear()
         done = True
-        for p in seq:
-            if not jacobi:
+        if jacobi:
+            for fn, c, inst in steps:
+                status = fn(c, t_c, h_c, true)
+                if status and inst.check("fmi2DoStep", status) == DISCARD:
+                    done = False
+                    break
+        else:
+            for p in seq:
                 p.write(y)
-            if not p.step(t, h):
-                done = False
-                break
-            if not jacobi:
+                if not p.step(t_c, h_c):
+                    done = False
+                    break
                 p.read()
         if not done:
             message = f"t = {t:.6g} s: " + (fmi_log.failures() or "a step was discarded")
             return rows[: k + 1], "diverged", message, time.perf_counter() - loop0
-        if jacobi:
-            _exchange(seq, y)
-        np.take(y, rec_idx, out=rows[k + 1])
+        if jacobi:  # every output into y, then every input from y (_exchange, unrolled)
+            for fn, c, vr, n, buf, inst in gets:
+                status = fn(c, vr, n, buf)
+                if status:
+                    inst.check("fmi2GetReal", status)
+            for idx, u, fn, c, vr, n, buf, inst in puts:
+                take(idx, None, u, "clip")
+                status = fn(c, vr, n, buf)
+                if status:
+                    inst.check("fmi2SetReal", status)
+            for p in linear:
+                p.write(y)
+        if everything:
+            rows[k + 1] = y
+        else:
+            take(rec_idx, None, rows[k + 1], "clip")
         if progress is not None and ((k + 1) % every == 0 or k + 1 == loop.n_steps):
             progress((k + 1) / loop.n_steps)
     return rows, "ok", "", time.perf_counter() - loop0
