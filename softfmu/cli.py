@@ -85,6 +85,12 @@ def main(argv: list[str] | None = None) -> int:
         help="only the native FMUs beside the pythonfmu ones and the library (needs softfmu build)",
     )
     b.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="with --native: where the time of an exchange step goes (C loop against the master, "
+        "per FMU call, kernels), per system (--system)",
+    )
+    b.add_argument(
         "--runs", type=int, default=3, help="co-simulation runs per system (fresh processes; best and median)"
     )
     b.add_argument(

@@ -145,3 +145,38 @@ def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> N
         for k, v in ma[i].items():
             assert v == pytest.approx(mb[i][k], rel=1e-12, abs=1e-14, nan_ok=True), (i, k)
         np.testing.assert_allclose(sa[i]["controller.tau"], sb[i]["controller.tau"], rtol=1e-12, atol=1e-14)
+
+
+def test_breakdown_c_loop_reproduces_the_master(systems: Path) -> None:
+    """The benchmark's C loop (softfmu/native/c/timer.c) makes the master's exchange: after
+    n steps its exchange vector is the master's last row, bit for bit; its timings are sane."""
+    import tempfile
+
+    from softfmu.native import breakdown as B
+
+    ssp, stop = systems / "native" / "pendulum_pcc.ssp", 1.0
+    ref = run_ssp(ssp, stop_time=stop)
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = B.timer_library(Path(tmp))
+        with B.prepared(ssp, stop) as p:
+            ns, wall, cpu = B.c_loop(p, lib)
+            np.testing.assert_array_equal(p.y, ref.data[-1])
+        assert ns.shape == (50, 3 * 3 + 1) and (ns[:, -1] > 0).all() and wall > 0
+        with B.prepared(ssp, stop) as p:
+            calls = B.instrumented_loop(p)
+            np.testing.assert_array_equal(p.y, ref.data[-1])
+        assert (calls["step total"] > 0).all()
+        # the kernel timer evaluates the kernel on its buffers, as the library does
+        plant = load("pendulum", ("pcc",)).plant()
+        step = plant.integrator._step
+        step.inputs[0][:] = plant.x
+        step.inputs[3][:] = 1e-3
+        step.eval()
+        assert all(np.isfinite(o).all() for o in step.outputs)
+        want = [o.copy() for o in step.outputs]
+        for o in step.outputs:
+            o[:] = np.nan
+        t = np.zeros(3, dtype=np.int64)
+        assert lib.sf_time_kernel(*step.pointers, 3, t.ctypes.data) == 0
+        assert all(np.array_equal(a, b) for a, b in zip(step.outputs, want, strict=True))
+        assert (t > 0).all()

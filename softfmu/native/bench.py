@@ -11,6 +11,7 @@ run, interleaved (A, B, A, B, ... blocks; minimum and median per contender; rati
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -141,8 +142,10 @@ def systems(native_ssp_dir: Path) -> dict[str, dict[str, float]]:
         out[s.name] = {
             "steps": float(res.info["n_steps"]),
             "loop_s": float(res.info["loop_s"]),
+            "loop_cpu_s": float(res.info["loop_cpu_s"]),
             "wall_s": wall,
             "real_time_factor": float(res.info["real_time_factor"]),
+            "cpu_factor": (float(res.t[-1]) - float(res.t[0])) / max(float(res.info["loop_cpu_s"]), 1e-9),
         }
     return out
 
@@ -154,10 +157,16 @@ def libcosim_robot3d(native_ssp_dir: Path) -> dict[str, float]:
 
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_ssp_file(str(native_ssp_dir / "robot3d.ssp"), step_size=5_000_000)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     assert ex.step(20000)
-    wall = time.perf_counter() - t0
-    return {"steps": 20000.0, "wall_s": wall, "real_time_factor": 100.0 / wall}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "steps": 20000.0,
+        "wall_s": wall,
+        "real_time_factor": 100 / wall,
+        "cpu_s": cpu,
+        "cpu_factor": 100 / cpu,
+    }
 
 
 def main_native(args: Any) -> None:
@@ -170,6 +179,9 @@ def main_native(args: Any) -> None:
     ):
         if not need.exists():
             raise SystemExit(f"softfmu bench --native: {need} is missing; run `softfmu build` first")
+    if getattr(args, "breakdown", False):
+        main_breakdown(native_ssp, getattr(args, "system", None) or [], max(3, args.repeat))
+        return
     rounds = max(3, args.repeat)
     print(f"native vs pythonfmu vs library (interleaved blocks, {rounds} rounds; min / median µs)")
     r = exchange_step(fmu_dir, native_dir, rounds)
@@ -186,17 +198,39 @@ def main_native(args: Any) -> None:
         f"  3D plant over 1 ms: native doStep {nat:.1f} (setFMUstate {p['restore'][0]:.1f} subtracted), "
         f"library Integrator.advance {p['library'][0]:.1f} -> {nat / p['library'][0]:.2f}x (target <= 1.3)"
     )
+    print(f"  (load average before the systems: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     for name, s in systems(native_ssp).items():
         target = 100 if name == "robot3d" else 600
         print(
             f"  {name:16s} native system through the master: {s['steps']:.0f} steps in {s['loop_s']:.2f} s, "
-            f"{s['real_time_factor']:.0f}x real time (target >= {target})"
+            f"{s['real_time_factor']:.0f}x real time (target >= {target}); CPU {s['loop_cpu_s']:.2f} s: "
+            f"{s['cpu_factor']:.0f}x"
         )
     try:
         lc = libcosim_robot3d(native_ssp)
         print(
             f"  robot3d native system in libcosim: 20000 steps in {lc['wall_s']:.2f} s, "
-            f"{lc['real_time_factor']:.0f}x real time"
+            f"{lc['real_time_factor']:.0f}x real time; CPU {lc['cpu_s']:.2f} s: {lc['cpu_factor']:.0f}x"
         )
     except ImportError:
         print("  libcosim: libcosimpy not installed")
+
+
+def main_breakdown(native_ssp: Path, names: list[str], rounds: int) -> None:
+    """``softfmu bench --native --breakdown [--system NAME]``: :mod:`.breakdown` per system."""
+    from ..cosim.generate import SYSTEMS
+    from .breakdown import breakdown, print_breakdown
+
+    known = {s.name: s for s in SYSTEMS}
+    chosen = [n.partition(":")[0] for n in names] or list(known)
+    for n in chosen:
+        if n not in known:
+            raise SystemExit(f"softfmu bench: --system {n!r} is none of {', '.join(known)}")
+    print(
+        f"where an exchange step's time goes: the native systems, {rounds} interleaved rounds "
+        f"(master, C loop, instrumented master); load average {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} cores"
+    )
+    for n in chosen:
+        r = breakdown(native_ssp / f"{n}.ssp", n, rounds)
+        print_breakdown(r, float(r["h"]))
