@@ -21,8 +21,8 @@ Semantics (the same as :func:`softfmu.sim.closed_loop.simulate`, libcosim and EC
   cannot fail ``exitInitializationMode``) stops the run with that message.
 
 Speed: one ``fmi2GetReal`` and one ``fmi2SetReal`` per FMU and step, on preallocated ctypes
-arrays that share memory with numpy (the exchange is one ``numpy.take``); one exchange
-(:class:`~.instance.Port` ``read``/``write``) for both algorithms.
+arrays that share memory with numpy (the exchange is one ``ndarray.take`` per component), the
+calls' arguments bound once, the rows in a preallocated table (see ``_step``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from ctypes import byref
+from ctypes import byref, c_double, c_int
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,7 +44,7 @@ from .. import interrupts
 from ..errors import FMUError, SSPError
 from ..recording import RowWriter, csv_lines
 from ..variables import convert
-from .instance import STATUS, Instance, Port
+from .instance import DISCARD, STATUS, Instance, Port
 from .result import CosimResult, LogMessage
 from .ssp import MAX_STEPS, FmuInfo, SystemStructure, check, fmu_info, open_ssp, ranges, resolve, settable
 
@@ -347,7 +347,9 @@ def _run(
                 1 + rec_idx.size, None if fh is None else lambda b: fh.writelines(csv_lines(b))
             )
             try:
+                cpu0 = time.thread_time()
                 status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress, writer)
+                loop_cpu_s = time.thread_time() - cpu0
             finally:  # an error too keeps the rows up to there in the CSV
                 rows = writer.close()
         t_last = loop.t0 + loop.h * (rows.n_rows - 1)
@@ -367,6 +369,7 @@ def _run(
             "n_steps": loop.n_steps,
             "steps_done": rows.n_rows - 1,
             "loop_s": loop_s,
+            "loop_cpu_s": loop_cpu_s,  # this thread's CPU time: what the loop costs on a busy machine
             "wall_s": time.perf_counter() - wall0,
             "real_time_factor": (t_last - loop.t0) / loop_s if loop_s > 0 else math.inf,
             "components": {
@@ -530,7 +533,13 @@ def _step(
     rows: RowWriter,
 ) -> tuple[str, str, float]:
     """The communication steps, each row (time, the recorded outputs) appended to ``rows``
-    (up to a discarded step): status, message and the loop's wall time [s]."""
+    (up to a discarded step): status, message and the loop's wall time [s].
+
+    The Jacobi loop is the hot path: per component and step one doStep, one getReal and one
+    setReal through ctypes on arguments bound once (:meth:`Port.calls`), each status given to
+    :meth:`Instance.check` unless it is fmi2OK, the inputs gathered with ``ndarray.take``
+    into preallocated buffers and the row copied into the writer's preallocated block: no
+    numpy array is created per step."""
     seq = [ports[c] for c in loop.order]
     fmi_log.clear()
     _exchange(list(ports.values()), y)
@@ -538,11 +547,19 @@ def _step(
     row[0] = loop.t0
     np.take(y, rec_idx, out=row[1:])
     every = max(1, loop.n_steps // 200)
+    h, t0, pending = loop.h, loop.t0, fmi_log.pending
+    calls = [p.calls() for p in seq]
+    steps = [c[0] for c in calls]
+    gets = [c[1] for c in calls if c[1] is not None]
+    puts = [c[2] for c in calls if c[2] is not None]
+    linear = [p for p, c in zip(seq, calls, strict=True) if p.n_in and c[2] is None]
+    take = y.take
     jacobi = loop.algorithm == "jacobi"
-    h, pending = loop.h, fmi_log.pending
+    t_c, h_c, true = c_double(t0), c_double(h), c_int(1)  # doStep's arguments
     loop0 = time.perf_counter()
     for k in range(loop.n_steps):
-        t = loop.t0 + k * h
+        t = t0 + k * h
+        t_c.value = t
         if interrupts.pending:  # Ctrl-C or SIGTERM, acted on between two steps
             why = interrupts.describe(interrupts.pending)
             message = f"{why} at step {k} of {loop.n_steps} (t = {t:.6g} s)"
@@ -550,22 +567,37 @@ def _step(
         if pending:
             pending.clear()
         done = True
-        for p in seq:
-            if not jacobi:
+        if jacobi:
+            for fn, c, inst in steps:
+                status = fn(c, t_c, h_c, true)
+                if status and inst.check("fmi2DoStep", status) == DISCARD:
+                    done = False
+                    break
+        else:
+            for p in seq:
                 p.write(y)
-            if not p.step(t, h):
-                done = False
-                break
-            if not jacobi:
+                if not p.step(t_c, h_c):
+                    done = False
+                    break
                 p.read()
         if not done:
             message = f"t = {t:.6g} s: " + (fmi_log.failures() or "a step was discarded")
             return "diverged", message, time.perf_counter() - loop0
-        if jacobi:
-            _exchange(seq, y)
+        if jacobi:  # every output into y, then every input from y (_exchange, unrolled)
+            for fn, c, vr, n, buf, inst in gets:
+                status = fn(c, vr, n, buf)
+                if status:
+                    inst.check("fmi2GetReal", status)
+            for idx, u, fn, c, vr, n, buf, inst in puts:
+                take(idx, None, u, "clip")
+                status = fn(c, vr, n, buf)
+                if status:
+                    inst.check("fmi2SetReal", status)
+            for p in linear:
+                p.write(y)
         row = rows.row()
-        row[0] = loop.t0 + (k + 1) * h  # t_k = t0 + k h from the integer k
-        np.take(y, rec_idx, out=row[1:])
+        row[0] = t0 + (k + 1) * h  # t_k = t0 + k h from the integer k
+        take(rec_idx, None, row[1:], "clip")
         if progress is not None and ((k + 1) % every == 0 or k + 1 == loop.n_steps):
             progress((k + 1) / loop.n_steps)
     return "ok", "", time.perf_counter() - loop0
