@@ -16,6 +16,8 @@ a ``ValueError``), as python-control does::
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
+
 
 class SoftFMUError(Exception):
     """Base class of every softfmu error."""
@@ -66,3 +68,45 @@ class FMUCallError(FMUError):
         self.component, self.function, self.status, self.log = component, function, status, log
         text = f"Component {component!r}: {function} returned {status}"
         super().__init__(f"{text}: {log}" if log else f"{text}.")
+
+
+# -- names that do not exist: one wording everywhere -------------------------------------------
+def did_you_mean(name: str, valid: Iterable[str], aliases: Mapping[str, str] | None = None) -> str:
+    """`` Did you mean 'x'?`` for the valid name closest to ``name`` (difflib; ``aliases``
+    maps common other spellings to a valid name), or "" when none is close."""
+    import difflib
+
+    choices = sorted(set(valid))
+    hit = (aliases or {}).get(name)
+    if hit is None:
+        close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
+        if not close:  # a different case ("Lambda" for "lambda") or a prefix
+            low = {c.lower(): c for c in choices}
+            close = difflib.get_close_matches(name.lower(), list(low), n=1, cutoff=0.6)
+            close = [low[c] for c in close]
+        hit = close[0] if close else None
+    return f" Did you mean {hit!r}?" if hit is not None and hit != name else ""
+
+
+def unknown_name(
+    what: str,
+    name: str,
+    valid: Iterable[str],
+    owner: str = "",
+    aliases: Mapping[str, str] | None = None,
+) -> str:
+    """One sentence for a name that does not exist: ``Scenario 'planar' has no variant 'hgh'.
+    Did you mean 'high'? Variants: continuous, high, push, uniform.`` (``owner`` empty:
+    ``Unknown variant 'hgh'. …``)."""
+    choices = sorted(set(valid))
+    head = f"{owner} has no {what} {name!r}." if owner else f"Unknown {what} {name!r}."
+    listing = ", ".join(choices) if choices else "none"
+    plural = what if what.endswith("s") else f"{what}s"
+    return f"{head}{did_you_mean(name, choices, aliases)} {plural[:1].upper()}{plural[1:]}: {listing}."
+
+
+def one_of(param: str, value: object, valid: Iterable[str]) -> str:
+    """``controller.kind must be one of lqr, pd, …, got 'pdd'. Did you mean 'pd'?``"""
+    choices = list(dict.fromkeys(valid))
+    hint = did_you_mean(value, choices) if isinstance(value, str) else ""
+    return f"{param} must be one of {', '.join(choices)}, got {value!r}.{hint}"

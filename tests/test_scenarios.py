@@ -24,17 +24,27 @@ def test_every_scenario_and_variant_builds() -> None:
 
 
 def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(ParameterError, match="unknown scenario 'nope'"):
+    with pytest.raises(
+        ParameterError, match=r"^Unknown scenario 'nope'\. Scenarios: pendulum, planar, robot3d\.$"
+    ):
         load("nope")
-    with pytest.raises(ParameterError, match="has no variant 'x'; variants"):
+    with pytest.raises(
+        ParameterError, match=r"^Scenario 'planar' has no variant 'x'\. Variants: continuous, high,"
+    ):
         load("planar", ["x"])
-    with pytest.raises(ParameterError, match="'nosuch' is not a table"):
+    with pytest.raises(
+        ParameterError,
+        match=r"^Override 'nosuch\.value': the scenario has no table 'nosuch'\. Tables: controller,",
+    ):
         load("planar", overrides={"nosuch.value": 1})
     bad = tmp_path / "bad.toml"
     bad.write_text("[plant\nmodel = 1", encoding="utf-8")
     with pytest.raises(ParameterError, match="is not valid TOML"):
         load(bad)
-    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]"):
+    with pytest.raises(
+        ParameterError,
+        match=r"^Scenario 'planar': \[plant\.params\] \(planar\) has no parameter 'mass'\. Parameters: L0, beta, g, k, m\.$",
+    ):
         load("planar", overrides={"plant.params.mass": 1.0}).plant_params()
     with pytest.raises(ParameterError, match="plant.model must be one of"):
         load("planar", overrides={"plant.model": "robot9d"}).plant_model()

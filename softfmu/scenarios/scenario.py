@@ -14,12 +14,13 @@ import numpy as np
 from ..cliutil import parse_assignments, read_toml
 from ..control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
 from ..control.slotine_li import Controller
-from ..errors import ParameterError
+from ..errors import ParameterError, unknown_name
 from ..models import MODELS, Model
 from ..params import ModelParams
 from ..runtime.integrator import IntegratorSettings
 from ..sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
 from ..sim.plant import Disturbance, Noise, Plant
+from .keys import TABLES, check
 
 DATA = Path(__file__).with_name("data")
 CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
@@ -40,9 +41,13 @@ def available() -> list[str]:
 def _set_dotted(d: dict[str, Any], key: str, value: Any, where: str) -> None:
     parts = key.split(".")
     node = d
-    for p in parts[:-1]:
+    for i, p in enumerate(parts[:-1]):
+        if p in TABLES and i > 0 and p not in node:
+            node[p] = {}  # e.g. controller.nominal.m on a scenario without a [controller.nominal]
         if not isinstance(node.get(p), dict):
-            raise ParameterError(f"{where}: override {key!r}: {p!r} is not a table of the scenario")
+            tables = [k for k, v in node.items() if isinstance(v, dict) and k != "variants"]
+            owner = f"{where} {key!r}: " + (f"[{'.'.join(parts[:i])}]" if i else "the scenario")
+            raise ParameterError(unknown_name("table", p, tables, owner))
         node = node[p]
     node[parts[-1]] = value
 
@@ -58,27 +63,28 @@ def load(
     if not path.suffix:
         path = DATA / f"{name}.toml"
         if not path.exists():
-            raise ParameterError(f"unknown scenario {str(name)!r}; available: {available()}")
+            raise ParameterError(unknown_name("scenario", str(name), available()))
     data = read_toml(path, "scenario file")
     known = data.get("variants", {})
     for v in variants:
         if v not in known:
-            raise ParameterError(f"scenario {path.stem!r} has no variant {v!r}; variants: {sorted(known)}")
+            raise ParameterError(unknown_name("variant", v, known, f"Scenario {path.stem!r}"))
         for key, value in known[v].items():
-            _set_dotted(data, key, value, f"variant {v!r}")
+            _set_dotted(data, key, value, f"Variant {v!r}, key")
     for key, value in (overrides or {}).items():
-        _set_dotted(data, key, value, "overrides")
+        _set_dotted(data, key, value, "Override")
+    check(path.stem, data)
     return Scenario(path.stem, data, tuple(variants))
 
 
 def _params(cls: type[ModelParams], n: int, values: dict[str, Any], where: str) -> ModelParams:
     names = {f.name for f in cls.FIELDS}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ParameterError(f"{where}: unknown parameter(s) {unknown}; known: {sorted(names)}")
+    for key in values:
+        if key not in names:
+            raise ParameterError(unknown_name("parameter", key, names, where))
     missing = sorted(names - set(values))
     if missing:
-        raise ParameterError(f"{where}: missing parameter(s) {missing}")
+        raise ParameterError(f"{where} lacks the parameter(s) {', '.join(missing)}.")
     return cls.from_values(n, values)
 
 
@@ -273,10 +279,10 @@ class Scenario:
                 return ComputedTorque(model, g["Kp"], g["Kv"])
             if kind == "lqr":
                 return LQR(model, self.h, **{k: g[k] for k in ("Q_q", "Q_qd", "R") if k in g})
-        except (TypeError, KeyError) as exc:
+        except KeyError as exc:  # keys.check has named unknown gains and missing required ones
             raise ParameterError(
-                f"scenario {self.name!r}: controller {kind!r}: bad or missing gain ({exc})"
-            ) from exc
+                f"Scenario {self.name!r}: controller {kind!r} needs the gain {exc.args[0]} (not given)."
+            ) from None
         raise ParameterError(
             f"scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}"
         )
