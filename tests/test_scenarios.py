@@ -43,7 +43,8 @@ def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-
         load(bad)
     with pytest.raises(
         ParameterError,
-        match=r"^Scenario 'planar': \[plant\.params\] \(planar\) has no parameter 'mass'\. Parameters: L0, beta, g, k, m\.$",
+        match=r"^Scenario 'planar': \[plant\.params\] \(planar\) has no parameter 'mass'\. "
+        r"Parameters: L0, beta, g, k, m\.$",
     ):
         load("planar", overrides={"plant.params.mass": 1.0}).plant_params()
     with pytest.raises(ParameterError, match="plant.model must be one of"):
