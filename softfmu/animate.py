@@ -137,23 +137,24 @@ def animate(
 
 # -- from a result CSV ------------------------------------------------------------------------
 def _model_from_summary(csv: Path) -> tuple[Any, str]:
-    """The plant model of a run, from the summary beside its CSV: ``<stem>_summary.json``
-    (softfmu run: the plant FMU and the parameters set) or ``<stem>_metrics.json``
-    (softfmu scenario run: the scenario)."""
+    """The plant model of a run, from the summary beside its CSV, ``<stem>_summary.json``:
+    of softfmu run (the plant FMU and the parameters set: it has ``components``) or of
+    softfmu scenario run (the scenario; ``<stem>_metrics.json`` before it was renamed)."""
     from .models import MODELS
 
     run = csv.with_name(csv.stem + "_summary.json")
+    s = json.loads(run.read_text(encoding="utf-8")) if run.is_file() else {}
     scen = csv.with_name(csv.stem + "_metrics.json")
-    if scen.is_file():
+    if not s and scen.is_file():
+        s = json.loads(scen.read_text(encoding="utf-8"))
+    if s and "components" not in s and "scenario" in s:
         from .scenarios import load
 
-        s = json.loads(scen.read_text(encoding="utf-8"))
         sc = load(s["scenario"], s.get("variants", []))
         return sc.plant_model(), sc.title
-    if run.is_file():
+    if s:
         from .fmu.spec import plant_spec
 
-        s = json.loads(run.read_text(encoding="utf-8"))
         ident = str(s.get("components", {}).get("plant", {}).get("identifier", ""))
         kind, n = _kind_of(ident)
         if kind not in MODELS:
@@ -165,7 +166,7 @@ def _model_from_summary(csv: Path) -> tuple[Any, str]:
             size = cls.Params.field_size(f, n)
             params[f.name] = [float(values[f"{f.name}[{k + 1}]"]) for k in range(size)]
         return cls(cls.Params(**params)), str(s.get("system", ""))
-    raise ParameterError(f"{csv}: no {run.name} or {scen.name} beside it to name the model; give --model")
+    raise ParameterError(f"{csv}: no {run.name} beside it names the model; give --model.")
 
 
 def _kind_of(identifier: str) -> tuple[str, int]:

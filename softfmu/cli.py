@@ -9,6 +9,13 @@ from pathlib import Path
 
 from .errors import SoftFMUError
 
+DESCRIPTION = (
+    "Soft-robot models and their adaptive controller as FMI 2.0 co-simulation FMUs: run the "
+    "paper's scenarios in the library (scenario run), build the FMUs and SSP systems (build), "
+    "run them through the co-simulation master (run) and in batch campaigns (campaign). "
+    "Start with: softfmu list."
+)
+
 
 def _demo(args: argparse.Namespace) -> int:
     import numpy as np
@@ -25,8 +32,10 @@ def _demo(args: argparse.Namespace) -> int:
     )
     robot = SoftRobot3D(params)
     q0 = np.tile([0.4, -0.3, 0.0], n)
-    print(f"simulating the {n}-segment 3D robot, hanging, released from a bent state for {args.t_end} s ...")
-    res = robot.simulate(q0, np.zeros(3 * n), args.t_end, 1e-3)
+    print(
+        f"simulating the {n}-segment 3D robot, hanging, released from a bent state for {args.stop_time} s ..."
+    )
+    res = robot.simulate(q0, np.zeros(3 * n), args.stop_time, 1e-3)
     out = Path(args.out)
     E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(res.q[::10], res.qd[::10], strict=True)])
     f1 = plot_trajectories(
@@ -67,11 +76,14 @@ def _env(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="softfmu", description=__doc__)
+    parser = argparse.ArgumentParser(prog="softfmu", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="simulate the 3D robot and write plots")
     d.add_argument("--segments", type=int, default=4)
-    d.add_argument("--t-end", type=float, default=3.0)
+    d.add_argument(
+        "--stop-time", type=float, default=3.0, metavar="SECONDS", help="simulated time (default 3)"
+    )
+    d.add_argument("--t-end", dest="stop_time", type=float, help=argparse.SUPPRESS)  # the old name
     d.add_argument("--out", default="out")
     d.set_defaults(func=_demo)
     b = sub.add_parser("bench", help="measure µs per dynamics evaluation and per integration step")
@@ -91,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         "--system",
         action="append",
         default=[],
-        metavar="NAME[:SET]",
-        help="co-simulation: only this system (and parameter set; repeatable), e.g. planar:high",
+        metavar="NAME[:VARIANT]",
+        help="co-simulation: only this system (and variant; repeatable), e.g. planar:high",
     )
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -28,6 +29,29 @@ def parse_assignments(pairs: list[str], usage: str = "KEY=VALUE", strings: bool 
                 raise ParameterError(f"--set {key}: {value!r} is not a TOML value ({exc})") from exc
             out[key] = value.strip()
     return out
+
+
+# -- the options every run command spells the same way ----------------------------------------
+def variant_option(p: Any, help: str, alias: bool = False) -> None:
+    """``-v/--variant NAME`` (repeatable): a named set of parameter values, the scenario's
+    variant or the SSP's parameter set of that name.  ``alias``: also the hidden
+    ``-p/--parameter-set`` (the old spelling on ``softfmu run``)."""
+    p.add_argument("-v", "--variant", action="append", default=[], metavar="NAME", help=help)
+    if alias:
+        p.add_argument("-p", "--parameter-set", dest="variant", action="append", help=argparse.SUPPRESS)
+
+
+def time_options(p: Any, default: str, stop: bool = True) -> None:
+    """``--stop-time`` and ``--step-size`` [s]."""
+    if stop:
+        p.add_argument("--stop-time", type=float, metavar="SECONDS", help=f"default: {default} stop time")
+    p.add_argument(
+        "--step-size", type=float, metavar="SECONDS", help=f"communication step; default: {default} step"
+    )
+
+
+def quiet_option(p: Any) -> None:
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:

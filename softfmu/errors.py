@@ -94,6 +94,7 @@ def unknown_name(
     valid: Iterable[str],
     owner: str = "",
     aliases: Mapping[str, str] | None = None,
+    plural: str = "",
 ) -> str:
     """One sentence for a name that does not exist: ``Scenario 'planar' has no variant 'hgh'.
     Did you mean 'high'? Variants: continuous, high, push, uniform.`` (``owner`` empty:
@@ -101,7 +102,7 @@ def unknown_name(
     choices = sorted(set(valid))
     head = f"{owner} has no {what} {name!r}." if owner else f"Unknown {what} {name!r}."
     listing = ", ".join(choices) if choices else "none"
-    plural = what if what.endswith("s") else f"{what}s"
+    plural = plural or (what if what.endswith("s") else f"{what}s")
     return f"{head}{did_you_mean(name, choices, aliases)} {plural[:1].upper()}{plural[1:]}: {listing}."
 
 

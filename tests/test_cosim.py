@@ -431,9 +431,16 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
         (["run", str(b["undeclared"])], "connector 'tau_x' is not a variable of Plant_pendulum_pcc.fmu"),
         (["run", str(b["type_mismatch"])], "type mismatch: connector reference.q_d[1] is declared Integer"),
         (["run", str(b["unconnected"])], "unconnected input(s) of 'plant': f_ext[2]"),
-        (["run", pend, "-p", "k5"], "unknown parameter set 'k5'; the SSP has: nominal, k4"),
+        (
+            ["run", pend, "-v", "k5"],
+            "The SSP has no variant (parameter set) 'k5'. Did you mean 'k4'? Variants: k4, nominal.",
+        ),
+        (["run", pend, "-p", "k5"], "The SSP has no variant (parameter set) 'k5'."),  # the old spelling
         (["run", pend, "--set", "plant.m[1]=-1", "--stop-time", "0.1"], "m must be > 0 kg, got -1"),
-        (["run", pend, "--set", "plant.mass=1"], "plant has no variable 'mass'"),
+        (
+            ["run", pend, "--set", "plant.mass=1"],
+            "Override 'plant.mass': component 'plant' has no variable 'mass'.",
+        ),
         (["run", pend, "--set", "plant.q[1]=1"], "plant.q[1] is an output and cannot be set"),
         (["run", pend, "--stop-time", "0.013"], "whole number"),
         (["validate", str(b["type_mismatch"])], "type mismatch"),
@@ -461,7 +468,7 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
 def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path: Path) -> None:
     out_dir = tmp_path / "out"
     cases = [
-        ["run", str(ssps / "pendulum_pcc.ssp"), "-p", "k4", "--stop-time", "2", "--out", str(out_dir), "-q"],
+        ["run", str(ssps / "pendulum_pcc.ssp"), "-v", "k4", "--stop-time", "2", "--out", str(out_dir), "-q"],
         ["info", str(ssps / "robot3d.ssp")],
         ["info", str(fmus["Plant_planar_n4"])],
         [
@@ -484,7 +491,7 @@ def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path:
     assert summary["status"] == "ok" and summary["parameter_set"] == "k4" and "rms_e" in summary["metrics"]
     assert (
         info_ssp["rc"] == 0
-        and "parameter set 'paper' variants: paper step 0.00025 s algorithm gauss-seidel"
+        and "variant 'paper' (scenario variants: paper) step 0.00025 s algorithm gauss-seidel"
         in info_ssp["stdout"]
     )
     assert "controller.tau[1..12] -> plant.tau[1..12]" in info_ssp["stdout"]

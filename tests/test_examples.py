@@ -102,7 +102,7 @@ def test_custom_scenario_runs(tmp_path: Path) -> None:
             env,
             "custom_scenario.toml " + " ".join(extra),
         )
-        (found,) = out.glob("custom_scenario*_metrics.json")
+        (found,) = out.glob("custom_scenario*_summary.json")
         metrics = json.loads(found.read_text(encoding="utf-8"))
         assert metrics["status"] == "ok" and metrics["t_end"] == 1.0, metrics
 

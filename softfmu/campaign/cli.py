@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
 from typing import Any
 
+from ..cliutil import quiet_option, time_options, variant_option
 from ..errors import ParameterError
 
 
@@ -29,6 +31,8 @@ def add_commands(sub: Any) -> None:
         "--backend", choices=("fmu", "native", "monolithic", "ssp"), help="override the file's back-end"
     )
     c.add_argument("--runs", type=int, help="override the file's number of runs (per grid point)")
+    variant_option(c, "override the target's variants (an SSP target: its one parameter set)")
+    time_options(c, "the target's")
     c.add_argument(
         "--restart",
         action="store_true",
@@ -36,7 +40,7 @@ def add_commands(sub: Any) -> None:
     )
     c.add_argument("--retry-failed", action="store_true", help="run errored and crashed runs again")
     c.add_argument("--report-only", action="store_true", help="only rewrite the report from the stored runs")
-    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    quiet_option(c)
     c.add_argument(
         "--bench",
         action="store_true",
@@ -55,7 +59,23 @@ def _load(args: argparse.Namespace) -> Any:
         spec = replace(spec, target=replace(spec.target, backend=args.backend))
     if args.runs:
         spec = spec.with_runs(args.runs)
-    return spec
+    t = spec.target
+    if args.variant and t.ssp is not None:
+        if len(args.variant) > 1:
+            raise ParameterError(
+                f"--variant: an SSP target applies one variant (parameter set), got {len(args.variant)}: "
+                f"{', '.join(args.variant)}."
+            )
+        t = replace(t, parameter_set=args.variant[0])
+    elif args.variant:
+        t = replace(t, variants=tuple(args.variant))
+    for option in ("stop_time", "step_size"):
+        value = getattr(args, option)
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"--{option.replace('_', '-')} must be > 0 s, got {value!r}.")
+            t = replace(t, **{option: value})
+    return replace(spec, target=t)
 
 
 def _campaign(args: argparse.Namespace) -> int:

@@ -9,13 +9,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..cliutil import parse_assignments
+from ..cliutil import parse_assignments, quiet_option, time_options, variant_option
 from ..errors import SoftFMUError
 from ..variables import split_index
 from .ssp import MAX_STEPS, SSPError
@@ -75,13 +76,27 @@ def _build(args: argparse.Namespace) -> int:
 
 
 # -- run --------------------------------------------------------------------------------------
-def _printer(verbose: bool) -> Callable[[Any], None]:
-    def show(m: Any) -> None:
-        if m.status != "ok" or verbose:
+class _Printer:
+    """The FMUs' log messages on stderr: warnings at once (informational ones with
+    ``--verbose``); errors at the end (:meth:`flush`), only those the error that ended the run
+    does not already say, so that each error is said once."""
+
+    def __init__(self, verbose: bool) -> None:
+        self.verbose = verbose
+        self.errors: list[Any] = []
+
+    def __call__(self, m: Any) -> None:
+        if m.status in ("error", "fatal"):
+            self.errors.append(m)
+        elif m.status != "ok" or self.verbose:
             sys.stderr.write(f"\n{m}\n" if m.status != "ok" else f"{m}\n")
             sys.stderr.flush()
 
-    return show
+    def flush(self, said: str = "") -> None:
+        for m in self.errors:  # the master quotes an initialization error without its prefix
+            if m.message.split(": initialization failed: ")[-1].rstrip(".") not in said:
+                sys.stderr.write(f"\n{m}\n")
+        self.errors.clear()
 
 
 def plant_model(unzipped: str | Path, params: dict[str, Any]) -> Any:
@@ -158,34 +173,45 @@ def write_outputs(
     return files
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run_ssp(args: argparse.Namespace, path: Path, label: str, variant: str | None, printer: _Printer) -> Any:
     from ..progress import fraction_bar
     from .master import run_ssp
 
-    path = Path(args.ssp)
-    label = path.name.removesuffix(".ssp")
-    res = run_ssp(
+    return run_ssp(
         path,
-        args.parameter_set,
+        variant,
         stop_time=args.stop_time,
         step_size=args.step_size,
         start_time=args.start_time,
         algorithm=args.algorithm,
         order=args.order.split(",") if args.order else None,
         overrides=_overrides(args.set),
-        progress=None if args.quiet else fraction_bar(f"{label} ({args.algorithm or 'the set’s algorithm'})"),
-        log=_printer(args.verbose),
+        progress=None if args.quiet else fraction_bar(f"{label} ({args.algorithm or 'its algorithm'})"),
+        log=printer,
         allow_unconnected=args.allow_unconnected,
         record=args.record or None,
         allow_external=args.allow_external,
         max_steps=args.max_steps,
     )
+
+
+def _run(args: argparse.Namespace) -> int:
+    path = Path(args.ssp)
+    label = path.name.removesuffix(".ssp")
+    variant = one_variant(args)
+    printer = _Printer(args.verbose)
+    try:
+        res = _run_ssp(args, path, label, variant, printer)
+    except SoftFMUError as exc:
+        printer.flush(str(exc))
+        raise
+    printer.flush(res.message)  # a diverged run's message says what the FMU logged
     name = res.info["system"] or label
     tag = args.tag or "_".join(
         x
         for x in (
             name,
-            res.info["parameter_set"] if args.parameter_set else "",
+            res.info["parameter_set"] if variant else "",
             "gs" if args.algorithm == "gauss-seidel" else "",
         )
         if x
@@ -196,7 +222,7 @@ def _run(args: argparse.Namespace) -> int:
 
         title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
     algorithm = res.info.get("algorithm", args.algorithm)
-    title += f"\n{name}.ssp through the FMUs: set {res.info['parameter_set'] or '-'}, {algorithm}"
+    title += f"\n{name}.ssp through the FMUs: variant {res.info['parameter_set'] or '-'}, {algorithm}"
     files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots, quiet=args.quiet)
     i = res.info
     print(
@@ -227,6 +253,16 @@ def _run(args: argparse.Namespace) -> int:
 
         return interrupts.EXIT_STATUS.get(interrupts.pending, 130)
     return 0 if res.status == "ok" else 2
+
+
+def one_variant(args: argparse.Namespace) -> str | None:
+    """The single variant of ``softfmu run`` (an SSP applies one parameter set)."""
+    if len(args.variant) > 1:
+        raise SSPError(
+            f"--variant: an SSP applies one variant (parameter set), got {len(args.variant)}: "
+            f"{', '.join(args.variant)}."
+        )
+    return args.variant[0] if args.variant else None
 
 
 def animation_options(p: Any) -> None:
@@ -344,6 +380,10 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 # -- info -------------------------------------------------------------------------------------
+#: the coordinate an element is, in its description: "coordinate 3 (segment 1, δL): …"
+_COORDINATE = re.compile(r"^coordinate \d+ \(segment \d+, ([^)]+)\)")
+
+
 def _fmu_lines(info: Any, indent: str = "", values: dict[str, Any] | None = None) -> list[str]:
     """Ports and parameters grouped by vector; ``values``: what a parameter set sets (shown
     instead of the FMU's start values)."""
@@ -355,11 +395,19 @@ def _fmu_lines(info: Any, indent: str = "", values: dict[str, Any] | None = None
         if not vs:
             continue
         lines.append(f"{indent}{caus}s:")
-        groups: dict[str, list[Any]] = {}
-        for v in vs:
-            groups.setdefault(split_index(v.name)[0], []).append(v)
-        for members in groups.values():
+        groups: dict[tuple[str, str], list[Any]] = {}
+        for v in vs:  # one line per vector and unit: q[1,2,4,…] in rad, q[3,6,…] in m
+            groups.setdefault((split_index(v.name)[0], v.unit), []).append(v)
+        split = {name for name, _ in groups if sum(1 for n, _ in groups if n == name) > 1}
+        width = max(24, *(len(ranges([m.name for m in g])) for g in groups.values()))
+        for (name, _), members in groups.items():
             v0 = members[0]
+            kinds = list(
+                dict.fromkeys(
+                    m.group(1) for m in map(_COORDINATE.search, (x.description for x in members)) if m
+                )
+            )
+            of = f" ({', '.join(kinds)})" if name in split and kinds else ""
             starts = [(values or {}).get(m.name, m.start) for m in members]
             start = (
                 starts[0]
@@ -368,9 +416,10 @@ def _fmu_lines(info: Any, indent: str = "", values: dict[str, Any] | None = None
             )
             desc = v0.description.split(": ", 1)[-1] if ": " in v0.description else v0.description
             what = "value" if values and members[0].name in values else "start"
+            shown = f"{what} {start}  " if start is not None else ""
             lines.append(
-                f"{indent}  {ranges([m.name for m in members]):24s} {v0.type:8s} {v0.unit or '-':10s} "
-                f"{what} {start}  {desc}"
+                f"{indent}  {ranges([m.name for m in members]):{width}s} {v0.type:8s} {v0.unit or '-':10s} "
+                f"{shown}{desc}{of}"
             )
     return lines
 
@@ -406,19 +455,19 @@ def _info(args: argparse.Namespace) -> int:
                 extra = " " + " ".join(
                     x
                     for x in (
-                        f"variants: {' '.join(e.variants)}" if e.variants else "",
+                        f"(scenario variants: {' '.join(e.variants)})" if e.variants else "",
                         f"step {e.step_size:g} s" if e.step_size else "",
                         f"stop {e.stop_time:g} s" if e.stop_time else "",
                         f"algorithm {e.algorithm}" if e.algorithm else "",
                     )
                     if x
                 )
-            print(f"parameter set {s!r}{extra}{' (shown below)' if s == first else ''}")
+            print(f"variant {s!r}{extra}{' (shown below)' if s == first else ''}")
         for c in system.components.values():
             f = fmus[c.name]
             print(f"\ncomponent {c.name!r}: {c.source} ({f.identifier}) — {f.description}")
             bound = sorted({b.set_name for b in c.bindings})
-            print(f"  parameter sets: {', '.join(bound) or '-'}")
+            print(f"  variants (parameter sets): {', '.join(bound) or '-'}")
             print("\n".join(_fmu_lines(f, "  ", applied[c.name])))
         print("\nconnections:")
         groups: dict[tuple[str, str, str, str, float, float], list[tuple[str, str]]] = {}
@@ -460,7 +509,7 @@ def add_commands(sub: Any) -> None:
     a = sub.add_parser(
         "animate",
         help="write a GIF (or MP4) of the backbone moving, from a run's result CSV",
-        description="Animate plant.q_true of a result CSV of `softfmu run` or `softfmu scenario run`. "
+        description="Animate plant.q_true of a result CSV of softfmu run or softfmu scenario run. "
         "The model comes from the summary written beside the CSV, or from --model/--segments.",
     )
     a.add_argument("result", help="result CSV (time and plant.q_true[k] columns)")
@@ -472,10 +521,11 @@ def add_commands(sub: Any) -> None:
 
     r = sub.add_parser("run", help="run an SSP through the softfmu master; writes the CSV and the figures")
     r.add_argument("ssp", help="an .ssp archive, a folder with SystemStructure.ssd, or an .ssd file")
-    r.add_argument("-p", "--parameter-set", help="the ParameterSet to apply (default: the first, nominal)")
-    r.add_argument("--stop-time", type=float, help="default: the SSP's (its parameter set's) stop time")
-    r.add_argument("--step-size", type=float, help="default: the SSP's (its parameter set's) step size")
-    r.add_argument("--start-time", type=float)
+    variant_option(
+        r, "the SSP's variant: one of its parameter sets (default: the first, nominal)", alias=True
+    )
+    time_options(r, "the SSP's (its variant's)")
+    r.add_argument("--start-time", type=float, help="default: the SSP's start time")
     r.add_argument(
         "--algorithm",
         choices=("jacobi", "gauss-seidel"),
@@ -506,8 +556,8 @@ def add_commands(sub: Any) -> None:
         default=MAX_STEPS,
         help=f"the most communication steps a run may take (default {MAX_STEPS}; rows are kept in memory)",
     )
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    r.add_argument("-v", "--verbose", action="store_true", help="show the FMUs' informational messages too")
+    quiet_option(r)
+    r.add_argument("--verbose", action="store_true", help="show the FMUs' informational messages too")
     r.set_defaults(func=_guard(_run))
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and SSPs (schemas, structure, FMUs)")
@@ -521,6 +571,8 @@ def add_commands(sub: Any) -> None:
     v.add_argument("--ssp-dir", default="ssp")
     v.set_defaults(func=_guard(_validate))
 
-    i = sub.add_parser("info", help="an FMU's or SSP's ports, parameters, connections and parameter sets")
+    i = sub.add_parser(
+        "info", help="an FMU's or SSP's ports, parameters (a line per unit), connections and variants"
+    )
     i.add_argument("path")
     i.set_defaults(func=_guard(_info))

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from .. import interrupts
-from ..errors import FMUError, SSPError
+from ..errors import FMUError, SSPError, did_you_mean
 from ..variables import convert
 from .instance import STATUS, Instance, Port
 from .result import CosimResult, LogMessage
@@ -89,18 +89,20 @@ def _parameters(
     for key, value in overrides.items():
         comp, dot, name = key.partition(".")
         if not dot or comp not in system.components:
+            hint = did_you_mean(comp, system.components) if dot else ""
             raise SSPError(
-                f"override {key!r}: give component.variable with a component of "
-                f"{', '.join(system.components)}"
+                f"Override {key!r} must be component.variable with a component of the system, got "
+                f"{comp!r}.{hint} Components: {', '.join(system.components)}."
             )
         var = fmus[comp].variables.get(name)
         if var is None:
             params = [x.name for x in fmus[comp].variables.values() if x.causality == "parameter"]
             raise SSPError(
-                f"override {key!r}: {comp} has no variable {name!r} (parameters: {ranges(params)})"
+                f"Override {key!r}: component {comp!r} has no variable {name!r}.{did_you_mean(name, params)}"
+                f" Parameters: {ranges(params)}."
             )
         if not settable(var):
-            raise SSPError(f"override {key!r}: {comp}.{name} is an {var.causality} and cannot be set")
+            raise SSPError(f"Override {key!r}: {comp}.{name} is an {var.causality} and cannot be set.")
         out[comp][name] = convert(value, var.type, f"override {key!r}")
     return out
 
@@ -288,8 +290,10 @@ def _run(
             inst.initialize(loop.t0, stop, values[name])
             errors = fmi_log.of(name)
             if errors:  # pythonfmu cannot fail exitInitializationMode: it logs an error instead
+                errors = errors.replace(f"{fmus[name].identifier}: initialization failed: ", "")
                 raise FMUError(
-                    f"Component {name!r} ({system.components[name].source}) failed to initialize: {errors}"
+                    f"Component {name!r} ({system.components[name].source}) failed to initialize: "
+                    f"{errors.rstrip('.')}."
                 )
         ports, y, rec_names, rec_idx = _layout(system, fmus, instances, loop.record)
         rows, status, message, loop_s = _step(loop, ports, y, rec_idx, fmi_log, progress)

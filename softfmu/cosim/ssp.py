@@ -30,7 +30,7 @@ from typing import Any
 from lxml import etree
 
 from .. import tempdirs
-from ..errors import SSPError
+from ..errors import SSPError, unknown_name
 from ..variables import convert, split_index
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -745,7 +745,7 @@ def check(
     sets = system.parameter_sets()
     if parameter_set not in (None, "*") and parameter_set not in sets:
         problems.append(
-            f"unknown parameter set {parameter_set!r}; the SSP has: {', '.join(sets) if sets else 'none'}"
+            unknown_name("variant (parameter set)", parameter_set, sets, "The SSP", plural="Variants")
         )
     for c in system.components.values():
         own = {n: (c.name, n) for n in fmus[c.name].variables}

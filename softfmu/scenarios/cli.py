@@ -7,25 +7,48 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cliutil import quiet_option, time_options, variant_option
 from ..errors import ParameterError
 
 
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """``--set`` pairs, then ``--stop-time`` and ``--step-size`` (experiment.stop, .step)."""
+    from .scenario import parse_overrides
+
+    out = parse_overrides(args.set)
+    for key, option in (("experiment.stop", "stop_time"), ("experiment.step", "step_size")):
+        value = getattr(args, option, None)
+        if value is not None:
+            out[key] = value
+    return out
+
+
 def _list(args: argparse.Namespace) -> int:
+    """The scenarios, their variants and the SSP systems built from them (``softfmu list``)."""
+    from ..cosim.generate import SYSTEMS, parameter_sets
     from .scenario import available, load
 
+    print(
+        "Scenarios (softfmu scenario run NAME [-v VARIANT]) and the SSP systems built from them\n"
+        "(softfmu build; softfmu run ssp/SYSTEM.ssp [-v VARIANT]: a variant there is one of its\n"
+        "parameter sets, nominal = none):\n"
+    )
     for name in available():
         sc = load(name)
         print(f"{name:10s} {sc.title}")
         print(f"{'':10s} variants: {', '.join(sorted(sc.data.get('variants', {}))) or '–'}")
+        for spec in (s for s in SYSTEMS if s.scenario == name):
+            what = f"{name} -v {' -v '.join(spec.variants)}" if spec.variants else name
+            sets = [v for v in parameter_sets(spec) if v != "nominal"]
+            print(f"{'':10s} system {spec.name} = scenario {what}; its variants: {', '.join(sets) or '–'}")
     return 0
 
 
 def _run(args: argparse.Namespace) -> int:
     from .report import run_scenario
-    from .scenario import parse_overrides
 
     s = run_scenario(
-        args.name, args.variant, args.out, parse_overrides(args.set), progress=not args.quiet, loop=args.loop
+        args.name, args.variant, args.out, _overrides(args), progress=not args.quiet, loop=args.loop
     )
     m = s["metrics"]
     print(
@@ -49,9 +72,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from .compare import compare, markdown_table
-    from .scenario import parse_overrides
 
-    rows = compare(args.name, args.variant, args.error, overrides=parse_overrides(args.set))
+    rows = compare(args.name, args.variant, args.error, overrides=_overrides(args))
     table = markdown_table(rows)
     print(table)
     out = Path(args.out)
@@ -64,9 +86,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _stability(args: argparse.Namespace) -> int:
     from ..sim.stability import loop_stability, max_stable_step
-    from .scenario import load, parse_overrides
+    from .scenario import load
 
-    sc = load(args.name, args.variant, parse_overrides(args.set))
+    sc = load(args.name, args.variant, _overrides(args))
     plant, ctrl = sc.plant_model(), sc.controller()
     z = plant.pi() if ctrl.n_pi == len(plant.regressor_columns) else None
     scheme = sc.experiment.get("scheme", "jacobi")
@@ -93,9 +115,9 @@ def _accuracy(args: argparse.Namespace) -> int:
 
     from ..plotting import plot_accuracy
     from .accuracy import accuracy, markdown_table
-    from .scenario import load, parse_overrides
+    from .scenario import load
 
-    sc = load(args.name, args.variant, parse_overrides(args.set))
+    sc = load(args.name, args.variant, _overrides(args))
     points = [_point(p) for p in args.point] or None
     if args.grid:
         own = sc.integrator_settings()
@@ -105,7 +127,7 @@ def _accuracy(args: argparse.Namespace) -> int:
         args.name,
         args.variant,
         points,
-        overrides=parse_overrides(args.set),
+        overrides=_overrides(args),
         progress=lambda s: print(f"  run: {s}", file=sys.stderr, flush=True),
     )
     table = markdown_table(study)
@@ -259,14 +281,16 @@ def _bench(args: argparse.Namespace) -> int:
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("scenario", help="the paper's scenarios in the library: list, run, compare, stability")
     ss = p.add_subparsers(dest="scenario_command", required=True)
-    ls = ss.add_parser("list", help="the shipped scenarios and their variants")
+    ls = ss.add_parser("list", help="the shipped scenarios, their variants and SSP systems (= softfmu list)")
     ls.set_defaults(func=_list)
+    top = sub.add_parser("list", help="the scenarios, their variants and the SSP systems built from them")
+    top.set_defaults(func=_list)
     pp = ss.add_parser(
         "paper", help="every run and comparison of docs/scenarios.md's tables (slow: the continuous rows)"
     )
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)
-    pp.add_argument("--quiet", action="store_true")
+    quiet_option(pp)
     pp.set_defaults(func=_paper)
     sg = ss.add_parser(
         "singularity", help="the classical (φ, θ, δL) model against (Δx, Δy, δL) through the straight shape"
@@ -299,8 +323,9 @@ def add_commands(sub: Any) -> None:
         ),
     ):
         c = ss.add_parser(name, help=helptext)
-        c.add_argument("name", help="scenario name (softfmu scenario list) or a TOML file")
-        c.add_argument("--variant", "-v", action="append", default=[], help="variant (repeatable)")
+        c.add_argument("name", help="scenario name (softfmu list) or a TOML file")
+        variant_option(c, "the scenario's variant (repeatable: applied in order)")
+        time_options(c, "the scenario's", stop=name != "stability")
         c.add_argument(
             "--set",
             action="append",
@@ -313,7 +338,7 @@ def add_commands(sub: Any) -> None:
         if name == "run":
             from ..cosim.cli import animation_options
 
-            c.add_argument("--quiet", action="store_true", help="no progress bar")
+            quiet_option(c)
             c.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
             animation_options(c)
             c.add_argument(

@@ -22,7 +22,8 @@ def run_scenario(
     progress: bool = True,
     loop: str | None = None,
 ) -> dict[str, Any]:
-    """Run, write ``<tag>.csv``, ``<tag>_metrics.json``, ``<tag>.png`` and ``<tag>_shape.png``;
+    """Run, write ``<tag>.csv``, ``<tag>_summary.json``, ``<tag>.png`` and ``<tag>_shape.png``
+    (the names ``softfmu run`` writes);
     return the summary (metrics, wall time, real-time factor, paths)."""
     sc: Scenario = load(name, variants, overrides)
     loop = loop or sc.loop
@@ -51,6 +52,7 @@ def run_scenario(
     title = f"{sc.title} {' '.join(variants)}" + (" (continuous loop)" if loop == "continuous" else "")
     fig = plot_closed_loop(res, out / f"{tag}.png", title=title, model=model, windows=sc.windows())
     shape = plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title)
-    summary["files"] = [str(csv), str(fig), str(shape)]
-    write_atomic(out / f"{tag}_metrics.json", json.dumps(summary, indent=2, default=float))
+    js = out / f"{tag}_summary.json"
+    summary["files"] = [str(csv), str(fig), str(shape), str(js)]
+    write_atomic(js, json.dumps(summary, indent=2, default=float))
     return summary
