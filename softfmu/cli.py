@@ -75,7 +75,8 @@ def _env(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``softfmu`` command's parser, every sub-command registered."""
     parser = argparse.ArgumentParser(prog="softfmu", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="simulate the 3D robot and write plots")
@@ -118,7 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     from .campaign.cli import add_commands as campaign_commands
 
     campaign_commands(sub)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     from . import tempdirs
 
     tempdirs.sweep()  # what killed softfmu processes left in $TMPDIR
