@@ -26,7 +26,7 @@ from .errors import ParameterError  # noqa: E402
 def frame_indices(t: np.ndarray, max_frames: int) -> np.ndarray:
     """At most ``max_frames`` sample indices evenly spaced in time, first and last included."""
     if max_frames < 2:
-        raise ParameterError(f"an animation needs at least 2 frames, got max_frames = {max_frames}")
+        raise ParameterError(f"An animation needs at least 2 frames, got max_frames = {max_frames}.")
     n = len(t)
     if n <= max_frames:
         return np.arange(n)
@@ -39,9 +39,9 @@ def _writer(path: Path, fps: int) -> animation.AbstractMovieWriter:
         return animation.PillowWriter(fps=fps)
     if suffix == ".mp4":
         if not animation.writers.is_available("ffmpeg"):
-            raise ParameterError(f"{path}: an MP4 needs ffmpeg on PATH; write a .gif instead")
+            raise ParameterError(f"{path}: An MP4 needs ffmpeg on PATH; write a .gif instead.")
         return animation.FFMpegWriter(fps=fps)
-    raise ParameterError(f"{path}: the animation must be a .gif or an .mp4, got {suffix or 'no suffix'!r}")
+    raise ParameterError(f"{path}: The animation must be a .gif or an .mp4, got {suffix or 'no suffix'!r}.")
 
 
 def animate(
@@ -62,7 +62,7 @@ def animate(
     writer = _writer(path, fps)
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
     if q.ndim != 2 or len(q) != len(t) or q.shape[1] != model.nq:
-        raise ParameterError(f"q must be ({len(t)}, {model.nq}) for this model, got {q.shape}")
+        raise ParameterError(f"q must be ({len(t)}, {model.nq}) for this model, got {q.shape}.")
     idx = frame_indices(t, max_frames)
     shapes = [np.asarray(model.backbone(q[i])) for i in idx]
     dim = shapes[0].shape[1]
@@ -158,7 +158,7 @@ def _model_from_summary(csv: Path) -> tuple[Any, str]:
         ident = str(s.get("components", {}).get("plant", {}).get("identifier", ""))
         kind, n = _kind_of(ident)
         if kind not in MODELS:
-            raise ParameterError(f"{run}: the plant {ident!r} is not a softfmu plant; give --model")
+            raise ParameterError(f"{run}: The plant {ident!r} is not a softfmu plant; give --model.")
         values = {**_starts(plant_spec(kind, n)), **(s.get("parameters", {}).get("plant", {}))}
         cls = MODELS[kind]
         params = {}
@@ -166,7 +166,7 @@ def _model_from_summary(csv: Path) -> tuple[Any, str]:
             size = cls.Params.field_size(f, n)
             params[f.name] = [float(values[f"{f.name}[{k + 1}]"]) for k in range(size)]
         return cls(cls.Params(**params)), str(s.get("system", ""))
-    raise ParameterError(f"{csv}: no {run.name} beside it names the model; give --model.")
+    raise ParameterError(f"{csv}: No {run.name} beside it names the model; give --model.")
 
 
 def _kind_of(identifier: str) -> tuple[str, int]:
@@ -188,7 +188,7 @@ def model_for(kind: str, n: int) -> Any:
     from .models import MODELS
 
     if kind not in MODELS:
-        raise ParameterError(f"model must be one of {', '.join(MODELS)}, got {kind!r}")
+        raise ParameterError(f"Model must be one of {', '.join(MODELS)}, got {kind!r}.")
     cls = MODELS[kind]
     values = _starts(plant_spec(kind, n))
     fields = {
@@ -211,11 +211,11 @@ def animate_csv(
 
     csv = Path(csv)
     if not csv.is_file():
-        raise ParameterError(f"{csv}: no such result file")
+        raise ParameterError(f"{csv}: No such result file.")
     res = CosimResult.from_csv(csv)
     title = ""
     if model is None:
         model, title = _model_from_summary(csv)
     if signal not in res:
-        raise ParameterError(f"{csv}: no {signal} columns to animate")
+        raise ParameterError(f"{csv}: No {signal} columns to animate.")
     return animate(model, res.t, res[signal], out or csv.with_suffix(".gif"), title=title, **kw)

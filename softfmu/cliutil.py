@@ -21,12 +21,12 @@ def parse_assignments(pairs: list[str], usage: str = "KEY=VALUE", strings: bool 
         key, sep, value = pair.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ParameterError(f"--set needs {usage}, got {pair!r}")
+            raise ParameterError(f"--set needs {usage}, got {pair!r}.")
         try:
             out[key] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError as exc:
             if not strings:
-                raise ParameterError(f"--set {key}: {value!r} is not a TOML value ({exc})") from exc
+                raise ParameterError(f"--set {key}: {value!r} is not a TOML value ({exc}).") from exc
             out[key] = value.strip()
     return out
 
@@ -57,11 +57,11 @@ def quiet_option(p: Any) -> None:
 def read_toml(path: Path, what: str) -> dict[str, Any]:
     """The TOML file's contents, or a ParameterError naming the file and the problem."""
     if not path.is_file():
-        raise ParameterError(f"{what} {str(path)!r} does not exist")
+        raise ParameterError(f"{what} {str(path)!r} does not exist.")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{what} {str(path)!r} is not valid TOML: {exc}") from exc
+        raise ParameterError(f"{what} {str(path)!r} is not valid TOML: {exc}.") from exc
 
 
 # -- the result of a worker process: one JSON line on stdout, then os._exit ---------------------

@@ -87,29 +87,30 @@ class ModelParams:
 
     # -- validation --------------------------------------------------------------------
     def _element_label(self, field: Field, idx: int) -> str:
+        """What an element is, at the start of a message: "Segment 2", "Coordinate 3 (…)"."""
         if field.per == "segment":
-            return f"segment {idx + 1}"
+            return f"Segment {idx + 1}"
         if field.per == "coordinate":
             seg, j = divmod(idx, self.DOF_PER_SEGMENT)
-            return f"coordinate {idx + 1} (segment {seg + 1}, {self.COORDINATE_NAMES[j]})"
+            return f"Coordinate {idx + 1} (segment {seg + 1}, {self.COORDINATE_NAMES[j]})"
         if field.per == "axis":
-            return f"component {idx + 1}"
-        return "value"
+            return f"Component {idx + 1}"
+        return "Value"
 
     def __post_init__(self) -> None:
         first = self.FIELDS[0]
         n = np.atleast_1d(np.asarray(getattr(self, first.name), dtype=float)).size
         if n < 1:
-            raise ParameterError(f"{first.name} must have at least one segment, got none")
+            raise ParameterError(f"{first.name} must have at least one segment, got none.")
         for field in self.FIELDS:
             raw = getattr(self, field.name)
             if isinstance(raw, bool | np.bool_) or np.asarray(raw).dtype == bool:
-                raise ParameterError(f"{field.name} must be a number (a Real), got the Boolean {raw!r}")
+                raise ParameterError(f"{field.name} must be a number (a Real), got the Boolean {raw!r}.")
             try:
                 arr = np.array(raw, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
                 raise ParameterError(
-                    f"{field.name} must be a number or a sequence of numbers, got {raw!r}"
+                    f"{field.name} must be a number or a sequence of numbers, got {raw!r}."
                 ) from exc
             size = self.field_size(field, n)
             if arr.size == 1 and size > 1:
@@ -117,7 +118,7 @@ class ModelParams:
             if arr.size != size:
                 raise ParameterError(
                     f"{field.name} must have {size} entries (one per {field.per}, "
-                    f"{n} segments), got {arr.size}"
+                    f"{n} segments), got {arr.size}."
                 )
             for idx, value in enumerate(arr):
                 ok = math.isfinite(value) and (
@@ -131,7 +132,7 @@ class ModelParams:
                     if not math.isfinite(value) and field.rule != "finite":
                         rule = f"a finite number {rule}"  # not "> 0 kg, got inf"
                     raise ParameterError(
-                        f"{self._element_label(field, idx)}: {field.name} must be {rule}, got {value:g}"
+                        f"{self._element_label(field, idx)}: {field.name} must be {rule}, got {value:g}."
                     )
             arr.setflags(write=False)
             object.__setattr__(self, field.name, arr)
@@ -146,8 +147,8 @@ class ModelParams:
         p = np.asarray(p, dtype=float).reshape(-1)
         if p.size != cls.vector_size(n_segments):
             raise ParameterError(
-                f"parameter vector must have {cls.vector_size(n_segments)} entries "
-                f"for {n_segments} segments, got {p.size}"
+                f"Parameter vector must have {cls.vector_size(n_segments)} entries "
+                f"for {n_segments} segments, got {p.size}."
             )
         return cls(**{f.name: p[s] for f, s in cls.layout(n_segments)})
 
@@ -168,7 +169,7 @@ class ModelParams:
     def from_values(cls: type[P], n_segments: int, values: dict[str, Any]) -> P:
         """n segments, each field given as one number (every element) or as its full vector."""
         if not isinstance(n_segments, int | np.integer) or n_segments < 1:
-            raise ParameterError(f"n_segments must be an integer >= 1, got {n_segments!r}")
+            raise ParameterError(f"n_segments must be an integer >= 1, got {n_segments!r}.")
         kwargs = {}
         for f in cls.FIELDS:
             v = np.array(values[f.name], dtype=float).reshape(-1)
@@ -311,7 +312,7 @@ class _PendulumFields(ModelParams):
         super().__post_init__()
         if self.n_segments != 1:
             raise ParameterError(
-                f"the soft pendulum has one segment: m must have 1 entry, got {self.n_segments}"
+                f"The soft pendulum has one segment: m must have 1 entry, got {self.n_segments}."
             )
 
     @classmethod
@@ -327,7 +328,7 @@ class _PendulumFields(ModelParams):
     ) -> P:
         """The paper's scenario-2 values by default (k = 1; the stiffer case is k = 4)."""
         if n_segments != 1:
-            raise ParameterError(f"the soft pendulum has one segment, got n_segments={n_segments!r}")
+            raise ParameterError(f"The soft pendulum has one segment, got n_segments={n_segments!r}.")
         return cls.from_values(1, dict(m=m, L0=L0, k=k, beta=beta, D=D, g=g))
 
     def convert(self, cls: type[P]) -> P:

@@ -39,7 +39,7 @@ def convert(value: Any, typ: str, what: str) -> Any:
     """``value`` as the Python value of the FMI type ``typ``; :class:`SSPError` naming ``what``
     and the rule when it is not one (see the module docstring)."""
     if typ not in TYPES:
-        raise SSPError(f"{what}: the type {typ!r} is not one of {', '.join(TYPES)}.")
+        raise SSPError(f"{what}: The type {typ!r} is not one of {', '.join(TYPES)}.")
     out = _convert(value, typ)
     if out is None:
         rule = {"Real": "a number", "Integer": "an integral number", "Boolean": "true, false, 1 or 0"}

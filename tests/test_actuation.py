@@ -124,7 +124,7 @@ def test_non_finite_input_refused() -> None:
         (np.array([[np.inf]]), np.ones(1), "A"),
     ]:
         for solve in (inv.solve, inv.solve_numpy):
-            with pytest.raises(StateError, match=f"actuation inverse: {what} has a non-finite entry"):
+            with pytest.raises(StateError, match=f"^Actuation inverse: {what} has a non-finite entry\\.$"):
                 solve(A, v)
     lib = driver.shared()
     tau, work = np.zeros(2), np.empty(lib.sf_actuation_work(2))

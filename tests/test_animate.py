@@ -47,7 +47,7 @@ def test_frame_selection_and_bad_requests(tmp_path: Path) -> None:
         animate(model, t, np.zeros((1001, 1)), tmp_path / "x.avi")
     with pytest.raises(ParameterError, match=r"q must be \(1001, 1\)"):
         animate(model, t, np.zeros((1001, 2)), tmp_path / "x.gif")
-    with pytest.raises(ParameterError, match="model must be one of"):
+    with pytest.raises(ParameterError, match="^Model must be one of"):
         model_for("octopus", 1)
 
 
@@ -95,7 +95,7 @@ def test_run_writes_an_animation_and_animate_reads_its_csv(ssps: Path, tmp_path:
     r = subprocess.run(
         [*cmd, "animate", str(tmp_path / "nothing.csv")], capture_output=True, text=True, cwd=ROOT
     )
-    assert r.returncode == 1 and "no such result file" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 1 and "No such result file." in r.stderr and "Traceback" not in r.stderr
 
 
 def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:

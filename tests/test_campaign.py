@@ -155,12 +155,12 @@ def test_grids_form_a_full_factorial() -> None:
             {"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "uniform", "rel": 2}}},
             "rel must be",
         ),
-        ({"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "uniform"}}}, "arguments must be"),
+        ({"target": {"scenario": "planar"}, "parameters": {"x": {"dist": "uniform"}}}, "Arguments must be"),
         ({"target": {"scenario": "planar"}, "criteria": [{"metric": "rms"}]}, "metric must be one of"),
         ({"target": {"scenario": "planar"}, "criteria": [{"metric": "rms_e"}]}, "needs exactly one of"),
         ({"target": {"scenario": "planar", "backend": "gpu"}}, "backend must be one of"),
-        ({"target": {"scenario": "planar"}, "runs": 0}, "runs must be a positive integer"),
-        ({"target": {"scenario": "planar"}, "colour": 1}, "unknown top-level keys"),
+        ({"target": {"scenario": "planar"}, "runs": 0}, "Runs must be a positive integer"),
+        ({"target": {"scenario": "planar"}, "colour": 1}, "Unknown top-level keys"),
     ],
 )
 def test_bad_campaign_files_are_refused_with_the_reason(data: dict[str, Any], needle: str) -> None:
@@ -397,7 +397,7 @@ equals = false
     with Store(tmp_path / "run") as st:
         recs = {r.idx: r for r in st.records()}
     assert "m must be > 0 kg, got -0.01" in recs[1].message and recs[1].metrics is None
-    assert recs[2].status == "diverged" and "integrator" in recs[2].message and recs[2].metrics["diverged"]
+    assert recs[2].status == "diverged" and "Integrator" in recs[2].message and recs[2].metrics["diverged"]
     assert recs[0].status == "ok" and recs[0].series
 
     slow = tmp_path / "timeout.toml"

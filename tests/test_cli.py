@@ -135,7 +135,7 @@ SCENARIO_ERRORS = [
     ),
     (  # the negative mass: said once
         ["--set", "plant.params.m=-1", "--stop-time", "0.02"],
-        "segment 1: m must be > 0 kg, got -1",
+        "Segment 1: m must be > 0 kg, got -1.",
     ),
 ]
 
@@ -237,7 +237,7 @@ def test_fmu_runs_count_steps_and_say_each_error_once(ssps: Path, tmp_path: Path
     assert negative["rc"] == 1
     assert negative["stderr"] == (
         "softfmu: error: Component 'plant' (resources/Plant_planar_n4.fmu) failed to initialize: "
-        "segment 1: m must be > 0 kg, got -1.\n"
+        "Segment 1: m must be > 0 kg, got -1.\n"
     )
     assert two["rc"] == 1
     assert (

@@ -93,13 +93,13 @@ def test_plant_state_roundtrip_reproduces_the_future(planar: PlanarPCC) -> None:
 
 def test_plant_rejects_bad_input(planar: PlanarPCC) -> None:
     plant = Plant(planar, [0.3, -0.2])
-    with pytest.raises(StateError, match=r"input tau\[2\] is not finite"):
+    with pytest.raises(StateError, match=r"^Input tau\[2\] is not finite"):
         plant.step(0.01, [0.0, math.nan])
-    with pytest.raises(StateError, match=r"input f_ext\[3\] is not finite"):
+    with pytest.raises(StateError, match=r"^Input f_ext\[3\] is not finite"):
         plant.step(0.01, [0.0, 0.0], [0, 0, math.inf, 0])
-    with pytest.raises(ParameterError, match="noise: q_std must be >= 0"):
+    with pytest.raises(ParameterError, match="^Noise: q_std must be >= 0"):
         Noise(q_std=-1.0)
-    with pytest.raises(ParameterError, match=r"noise: seed must be an integer in \[0, 2\^64\)"):
+    with pytest.raises(ParameterError, match=r"^Noise: seed must be an integer in \[0, 2\^64\)"):
         Noise(seed=1.5)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="direction must be a finite non-zero vector"):
         Disturbance(1.0, (0.0, 0.0), 0.0)
@@ -119,11 +119,11 @@ def test_divergence_is_recorded_not_raised(planar: PlanarPCC) -> None:
 def test_bad_loop_arguments(planar: PlanarPCC) -> None:
     plant = Plant(planar, [0.0, 0.0])
     ctrl = SlotineLi(planar, 1.0, 0.05, 0.1)
-    with pytest.raises(ParameterError, match="scheme must be one of"):
+    with pytest.raises(ParameterError, match="^Scheme must be one of"):
         simulate(plant, ctrl, Reference.constant([0, 0]), 0.01, 0.1, "random")
-    with pytest.raises(ParameterError, match="reference has 1 channels, the controller 2"):
+    with pytest.raises(ParameterError, match="^Reference has 1 channels, the controller 2 coordinates\\.$"):
         simulate(plant, ctrl, Reference.constant([0]), 0.01, 0.1)
-    with pytest.raises(ParameterError, match="stop time must be at least one step"):
+    with pytest.raises(ParameterError, match="^Stop time must be at least one step"):
         simulate(plant, ctrl, Reference.constant([0, 0]), 0.01, 0.001)
 
 

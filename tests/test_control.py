@@ -180,7 +180,7 @@ def test_pendulum_controller_variants() -> None:
 
 def test_controller_input_and_gain_errors_name_the_culprit() -> None:
     m = robot(1, "c")
-    with pytest.raises(ParameterError, match=r"Kd\[2\] must be > 0, got -1$"):
+    with pytest.raises(ParameterError, match=r"Kd\[2\] must be > 0, got -1\.$"):
         SlotineLi(m, 1.0, [1.0, -1.0, 1.0], 1.0)
     with pytest.raises(ParameterError, match="Lambda must have 1 or 3 entries"):
         SlotineLi(m, [1.0, 2.0], 1.0, 1.0)
@@ -188,7 +188,7 @@ def test_controller_input_and_gain_errors_name_the_culprit() -> None:
         SlotineLi(m, 1.0, 1.0, -0.1)
     c = SlotineLi(m, 1.0, 1.0, 1.0)
     z = np.zeros(3)
-    with pytest.raises(StateError, match=r"controller input qd\[2\] is not finite"):
+    with pytest.raises(StateError, match=r"^Controller input qd\[2\] is not finite"):
         c.output(z, [0.0, np.nan, 0.0], z, z, z)
     with pytest.raises(ParameterError, match="step h must be > 0"):
         c.step(z, z, z, z, z, 0.0)
@@ -206,7 +206,7 @@ def test_state_roundtrip_and_reset() -> None:
     assert np.array_equal(c.step(*sig, 0.01).tau, first)
     c.reset()
     assert not c.pi_hat.any()
-    with pytest.raises(StateError, match="controller state has 2 entries"):
+    with pytest.raises(StateError, match="^Controller state has 2 entries"):
         c.set_state(np.zeros(2))
 
 

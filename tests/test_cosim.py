@@ -425,12 +425,12 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
     b = _broken(ssps, tmp_path)
     pend = str(ssps / "pendulum_pcc.ssp")
     cases = [
-        (["run", str(tmp_path / "nowhere.ssp")], "no such SSP"),
+        (["run", str(tmp_path / "nowhere.ssp")], "No such SSP"),
         (["run", str(b["invalid_xml"])], "invalid XML"),
         (["run", str(b["no_variable"])], "has no connector 'torque[1]'"),
         (["run", str(b["undeclared"])], "connector 'tau_x' is not a variable of Plant_pendulum_pcc.fmu"),
-        (["run", str(b["type_mismatch"])], "type mismatch: connector reference.q_d[1] is declared Integer"),
-        (["run", str(b["unconnected"])], "unconnected input(s) of 'plant': f_ext[2]"),
+        (["run", str(b["type_mismatch"])], "Type mismatch: connector reference.q_d[1] is declared Integer"),
+        (["run", str(b["unconnected"])], "Unconnected input(s) of 'plant': f_ext[2] (every input must be"),
         (
             ["run", pend, "-v", "k5"],
             "The SSP has no variant (parameter set) 'k5'. Did you mean 'k4'? Variants: k4, nominal.",
@@ -444,10 +444,10 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
         (["run", pend, "--set", "plant.q[1]=1"], "plant.q[1] is an output and cannot be set"),
         (["run", pend, "--stop-time", "0.013"], "whole number"),
         (["validate", str(b["type_mismatch"])], "type mismatch"),
-        (["info", str(tmp_path / "nowhere.fmu")], "no such FMU"),
+        (["info", str(tmp_path / "nowhere.fmu")], "No such FMU."),
         (
             ["run", pend, "--algorithm", "gauss-seidel", "--order", "plant,controller"],
-            "order must list every",
+            "Order must list every",
         ),
     ]
     ok = ["run", pend, "--stop-time", "0.2", "-q", "--no-plots", "--out", str(tmp_path / "o")]
@@ -462,7 +462,7 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
     proc = subprocess.run(
         [str(exe), "run", str(b["unconnected"])], capture_output=True, text=True, timeout=300
     )
-    assert proc.returncode == 1 and "unconnected input" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 1 and "Unconnected input" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_run_info_validate_commands(ssps: Path, fmus: dict[str, Path], tmp_path: Path) -> None:

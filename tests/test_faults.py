@@ -94,7 +94,7 @@ def test_the_lock_is_shared_within_a_process_and_released_after(tmp_path: Path) 
     assert (tmp_path / ".lock").read_text() == ""
     (tmp_path / "file").write_text("")
     with (
-        pytest.raises(CampaignLocked, match="cannot open its lock file"),
+        pytest.raises(CampaignLocked, match="Cannot open its lock file"),
         FolderLock(tmp_path / "file" / "x"),
     ):
         pass
@@ -276,7 +276,7 @@ def test_archive_size_limits_and_damaged_deflate_data(
         data[k] ^= 0x5A
     broken = tmp_path / "broken.ssp"
     broken.write_bytes(bytes(data))
-    with pytest.raises(SSPError, match="damaged SSP archive"), open_ssp(broken):
+    with pytest.raises(SSPError, match="Damaged SSP archive"), open_ssp(broken):
         pass
 
 
@@ -311,7 +311,7 @@ def test_an_unwritable_folder_and_a_full_disk_give_one_clear_error(
         raise sqlite3.OperationalError("attempt to write a readonly database")
 
     monkeypatch.setattr(sqlite3, "connect", readonly)
-    with pytest.raises(StoreError, match="cannot open the campaign index for writing"):
+    with pytest.raises(StoreError, match="Cannot open the campaign index for writing"):
         Store(tmp_path / "ro")
     monkeypatch.setattr(sqlite3, "connect", real_connect)
 
@@ -418,9 +418,9 @@ def test_parameter_messages_for_infinite_and_boolean_values() -> None:
     from softfmu.errors import ParameterError
     from softfmu.params import Robot3DParams
 
-    with pytest.raises(ParameterError, match=r"segment 2: m must be a finite number > 0 kg, got inf"):
+    with pytest.raises(ParameterError, match=r"Segment 2: m must be a finite number > 0 kg, got inf\.$"):
         Robot3DParams.uniform(2).replace(m=[1.0, math.inf])
     with pytest.raises(ParameterError, match="m must be a number \\(a Real\\), got the Boolean True"):
         Robot3DParams.uniform(2).replace(m=True)
-    with pytest.raises(ParameterError, match=r"segment 1: m must be > 0 kg, got -1"):
+    with pytest.raises(ParameterError, match=r"Segment 1: m must be > 0 kg, got -1\.$"):
         Robot3DParams.uniform(2).replace(m=[-1.0, 1.0])

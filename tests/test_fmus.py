@@ -400,11 +400,11 @@ def test_reference_fmu_equals_library(
 
 # -- robustness -------------------------------------------------------------------------------------
 BAD = [
-    ("m[2]", -1.0, "segment 2: m must be > 0 kg, got -1"),
-    ("L0[1]", 0.0, "segment 1: L0 must be > 0 m, got 0"),
-    ("k[3]", -2.0, "coordinate 3 (segment 1, δL): k must be >= 0"),
+    ("m[2]", -1.0, "Segment 2: m must be > 0 kg, got -1"),
+    ("L0[1]", 0.0, "Segment 1: L0 must be > 0 m, got 0"),
+    ("k[3]", -2.0, "Coordinate 3 (segment 1, δL): k must be >= 0"),
     ("beta[1]", -0.5, "beta must be >= 0"),
-    ("inertia[4]", -0.01, "segment 4: inertia must be >= 0"),
+    ("inertia[4]", -0.01, "Segment 4: inertia must be >= 0"),
     ("noise_q_std", -0.1, "q_std must be >= 0, got -0.1"),
     ("noise_qd_std", -3.0, "qd_std must be >= 0, got -3.0"),
 ]

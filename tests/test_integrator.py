@@ -157,14 +157,14 @@ def test_collapse_is_reported_with_segment(backend: str) -> None:
     integ = r.integrator()
     assert integ.native == (backend == "c")
     x = np.zeros(6)
-    with pytest.raises(StateError, match=r"segment 1: δL must be > −L0"):
+    with pytest.raises(StateError, match=r"^Segment 1: δL must be > −L0"):
         for _ in range(2000):
             x = integ.advance(x, np.r_[np.zeros(3), 0, 0, -50.0], 1e-2)
 
 
 @pytest.mark.parametrize("kw", [{"rtol": 0.0}, {"atol": -1.0}, {"h_max": float("nan")}, {"max_substeps": 0}])
 def test_bad_settings_rejected(kw: dict[str, float]) -> None:
-    with pytest.raises(ParameterError, match="integrator: "):
+    with pytest.raises(ParameterError, match="^Integrator: "):
         IntegratorSettings(**kw)  # type: ignore[arg-type]
 
 

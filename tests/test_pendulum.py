@@ -339,8 +339,8 @@ def test_integrator_matches_radau(kind: str) -> None:
     "kwargs, message",
     [
         ({"m": [1.0, 1.0]}, r"one segment: m must have 1 entry, got 2"),
-        ({"D": [0.0]}, r"segment 1: D must be > 0 m, got 0"),
-        ({"k": [-1.0]}, r"segment 1: k must be >= 0 N·m/rad, got -1"),
+        ({"D": [0.0]}, r"Segment 1: D must be > 0 m, got 0"),
+        ({"k": [-1.0]}, r"Segment 1: k must be >= 0 N·m/rad, got -1"),
         ({"g": [0.0, 0.0, -9.81]}, r"g must have 2 entries"),
     ],
 )

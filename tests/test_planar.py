@@ -227,9 +227,9 @@ def test_integrator_matches_radau() -> None:
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"m": [0.01, -0.01]}, r"segment 2: m must be > 0 kg, got -0.01"),
-        ({"L0": [0.0, 0.1]}, r"segment 1: L0 must be > 0 m, got 0"),
-        ({"k": [1.0, -2.0]}, r"coordinate 2 \(segment 2, θ\): k must be >= 0 N·m/rad"),
+        ({"m": [0.01, -0.01]}, r"Segment 2: m must be > 0 kg, got -0.01"),
+        ({"L0": [0.0, 0.1]}, r"Segment 1: L0 must be > 0 m, got 0"),
+        ({"k": [1.0, -2.0]}, r"Coordinate 2 \(segment 2, θ\): k must be >= 0 N·m/rad"),
         ({"g": [0.0, 0.0, -9.81]}, r"g must have 2 entries"),
     ],
 )

@@ -135,7 +135,7 @@ def test_state_outside_domain_is_rejected_with_segment_and_value() -> None:
     r = robot(2, params=Robot3DParams.uniform(2, L0=[1.0, 0.5]))
     q = np.zeros(6)
     q[5] = -0.6
-    with pytest.raises(StateError, match=r"segment 2: δL must be > −L0 = -0.5 m.*got δL = -0.6 m"):
+    with pytest.raises(StateError, match=r"^Segment 2: δL must be > −L0 = -0.5 m.*got δL = -0.6 m\.$"):
         r.forward_dynamics(q, np.zeros(6))
     q[5] = np.nan
     with pytest.raises(StateError, match="not finite"):
@@ -145,11 +145,11 @@ def test_state_outside_domain_is_rejected_with_segment_and_value() -> None:
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"m": [1.0, -1.0]}, r"segment 2: m must be > 0 kg, got -1"),
-        ({"L0": [0.0, 1.0]}, r"segment 1: L0 must be > 0 m, got 0"),
-        ({"k": [1.0] * 4 + [-2.0, 1.0]}, r"coordinate 5 \(segment 2, Δy\): k must be >= 0"),
-        ({"beta": [float("nan")] * 6}, r"coordinate 1 \(segment 1, Δx\): beta must be a finite number >= 0"),
-        ({"inertia": [0.1, -0.1]}, r"segment 2: inertia must be >= 0 kg·m², got -0.1"),
+        ({"m": [1.0, -1.0]}, r"Segment 2: m must be > 0 kg, got -1"),
+        ({"L0": [0.0, 1.0]}, r"Segment 1: L0 must be > 0 m, got 0"),
+        ({"k": [1.0] * 4 + [-2.0, 1.0]}, r"Coordinate 5 \(segment 2, Δy\): k must be >= 0"),
+        ({"beta": [float("nan")] * 6}, r"Coordinate 1 \(segment 1, Δx\): beta must be a finite number >= 0"),
+        ({"inertia": [0.1, -0.1]}, r"Segment 2: inertia must be >= 0 kg·m², got -0.1"),
         ({"g": [0.0, 0.0]}, r"g must have 3 entries"),
         ({"k": [1.0] * 5}, r"k must have 6 entries \(one per coordinate, 2 segments\), got 5"),
     ],

@@ -49,7 +49,7 @@ def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-
         load("planar", overrides={"plant.params.mass": 1.0}).plant_params()
     with pytest.raises(ParameterError, match="plant.model must be one of"):
         load("planar", overrides={"plant.model": "robot9d"}).plant_model()
-    with pytest.raises(ParameterError, match=r"segment 2: m must be > 0 kg, got -1"):
+    with pytest.raises(ParameterError, match=r"^Segment 2: m must be > 0 kg, got -1\.$"):
         load("planar", overrides={"plant.params.m": [0.01, -1.0, 0.01, 0.01]}).plant_params()
     with pytest.raises(ParameterError, match="controller.kind must be one of"):
         load("planar", overrides={"controller.kind": "fuzzy"}).controller()
@@ -168,7 +168,7 @@ def test_accuracy_study_measures_what_it_says(tmp_path) -> None:  # type: ignore
     cmd = ["scenario", "accuracy", "planar", "--set", "experiment.stop=1.0", "--out", str(tmp_path)]
     assert cli_main(cmd) == 0
     assert {f.name for f in tmp_path.iterdir()} == {f"planar_accuracy.{e}" for e in ("md", "json", "png")}
-    with pytest.raises(ParameterError, match="accuracy: rtol must be > 0, got -1"):
+    with pytest.raises(ParameterError, match="^Accuracy: rtol must be > 0, got -1"):
         accuracy("planar", (), [(-1.0, 1e-6)], overrides=over)
     assert cli_main(["scenario", "accuracy", "planar", "--point", "1e-6"]) == 1
 

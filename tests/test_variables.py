@@ -48,7 +48,7 @@ def test_values_that_convert(value: object, typ: str, expected: object) -> None:
         (INT32_MIN - 1, "Integer", "outside the range of an FMI Integer"),
         ("yes", "Boolean", "is not a valid Boolean (true, false, 1 or 0)"),
         (2, "Boolean", "is not a valid Boolean"),
-        (1, "Enumeration", "the type 'Enumeration' is not one of"),
+        (1, "Enumeration", "The type 'Enumeration' is not one of"),
     ],
 )
 def test_values_that_are_refused_with_the_rule(value: object, typ: str, text: str) -> None:

@@ -50,7 +50,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         timings["import_s"] = time.perf_counter() - t0
         res = run_ssp_job(job, timings)
     else:
-        raise ParameterError(f"job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
+        raise ParameterError(f"Job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
     t1 = time.perf_counter()
     if "controller.pi_hat" not in res.signals:
         import numpy as np

@@ -93,7 +93,7 @@ def _campaign(args: argparse.Namespace) -> int:
         from .store import Store
 
         if not (folder / "runs.sqlite").is_file():
-            raise ParameterError(f"{folder} holds no campaign runs (no runs.sqlite): nothing to report")
+            raise ParameterError(f"{folder} holds no campaign runs (no runs.sqlite): nothing to report.")
         with FolderLock(folder, "softfmu campaign --report-only"):
             with Store(folder) as store:
                 damaged = store.verify()

@@ -40,7 +40,7 @@ class LocalPool:
 
     def __init__(self, workers: int | None = None) -> None:
         if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
-            raise ParameterError(f"--workers must be a whole number >= 1, got {workers}")
+            raise ParameterError(f"--workers must be a whole number >= 1, got {workers}.")
         self.slots = int(workers or os.cpu_count() or 1)
         self.generation = 0
         self._pool = self._new()
@@ -109,7 +109,7 @@ class DaskPool:
             from ..errors import ParameterError
 
             raise ParameterError(
-                "--scheduler needs dask.distributed: pip install 'softfmu[cluster]'"
+                "--scheduler needs dask.distributed: pip install 'softfmu[cluster]'."
             ) from exc
 
         self.lost_errors = (KilledWorker, CancelledError, cf.CancelledError, OSError, TimeoutError)
@@ -118,7 +118,7 @@ class DaskPool:
         except (OSError, TimeoutError) as exc:
             from ..errors import ParameterError
 
-            raise ParameterError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from exc
+            raise ParameterError(f"Cannot reach the Dask scheduler at {address!r}: {exc}.") from exc
         threads = sum(self.client.nthreads().values())
         if threads < 1:
             self.client.wait_for_workers(1, timeout=connect_timeout)

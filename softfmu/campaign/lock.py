@@ -67,7 +67,7 @@ class FolderLock:
             self.folder.mkdir(parents=True, exist_ok=True)
             fh = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held until __exit__
         except OSError as exc:
-            raise CampaignLocked(f"{self.folder}: cannot open its lock file ({exc.strerror})") from None
+            raise CampaignLocked(f"{self.folder}: Cannot open its lock file ({exc.strerror}).") from None
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -75,7 +75,7 @@ class FolderLock:
             fh.close()
             raise CampaignLocked(
                 f"{self.folder} is in use by another campaign process ({_describe(holder)}); "
-                "wait for it to finish or stop it, or use another --out folder"
+                "wait for it to finish or stop it, or use another --out folder."
             ) from None
         old = _read(fh)
         mine = {

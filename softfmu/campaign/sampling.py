@@ -86,7 +86,7 @@ class ScenarioPlan:
             nom = self.nominal(d.key) if d.relative or d.per_element else None
             if d.relative and nom is None:
                 raise ParameterError(
-                    f"campaign: parameter {d.key!r} is relative but the scenario has no value for it"
+                    f"Campaign: parameter {d.key!r} is relative but the scenario has no value for it."
                 )
             out[d.key] = d.sample(s.rng(run_index, d.key), nom, run_index, grid.get(d.key))
         return out

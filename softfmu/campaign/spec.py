@@ -95,16 +95,16 @@ class Distribution:
     @classmethod
     def parse(cls, key: str, spec: Any, where: str) -> Distribution:
         if not isinstance(spec, dict):
-            raise _fail(where, f'parameter {key!r} needs a table like {{ dist = "uniform", rel = 0.5 }}')
+            raise _fail(where, f'Parameter {key!r} needs a table like {{ dist = "uniform", rel = 0.5 }}.')
         spec = dict(spec)
         if "grid" in spec:
             spec = {"dist": "grid", "values": spec.pop("grid"), **spec}
         kind = spec.pop("dist", None)
         if kind not in DISTRIBUTIONS:
-            raise _fail(where, f"parameter {key!r}: dist must be one of {DISTRIBUTIONS}, got {kind!r}")
+            raise _fail(where, f"Parameter {key!r}: dist must be one of {DISTRIBUTIONS}, got {kind!r}.")
         per_element = spec.pop("per_element", True)
         if not isinstance(per_element, bool):
-            raise _fail(where, f"parameter {key!r}: per_element must be true or false")
+            raise _fail(where, f"Parameter {key!r}: per_element must be true or false.")
         d = cls(key, kind, spec, per_element)
         d._check(where)
         return d
@@ -123,30 +123,32 @@ class Distribution:
         }
         forms = all_forms[k]
         if set(a) not in [set(f) for f in forms]:
-            raise ParameterError(f"{w}: arguments must be one of {[list(f) for f in forms]}, got {sorted(a)}")
+            raise ParameterError(
+                f"{w}: Arguments must be one of {[list(f) for f in forms]}, got {sorted(a)}."
+            )
         for name in ("low", "high", "rel", "mean", "std", "rel_std", "offset"):
             if name in a and not (isinstance(a[name], int | float) and math.isfinite(a[name])):
-                raise ParameterError(f"{w}: {name} must be a finite number, got {a[name]!r}")
+                raise ParameterError(f"{w}: {name} must be a finite number, got {a[name]!r}.")
         if "factor" in a:
             f = a["factor"]
             if not (isinstance(f, list) and len(f) == 2 and all(isinstance(x, int | float) for x in f)):
-                raise ParameterError(f"{w}: factor must be [low, high], got {f!r}")
+                raise ParameterError(f"{w}: Factor must be [low, high], got {f!r}.")
             if not f[0] <= f[1]:
-                raise ParameterError(f"{w}: factor must have low <= high, got {f!r}")
+                raise ParameterError(f"{w}: Factor must have low <= high, got {f!r}.")
         if "low" in a and not a["low"] <= a["high"]:
-            raise ParameterError(f"{w}: needs low <= high, got {a['low']!r} > {a['high']!r}")
+            raise ParameterError(f"{w}: Needs low <= high, got {a['low']!r} > {a['high']!r}.")
         if k == "loguniform" and min(a.get("factor", [a.get("low", 1.0)])) <= 0:
-            raise ParameterError(f"{w}: bounds must be > 0")
+            raise ParameterError(f"{w}: Bounds must be > 0.")
         if k == "loguniform" and "low" in a and a["low"] <= 0:
-            raise ParameterError(f"{w}: bounds must be > 0")
+            raise ParameterError(f"{w}: Bounds must be > 0.")
         if "rel" in a and not 0 <= a["rel"] < 1:
-            raise ParameterError(f"{w}: rel must be in [0, 1), got {a['rel']!r}")
+            raise ParameterError(f"{w}: The relative spread rel must be in [0, 1), got {a['rel']!r}.")
         if "std" in a and a["std"] < 0 or "rel_std" in a and a["rel_std"] < 0:
-            raise ParameterError(f"{w}: the standard deviation must be >= 0")
+            raise ParameterError(f"{w}: The standard deviation must be >= 0.")
         if k == "integers" and not all(isinstance(a[n], int) for n in ("low", "high")):
-            raise ParameterError(f"{w}: low and high must be integers")
+            raise ParameterError(f"{w}: Low and high must be integers.")
         if k in ("choice", "grid") and not (isinstance(a["values"], list) and a["values"]):
-            raise ParameterError(f"{w}: values must be a non-empty list")
+            raise ParameterError(f"{w}: Values must be a non-empty list.")
 
     @property
     def relative(self) -> bool:
@@ -166,7 +168,7 @@ class Distribution:
             return int(rng.integers(a["low"], a["high"], endpoint=True))
         nom = None if nominal is None else np.asarray(nominal, dtype=float)
         if self.relative and nom is None:
-            raise ParameterError(f"parameter {self.key!r}: a relative distribution needs a nominal value")
+            raise ParameterError(f"Parameter {self.key!r}: a relative distribution needs a nominal value.")
         shape = nom.shape if (nom is not None and self.per_element) else ()
         if k == "uniform":
             if "low" in a:
@@ -206,30 +208,30 @@ class Criterion:
     @classmethod
     def parse(cls, spec: Any, where: str) -> Criterion:
         if not isinstance(spec, dict):
-            raise _fail(where, "each [[criteria]] entry must be a table")
+            raise _fail(where, "Each [[criteria]] entry must be a table.")
         spec = dict(spec)
         metric = spec.pop("metric", None)
         if metric not in METRICS:
-            raise _fail(where, f"criterion metric must be one of {METRICS}, got {metric!r}")
+            raise _fail(where, f"Criterion metric must be one of {METRICS}, got {metric!r}.")
         ops = [k for k in ("max", "min", "equals", "max_vs_nominal") if k in spec]
         if len(ops) != 1:
             raise _fail(
-                where, f"criterion on {metric!r} needs exactly one of max, min, equals, max_vs_nominal"
+                where, f"Criterion on {metric!r} needs exactly one of max, min, equals, max_vs_nominal."
             )
         op = ops[0]
         value = spec.pop(op)
         if metric == "diverged" and (op != "equals" or not isinstance(value, bool)):
-            raise _fail(where, "criterion on 'diverged' must be equals = true or false")
+            raise _fail(where, "Criterion on 'diverged' must be equals = true or false.")
         if metric != "diverged" and not (isinstance(value, int | float) and not isinstance(value, bool)):
-            raise _fail(where, f"criterion on {metric!r}: {op} must be a number, got {value!r}")
+            raise _fail(where, f"Criterion on {metric!r}: {op} must be a number, got {value!r}.")
         if op == "max_vs_nominal" and not value > 0:
-            raise _fail(where, f"criterion on {metric!r}: max_vs_nominal must be > 0, got {value!r}")
+            raise _fail(where, f"Criterion on {metric!r}: max_vs_nominal must be > 0, got {value!r}.")
         fraction = spec.pop("fraction", 1.0)
         if not (isinstance(fraction, int | float) and 0 < fraction <= 1):
-            raise _fail(where, f"criterion on {metric!r}: fraction must be in (0, 1], got {fraction!r}")
+            raise _fail(where, f"Criterion on {metric!r}: fraction must be in (0, 1], got {fraction!r}.")
         name = spec.pop("name", "")
         if spec:
-            raise _fail(where, f"criterion on {metric!r}: unknown keys {sorted(spec)}")
+            raise _fail(where, f"Criterion on {metric!r}: unknown keys {sorted(spec)}.")
         c = cls(str(name), metric, op, value, float(fraction))
         return c if name else cls(c.text(), metric, op, value, float(fraction))
 
@@ -389,31 +391,31 @@ def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None)
     where = f"campaign {path or name!r}"
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
-        raise _fail(where, f"unknown top-level keys {unknown}; known: {sorted(_TOP_KEYS)}")
+        raise _fail(where, f"Unknown top-level keys {unknown}; known: {sorted(_TOP_KEYS)}.")
     tgt = data.get("target")
     if not isinstance(tgt, dict):
-        raise _fail(where, 'missing table [target] (scenario = "…" or ssp = "…")')
+        raise _fail(where, 'Missing table [target] (scenario = "…" or ssp = "…").')
     unknown = sorted(set(tgt) - _TARGET_KEYS)
     if unknown:
-        raise _fail(where, f"[target]: unknown keys {unknown}; known: {sorted(_TARGET_KEYS)}")
+        raise _fail(where, f"[target]: unknown keys {unknown}; known: {sorted(_TARGET_KEYS)}.")
     if ("scenario" in tgt) == ("ssp" in tgt):
-        raise _fail(where, "[target] needs exactly one of scenario or ssp")
+        raise _fail(where, "[target] needs exactly one of scenario or ssp.")
     backend = tgt.get("backend", "ssp" if "ssp" in tgt else "fmu")
     if backend not in BACKENDS:
-        raise _fail(where, f"[target] backend must be one of {BACKENDS}, got {backend!r}")
+        raise _fail(where, f"[target] backend must be one of {BACKENDS}, got {backend!r}.")
     if "ssp" in tgt and backend != "ssp":
-        raise _fail(where, 'an SSP target runs with backend = "ssp"')
+        raise _fail(where, 'An SSP target runs with backend = "ssp".')
     if "scenario" in tgt and backend == "ssp":
         raise _fail(
-            where, 'backend "ssp" needs an ssp target; a scenario runs with "fmu", "native" or "monolithic"'
+            where, 'Backend "ssp" needs an ssp target; a scenario runs with "fmu", "native" or "monolithic".'
         )
     variants = tgt.get("variants", [])
     if not (isinstance(variants, list) and all(isinstance(v, str) for v in variants)):
-        raise _fail(where, "[target] variants must be a list of names")
+        raise _fail(where, "[target] variants must be a list of names.")
     for key in ("stop_time", "step_size", "timeout"):
         v = tgt.get(key)
         if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise _fail(where, f"[target] {key} must be > 0 s, got {v!r}")
+            raise _fail(where, f"[target] {key} must be > 0 s, got {v!r}.")
     base = Path(path).parent if path else Path.cwd()
 
     def resolve(p: str) -> str:
@@ -439,31 +441,31 @@ def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None)
     )
     seed, runs = data.get("seed", 0), data.get("runs", 1)
     if not (isinstance(seed, int) and seed >= 0):
-        raise _fail(where, f"seed must be a non-negative integer, got {seed!r}")
+        raise _fail(where, f"Seed must be a non-negative integer, got {seed!r}.")
     if not (isinstance(runs, int) and runs >= 1):
-        raise _fail(where, f"runs must be a positive integer, got {runs!r}")
+        raise _fail(where, f"Runs must be a positive integer, got {runs!r}.")
     params = data.get("parameters", {})
     overrides = data.get("overrides", {})
     if not isinstance(params, dict) or not isinstance(overrides, dict):
-        raise _fail(where, "[parameters] and [overrides] must be tables of dotted keys")
+        raise _fail(where, "[parameters] and [overrides] must be tables of dotted keys.")
     both = sorted(set(params) & set(overrides))
     if both:
-        raise _fail(where, f"keys both varied and fixed: {both}")
+        raise _fail(where, f"Keys both varied and fixed: {both}.")
     dists = tuple(Distribution.parse(k, v, where) for k, v in params.items())
     crit = data.get("criteria", [])
     if not isinstance(crit, list):
-        raise _fail(where, "criteria must be an array of tables ([[criteria]])")
+        raise _fail(where, "Criteria must be an array of tables ([[criteria]]).")
     windows = data.get("metrics", {})
     bad = sorted(set(windows) - {"t_transient", "t_recover", "t_dist"})
     if bad:
-        raise _fail(where, f"[metrics]: unknown keys {bad}; known: t_transient, t_recover, t_dist")
+        raise _fail(where, f"[metrics]: unknown keys {bad}; known: t_transient, t_recover, t_dist.")
     store = data.get("store", {})
     max_samples = store.get("max_samples", 1000)
     if not (isinstance(max_samples, int) and max_samples >= 2):
-        raise _fail(where, f"[store] max_samples must be an integer >= 2, got {max_samples!r}")
+        raise _fail(where, f"[store] max_samples must be an integer >= 2, got {max_samples!r}.")
     signals = store.get("signals", "all")
     if signals != "all" and not (isinstance(signals, list) and all(isinstance(s, str) for s in signals)):
-        raise _fail(where, '[store] signals must be "all" or a list of "component.variable" names')
+        raise _fail(where, '[store] signals must be "all" or a list of "component.variable" names.')
     return CampaignSpec(
         name=str(data.get("name", name)),
         target=target,

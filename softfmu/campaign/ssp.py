@@ -30,7 +30,7 @@ def _cosim() -> Any:
         from .. import cosim
     except ImportError as exc:
         raise ParameterError(
-            "SSP campaigns need the co-simulation master softfmu.cosim.run_ssp, which this install lacks"
+            "SSP campaigns need the co-simulation master softfmu.cosim.run_ssp, which this install lacks."
         ) from exc
     return cosim
 
@@ -46,7 +46,7 @@ class SspPlan:
         for d in spec.parameters:
             for name in self._expand(d.key):
                 if name not in self.nominal_values:
-                    raise ParameterError(f"campaign: {d.key!r}: the SSP has no parameter {name!r}")
+                    raise ParameterError(f"Campaign: {d.key!r}: the SSP has no parameter {name!r}.")
 
     def _nominal_values(self) -> dict[str, Any]:
         """``component.variable`` → the value a run without overrides starts from."""
@@ -74,7 +74,7 @@ class SspPlan:
         indexed = {k: split_index(k) for k in self.nominal_values}
         names = [k for k, (b, i) in indexed.items() if b == base and i is not None]
         if not names:
-            raise ParameterError(f"campaign: {key!r}: the SSP has no parameters {base}[1..]")
+            raise ParameterError(f"Campaign: {key!r}: the SSP has no parameters {base}[1..].")
         return sorted(names, key=lambda k: indexed[k][1] or 0)
 
     def nominal(self, key: str) -> Any:

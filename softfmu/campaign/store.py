@@ -111,7 +111,7 @@ def write_atomic(path: Path, data: bytes) -> None:
     try:
         fileio.write_atomic(path, data, durable=True)
     except OSError as exc:  # a full disk, a read-only folder: the temporary file is gone
-        raise StoreError(f"cannot write {path} ({exc.strerror or exc})") from None
+        raise StoreError(f"Cannot write {path} ({exc.strerror or exc}).") from None
 
 
 class Store:
@@ -128,7 +128,7 @@ class Store:
             try:
                 self.db = self._open(db)
             except sqlite3.OperationalError as exc:  # read-only, locked, cannot open: not damage
-                raise StoreError(f"{db}: cannot open the campaign index for writing ({exc})") from None
+                raise StoreError(f"{db}: Cannot open the campaign index for writing ({exc}).") from None
             except sqlite3.DatabaseError:
                 if not fresh:
                     raise
@@ -140,11 +140,11 @@ class Store:
         except sqlite3.DatabaseError as exc:
             raise StoreError(
                 f"{db} is damaged or not a campaign index ({exc}); use --restart to start over "
-                "(its runs are lost) or restore it from a copy"
+                "(its runs are lost) or restore it from a copy."
             ) from None
         except OSError as exc:
             why = exc.strerror or exc
-            raise StoreError(f"{self.folder}: cannot write the campaign folder ({why})") from None
+            raise StoreError(f"{self.folder}: Cannot write the campaign folder ({why}).") from None
 
     @staticmethod
     def _open(path: Path) -> sqlite3.Connection:
@@ -188,7 +188,7 @@ class Store:
         if old is not None and old != fingerprint and not force:
             raise ParameterError(
                 f"{self.folder} holds the runs of another campaign definition (fingerprint {old}, "
-                f"this one {fingerprint}): use another --out folder, or --restart to discard them"
+                f"this one {fingerprint}): use another --out folder, or --restart to discard them."
             )
         if force:
             self.db.execute("DELETE FROM runs")
@@ -322,7 +322,7 @@ class Store:
                 return {k: z[k] for k in z.files}
         except Exception as exc:  # damaged after verify(): name the run, never a raw zip error
             where = f"{self.folder}: {run_name(rec.idx)}: series/{rec.series}"
-            raise StoreError(f"{where} is damaged ({exc})") from None
+            raise StoreError(f"{where} is damaged ({exc}).") from None
 
 
 def series_file(idx: int) -> str:

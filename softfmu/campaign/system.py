@@ -91,9 +91,9 @@ def run_overrides(sc: Any, system: str) -> dict[str, Any]:
     need = {r: s.identifier for r, s in specs.items()}
     if need != have:
         raise ParameterError(
-            f"this run needs the FMUs {need}, the campaign's system has {have}: a change of model, "
+            f"This run needs the FMUs {need}, the campaign's system has {have}: a change of model, "
             "size, controller kind or regressor variant belongs in [target] variants (or use the "
-            "monolithic back-end)"
+            "monolithic back-end)."
         )
     values = component_values(sc, specs)
     out: dict[str, Any] = {}

@@ -52,7 +52,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         elif task["backend"] == "ssp":
             out = _in_child({**task, "kind": "ssp"}, task)
         else:
-            raise ParameterError(f"backend must be 'ssp' or 'monolithic', got {task['backend']!r}.")
+            raise ParameterError(f"Backend must be 'ssp' or 'monolithic', got {task['backend']!r}.")
     except Exception as exc:
         out = {"status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None}
         if not _is_user_error(exc):

@@ -39,9 +39,9 @@ class ActuationInverse:
 
     def __init__(self, eps: float = 1e-2, mu_max: float = 1e-2) -> None:
         if not (np.isfinite(eps) and eps > 0):
-            raise ParameterError(f"actuation inverse: eps must be > 0, got {eps!r}")
+            raise ParameterError(f"Actuation inverse: eps must be > 0, got {eps!r}.")
         if not (np.isfinite(mu_max) and mu_max > 0):
-            raise ParameterError(f"actuation inverse: mu_max must be > 0, got {mu_max!r}")
+            raise ParameterError(f"Actuation inverse: mu_max must be > 0, got {mu_max!r}.")
         self.eps, self.mu_max = float(eps), float(mu_max)
         lib = driver.shared()
         self._lib: Any = lib if lib is not None and hasattr(lib, "sf_actuation_solve") else None
@@ -100,4 +100,4 @@ class ActuationInverse:
 
 def _non_finite(A: np.ndarray, v: np.ndarray) -> StateError:
     what = "A" if not np.isfinite(A).all() else "v"
-    return StateError(f"actuation inverse: {what} has a non-finite entry")
+    return StateError(f"Actuation inverse: {what} has a non-finite entry.")

@@ -122,7 +122,7 @@ class LQR(Controller):
     ) -> None:
         super().__init__(model)
         if not (np.isfinite(h) and h > 0):
-            raise ParameterError(f"LQR: h must be > 0 s, got {h!r}")
+            raise ParameterError(f"LQR: h must be > 0 s, got {h!r}.")
         n = self.nq
         self.h = float(h)
         self.q_star = model._vec(q_star, n, "q_star")

@@ -35,13 +35,13 @@ class ReferenceChannel:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ParameterError(f"reference: kind must be one of {KINDS}, got {self.kind!r}")
+            raise ParameterError(f"Reference: kind must be one of {KINDS}, got {self.kind!r}.")
         for name in ("amplitude", "omega", "phase", "offset", "start", "duration"):
             v = getattr(self, name)
             if not math.isfinite(v):
-                raise ParameterError(f"reference: {name} must be finite, got {v!r}")
+                raise ParameterError(f"Reference: {name} must be finite, got {v!r}.")
         if self.kind == "smooth_step" and not self.duration > 0:
-            raise ParameterError(f"reference: duration must be > 0 s, got {self.duration!r}")
+            raise ParameterError(f"Reference: duration must be > 0 s, got {self.duration!r}.")
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         a, c = self.amplitude, self.offset
@@ -65,7 +65,7 @@ class Reference:
 
     def __init__(self, channels: Sequence[ReferenceChannel]) -> None:
         if not channels:
-            raise ParameterError("reference: needs at least one channel")
+            raise ParameterError("Reference: needs at least one channel.")
         self.channels = tuple(channels)
         col = {
             f: np.array([getattr(c, f) for c in self.channels], dtype=float)

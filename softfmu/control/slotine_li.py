@@ -50,7 +50,7 @@ class ControllerState:
         try:
             return cls(tuple(float(v) for v in d["z"]))
         except (KeyError, TypeError, ValueError) as exc:
-            raise StateError(f"not a controller state: {exc!r} in {sorted(d)}.") from None
+            raise StateError(f"Not a controller state: {exc!r} in {sorted(d)}.") from None
 
 
 def _diag(value: Any, size: int, name: str, allow_zero: bool = False) -> np.ndarray:
@@ -58,12 +58,12 @@ def _diag(value: Any, size: int, name: str, allow_zero: bool = False) -> np.ndar
     if v.size == 1:
         v = np.full(size, float(v[0]))
     if v.size != size:
-        raise ParameterError(f"{name} must have 1 or {size} entries, got {v.size}")
+        raise ParameterError(f"{name} must have 1 or {size} entries, got {v.size}.")
     bad = ~np.isfinite(v) | ((v < 0) if allow_zero else (v <= 0))
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         rule = ">= 0" if allow_zero else "> 0"
-        raise ParameterError(f"{name}[{i + 1}] must be {rule}, got {float(v[i]):g}")
+        raise ParameterError(f"{name}[{i + 1}] must be {rule}, got {float(v[i]):g}.")
     return v
 
 
@@ -102,13 +102,13 @@ class Controller:
     def set_state(self, state: ControllerState | np.ndarray) -> None:
         z = self._z(state)
         if z.size:
-            raise StateError(f"controller state has {z.size} entries, expected 0")
+            raise StateError(f"Controller state has {z.size} entries, expected 0.")
 
     def _z(self, state: ControllerState | np.ndarray) -> np.ndarray:
         """The flat state checked for size."""
         z = np.array(state.z if isinstance(state, ControllerState) else state, dtype=float).reshape(-1)
         if z.size != self.state.size:
-            raise StateError(f"controller state has {z.size} entries, expected {self.state.size}")
+            raise StateError(f"Controller state has {z.size} entries, expected {self.state.size}.")
         return z
 
     def reset(self) -> None:
@@ -124,10 +124,12 @@ class Controller:
             for name, v in zip(("q", "qd", "q_d", "qd_d", "qdd_d"), vectors, strict=True):
                 a = np.asarray(v, dtype=float).reshape(-1)
                 if a.size != self.nq:
-                    raise ParameterError(f"controller input {name} must have {self.nq} entries, got {a.size}")
+                    raise ParameterError(
+                        f"Controller input {name} must have {self.nq} entries, got {a.size}."
+                    )
                 if not np.all(np.isfinite(a)):
                     i = int(np.flatnonzero(~np.isfinite(a))[0])
-                    raise StateError(f"controller input {name}[{i + 1}] is not finite ({a[i]})")
+                    raise StateError(f"Controller input {name}[{i + 1}] is not finite ({a[i]}).")
         assert X is not None
         return X
 
@@ -139,7 +141,7 @@ class Controller:
 
     def step(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, h: float) -> ControllerOutput:
         if not (np.isfinite(h) and h > 0):
-            raise ParameterError(f"controller step h must be > 0 s, got {h!r}")
+            raise ParameterError(f"Controller step h must be > 0 s, got {h!r}.")
         out = self.output(q, qd, q_d, qd_d, qdd_d)
         self.advance(h)
         return out
@@ -177,7 +179,7 @@ class SlotineLi(Controller):
         self.K_pi = _diag(K_pi, p, "K_pi", allow_zero=True)
         self.pi_hat0 = np.zeros(p) if pi_hat0 is None else np.asarray(pi_hat0, dtype=float).reshape(-1)
         if self.pi_hat0.size != p or not np.all(np.isfinite(self.pi_hat0)):
-            raise ParameterError(f"pi_hat0 must have {p} finite entries, got {self.pi_hat0.size}")
+            raise ParameterError(f"pi_hat0 must have {p} finite entries, got {self.pi_hat0.size}.")
         self.actuation = actuation or ActuationInverse()
         self._pi_hat = self.pi_hat0.copy()
         self._Y_sigma = np.zeros(p)

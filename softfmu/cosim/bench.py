@@ -50,7 +50,7 @@ def select_runs(names: list[str]) -> tuple[tuple[str, str], ...]:
         hits = [r for r in RUNS if r[0] == name and (not set_name or r[1] == set_name)]
         if not hits:
             known = ", ".join(f"{s}:{p}" for s, p in RUNS)
-            raise ParameterError(f"bench: --system {item!r} is none of the measured runs ({known})")
+            raise ParameterError(f"Bench: --system {item!r} is none of the measured runs ({known}).")
         out.extend(h for h in hits if h not in out)
     return tuple(out)
 
@@ -126,7 +126,7 @@ def run_child(ssp: Path, set_name: str) -> dict[str, Any]:
         os.unlink(fh.name)
     result = parse_result(proc.stdout)
     if proc.returncode != 0 or result is None:
-        raise FMUError(f"The benchmark run of {ssp} failed: {proc.stderr[-2000:]}")
+        raise FMUError(f"The benchmark run of {ssp} failed: {proc.stderr[-2000:]}.")
     return result
 
 
@@ -210,7 +210,7 @@ def _print_row(r: dict[str, Any]) -> None:
 def main_cosim(args: Any = None) -> None:
     runs = int(getattr(args, "runs", 3))
     if runs < 1:
-        raise ParameterError(f"bench: --runs must be >= 1, got {runs}")
+        raise ParameterError(f"Bench: --runs must be >= 1, got {runs}.")
     selected = select_runs(getattr(args, "system", None) or [])
     print("SSPs through the FMUs and the softfmu master (one fresh process per run, whole experiment)")
     print("against the library's monolithic run of the same scenario (same sampling, same results);")

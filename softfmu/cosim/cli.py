@@ -32,12 +32,12 @@ def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namesp
         except (SoftFMUError, KeyboardInterrupt):
             raise
         except OSError as exc:
-            raise SSPError(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")) from None
+            raise SSPError(f"{exc.filename or ''}: {exc.strerror or exc}.".lstrip(": ")) from None
         except Exception as exc:
             if os.environ.get("SOFTFMU_DEBUG"):
                 traceback.print_exc()
             raise SSPError(
-                f"internal error: {type(exc).__name__}: {exc} (SOFTFMU_DEBUG=1 shows the traceback)"
+                f"Internal error: {type(exc).__name__}: {exc} (SOFTFMU_DEBUG=1 shows the traceback)."
             ) from None
 
     return run
@@ -353,7 +353,7 @@ def _validate(args: argparse.Namespace) -> int:
         ]
         if not paths:
             raise SSPError(
-                f"nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)"
+                f"Nothing to validate in {args.fmu_dir}/ or {args.ssp_dir}/ (run softfmu build first)."
             )
     bad = 0
     for p in paths:  # every file is reported, whatever the ones before it were

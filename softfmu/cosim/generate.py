@@ -90,7 +90,7 @@ def system(name: str) -> SystemSpec:
     for s in SYSTEMS:
         if s.name == name:
             return s
-    raise GenerationError(f"unknown system {name!r}; systems: {', '.join(s.name for s in SYSTEMS)}")
+    raise GenerationError(f"Unknown system {name!r}; systems: {', '.join(s.name for s in SYSTEMS)}.")
 
 
 def parameter_sets(spec: SystemSpec) -> dict[str, tuple[str, ...]]:
@@ -131,7 +131,7 @@ def _handled(cls: type, names: set[str]) -> None:
     if missing:
         raise GenerationError(
             f"{cls.__name__} has field(s) {sorted(missing)} that the plant FMU has no parameter for; "
-            "add them to softfmu/fmu/spec.py and softfmu/cosim/generate.py"
+            "add them to softfmu/fmu/spec.py and softfmu/cosim/generate.py."
         )
 
 
@@ -181,7 +181,9 @@ def controller_values(sc: Scenario, spec: FmuSpec) -> Values:
         elif hasattr(c, g.name):
             out[g.name] = _vec(getattr(c, g.name))
         else:
-            raise GenerationError(f"{spec.identifier}: the scenario's controller has no value for {g.name!r}")
+            raise GenerationError(
+                f"{spec.identifier}: The scenario's controller has no value for {g.name!r}."
+            )
     return out
 
 
@@ -206,17 +208,17 @@ def component_values(sc: Scenario, specs: dict[str, FmuSpec]) -> dict[str, Value
         params = {g.name: g for g in s.groups if g.causality == "parameter"}
         if set(v) != set(params):
             raise GenerationError(
-                f"{s.identifier}: parameters {sorted(set(params) - set(v))} have no value from the scenario, "
-                f"{sorted(set(v) - set(params))} are not parameters of the FMU"
+                f"{s.identifier}: Parameters {sorted(set(params) - set(v))} have no value from the scenario, "
+                f"{sorted(set(v) - set(params))} are not parameters of the FMU."
             )
         for name, values in v.items():
             if len(values) != params[name].size:
                 raise GenerationError(
-                    f"{s.identifier}: {name} has {len(values)} values, the FMU {params[name].size}"
+                    f"{s.identifier}: {name} has {len(values)} values, the FMU {params[name].size}."
                 )
             for x in values:
                 if isinstance(x, float) and not math.isfinite(x):
-                    raise GenerationError(f"{s.identifier}: {name} is not finite ({x})")
+                    raise GenerationError(f"{s.identifier}: {name} is not finite ({x}).")
     return vals
 
 
@@ -234,7 +236,7 @@ def base_units(unit: str) -> dict[str, int]:
         for tok in part.split("."):
             m = re.fullmatch(r"([A-Za-z]+)(\d*)", tok)
             if m is None or m.group(1) not in _BASE:
-                raise GenerationError(f"unit {unit!r}: cannot read {tok!r}")
+                raise GenerationError(f"Unit {unit!r}: cannot read {tok!r}.")
             for b, e in _BASE[m.group(1)].items():
                 out[b] = out.get(b, 0) + sign * e * int(m.group(2) or 1)
     return {k: v for k, v in out.items() if v}
@@ -290,11 +292,11 @@ def connections(specs: dict[str, FmuSpec]) -> list[tuple[str, str, str, str]]:
     out = [("controller", n, "plant", n) for n in plant.group("tau").names()]
     if ctrl.group("tau").size != plant.group("tau").size:
         raise GenerationError(
-            f"{ctrl.identifier} and {plant.identifier} have different numbers of inputs tau"
+            f"{ctrl.identifier} and {plant.identifier} have different numbers of inputs tau."
         )
     out += [("reference", n, "plant", n) for n in plant.group("f_ext").names()]
     if specs["reference"].group("f_ext").size != plant.group("f_ext").size:
-        raise GenerationError(f"{specs['reference'].identifier} cannot drive f_ext of {plant.identifier}")
+        raise GenerationError(f"{specs['reference'].identifier} cannot drive f_ext of {plant.identifier}.")
     for var in ("q", "qd"):
         out += [("plant", n, "controller", n) for n in ctrl.group(var).names()]
     for var in ("q_d", "qd_d", "qdd_d"):
@@ -335,7 +337,7 @@ def generate(spec: SystemSpec) -> Generated:
     for name, sc in scenarios.items():
         other = component_specs(sc)
         if {r: s.identifier for r, s in other.items()} != {r: s.identifier for r, s in specs.items()}:
-            raise GenerationError(f"{spec.name}: parameter set {name!r} needs other FMUs ({other})")
+            raise GenerationError(f"{spec.name}: Parameter set {name!r} needs other FMUs ({other}).")
         vals = component_values(sc, specs)
         desc = f"{sc.title}: parameter set {name!r}"
         for role in ROLES:

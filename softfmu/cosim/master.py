@@ -174,7 +174,7 @@ def run_ssp(
     exit after many instances: run many simulations in worker processes (ending with os._exit).
     """
     if algorithm is not None and algorithm not in ALGORITHMS:
-        raise SSPError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+        raise SSPError(f"Algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}.")
     # Ctrl-C / SIGTERM stop the run between two steps (rows so far, status "interrupted")
     # instead of raising inside an FMU's callback
     with interrupts.deferred(), open_ssp(path, allow_external) as system:
@@ -219,24 +219,25 @@ def _experiment(
     stop = stop_time if stop_time is not None else (exp.stop_time if exp else None) or system.stop_time
     t0 = float(start_time if start_time is not None else system.start_time)
     if h is None:
-        raise SSPError("no step size: give one (the SSD has no osp:FixedStepAlgorithm baseStepSize)")
+        raise SSPError("No step size: give one (the SSD has no osp:FixedStepAlgorithm baseStepSize).")
     if stop is None:
-        raise SSPError("no stop time: give one (the SSD's DefaultExperiment has no stopTime)")
+        raise SSPError("No stop time: give one (the SSD's DefaultExperiment has no stopTime).")
     if not (math.isfinite(h) and h > 0):
-        raise SSPError(f"step size must be > 0 s, got {h!r}")
+        raise SSPError(f"Step size must be > 0 s, got {h!r}.")
     for what, v in (("stop time", stop), ("start time", t0)):
         if not math.isfinite(v):
-            raise SSPError(f"{what} must be a finite number of seconds, got {v!r}")
+            raise SSPError(f"{what} must be a finite number of seconds, got {v!r}.")
     steps = (stop - t0) / h
     if steps > max_steps:
         raise SSPError(
             f"{stop - t0:g} s in steps of {h:g} s is {steps:.4g} communication steps, more than the "
-            f"limit of {max_steps} (allow it with max_steps, --max-steps on the command line)"
+            f"limit of {max_steps} (allow it with max_steps, --max-steps on the command line)."
         )
     n = int(round(steps))
     if n < 1 or abs(n * h - (stop - t0)) > 1e-6 * h:
         raise SSPError(
-            f"stop time {stop:g} s must be a whole number (>= 1) of steps of {h:g} s after the start {t0:g} s"
+            f"Stop time {stop:g} s must be a whole number (>= 1) of steps of {h:g} s after the start "
+            f"{t0:g} s."
         )
     return float(h), t0, n
 
@@ -273,7 +274,7 @@ def _run(
     problems = check(system, fmus, parameter_set, allow_unconnected)
     if problems:
         raise SSPError(
-            f"{shown}: " + ("\n  ".join(["cannot run:", *problems]) if len(problems) > 1 else problems[0])
+            f"{shown}: " + ("\n  ".join(["Cannot run:", *problems]) if len(problems) > 1 else problems[0])
         )
     set_name = parameter_set if parameter_set not in (None, "*") else system.default_parameter_set()
     loop = _loop_settings(system, set_name, **settings)
@@ -349,7 +350,7 @@ def _loop_settings(
         seq = [o.strip() for o in (order.split(",") if isinstance(order, str) else order)]
         if sorted(seq) != sorted(names):
             raise SSPError(
-                f"order must list every component once ({', '.join(names)}), got {', '.join(seq)}."
+                f"Order must list every component once ({', '.join(names)}), got {', '.join(seq)}."
             )
     if algorithm == "jacobi":
         seq = names
@@ -429,7 +430,7 @@ def _layout(
         if v.type == "Real" and (record is None or _pattern_match(f"{c}.{v.name}", record))
     ]
     if record is not None and not rec_names:
-        raise SSPError(f"record: no Real output matches {list(record)}.")
+        raise SSPError(f"Record: no Real output matches {list(record)}.")
     needed: dict[str, dict[str, None]] = {c: {} for c in names}
     for full in rec_names:
         c, _, v = full.partition(".")

@@ -107,6 +107,6 @@ class CosimResult:
         with path.open(newline="", encoding="utf-8") as fh:
             header = next(csv.reader(fh))
         if not header or header[0] != "time":
-            raise SSPError(f"{path}: not a results CSV (first column must be 'time')")
+            raise SSPError(f"{path}: Not a results CSV (first column must be 'time').")
         table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
         return cls(table[:, 0], header[1:], table[:, 1:], info={"csv": str(path)})

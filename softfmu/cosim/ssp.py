@@ -82,21 +82,21 @@ def parse_xml(path: Path, kind: str, shown: str | None = None) -> etree._Element
     """Parse and schema-validate an .ssd or .ssv file; SSPError with file:line otherwise."""
     shown = shown or str(path)
     if not path.is_file():
-        raise SSPError(f"{shown}: no such file")
+        raise SSPError(f"{shown}: No such file.")
     try:
         tree = etree.parse(str(path), etree.XMLParser(remove_blank_text=False, resolve_entities=False))
     except etree.XMLSyntaxError as exc:
         line = exc.lineno if exc.lineno else "?"
-        raise SSPError(f"{shown}:{line}: invalid XML: {exc.msg}") from None
+        raise SSPError(f"{shown}:{line}: Invalid XML: {exc.msg}.") from None
     sch = schema(kind)
     try:
         valid = sch.validate(tree)
     except etree.XMLSchemaValidateError as exc:  # e.g. an unresolved entity reference in the tree
-        raise SSPError(f"{shown}: cannot be checked against the SSP 1.0 schema ({exc})") from None
+        raise SSPError(f"{shown}: Cannot be checked against the SSP 1.0 schema ({exc}).") from None
     if not valid:
         errs = [f"{shown}:{e.line}: {_short(e.message)}" for e in sch.error_log][:8]
         what = "SSP 1.0 system structure description" if kind == "ssd" else "SSP 1.0 parameter set"
-        raise SSPError(f"{shown}: not a valid {what} (schema {sch_name(kind)}):\n  " + "\n  ".join(errs))
+        raise SSPError(f"{shown}: Not a valid {what} (schema {sch_name(kind)}):\n  " + "\n  ".join(errs))
     return tree
 
 
@@ -218,7 +218,7 @@ def _float(text: str | None, what: str, default: float | None = None) -> float |
     try:
         v = float(text)
     except ValueError:
-        raise SSPError(f"{what}: {text!r} is not a number") from None
+        raise SSPError(f"{what}: {text!r} is not a number.") from None
     return v
 
 
@@ -259,7 +259,7 @@ def _values(pset: etree._Element, where: str) -> list[ParameterValue]:
         raw = child.get("value") if child is not None else None
         line = p.sourceline
         if typ not in TYPES or raw is None:
-            raise SSPError(f"{where}:{line}: parameter {name!r}: type {typ or 'none'} is not supported")
+            raise SSPError(f"{where}:{line}: Parameter {name!r}: type {typ or 'none'} is not supported.")
         value = convert(raw, typ, f"{where}:{line}: parameter {name!r}")
         out.append(ParameterValue(name, typ, value, unit))
     return out
@@ -280,9 +280,9 @@ def _limit(name: str, default: int) -> int:
     try:
         value = int(raw)
     except ValueError:
-        raise SSPError(f"{name} must be a whole number of bytes, got {raw!r}") from None
+        raise SSPError(f"{name} must be a whole number of bytes, got {raw!r}.") from None
     if value <= 0:
-        raise SSPError(f"{name} must be > 0 bytes, got {value}")
+        raise SSPError(f"{name} must be > 0 bytes, got {value}.")
     return value
 
 
@@ -290,7 +290,7 @@ def _inside(base: Path, src: str, where: str, what: str, allow_external: bool) -
     """``base / src``, refused (SSPError) when it resolves outside ``base`` (an absolute path,
     ``..`` or a symbolic link out of the SSP) unless ``allow_external``."""
     if "://" in src and not src.startswith("file://"):
-        raise SSPError(f"{where}: {what} source {src!r} is a URI; only files inside the SSP are supported")
+        raise SSPError(f"{where}: {what} source {src!r} is a URI; only files inside the SSP are supported.")
     path = base / src.removeprefix("file://")
     if not allow_external:
         root = os.path.realpath(base)
@@ -299,7 +299,7 @@ def _inside(base: Path, src: str, where: str, what: str, allow_external: bool) -
             raise SSPError(
                 f"{where}: {what} source {src!r} points outside the SSP ({real}); an SSP may only use "
                 "files inside its archive or folder (allow_external=True, or --allow-external on the "
-                "command line, lifts this for an SSP you trust: its FMUs run native code)"
+                "command line, lifts this for an SSP you trust: its FMUs run native code)."
             )
     return path
 
@@ -312,19 +312,19 @@ def _bindings(
         line = b.sourceline
         if b.get("type", SSV_MIME) != SSV_MIME:
             raise SSPError(
-                f"{shown_base}:{line}: parameter binding of type {b.get('type')!r} is not supported"
+                f"{shown_base}:{line}: Parameter binding of type {b.get('type')!r} is not supported."
             )
         if b.find("ssd:ParameterMapping", NS) is not None:
-            raise SSPError(f"{shown_base}:{line}: ParameterMapping is not supported by the softfmu master")
+            raise SSPError(f"{shown_base}:{line}: ParameterMapping is not supported by the softfmu master.")
         if b.get("sourceBase", "SSD") != "SSD":
-            raise SSPError(f"{shown_base}:{line}: sourceBase='component' is not supported")
+            raise SSPError(f"{shown_base}:{line}: sourceBase='component' is not supported.")
         prefix = b.get("prefix", "")
         src = b.get("source")
         if src:
             path = _inside(base, src, f"{shown_base}:{line}", "parameter binding", allow_external)
             shown = os.path.join(os.path.dirname(shown_base), src)
             if not path.is_file():
-                raise SSPError(f"{shown_base}:{line}: parameter binding source {src!r} does not exist")
+                raise SSPError(f"{shown_base}:{line}: Parameter binding source {src!r} does not exist.")
             tree = parse_xml(path, "ssv", shown)
             _check_prefixes(tree, shown, warnings)
             pset = tree.getroot()
@@ -333,12 +333,12 @@ def _bindings(
             pset = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
             where = f"{shown_base}:{line}"
             if pset is None:
-                raise SSPError(f"{where}: parameter binding has neither a source nor inline ParameterValues")
+                raise SSPError(f"{where}: Parameter binding has neither a source nor inline ParameterValues.")
             # inline sets are 'lax' in the XSD 1.0 schema: validate them against the .ssv schema
             sch = schema("ssv")
             if not sch.validate(etree.ElementTree(pset)):
                 errs = [_short(e.message) for e in sch.error_log][:4]
-                raise SSPError(f"{where}: inline ParameterSet is not valid: " + "; ".join(errs))
+                raise SSPError(f"{where}: Inline ParameterSet is not valid: " + "; ".join(errs) + ".")
         out.append(Binding(pset.get("name", ""), _values(pset, where), where, prefix))
     return out
 
@@ -363,23 +363,23 @@ def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = F
         name = el.get("name", "")
         if q.localname != "Component":
             raise SSPError(
-                f"{shown}:{el.sourceline}: element {name!r} is an ssd:{q.localname}; the softfmu master "
-                "runs flat systems of FMU components only"
+                f"{shown}:{el.sourceline}: Element {name!r} is an ssd:{q.localname}; the softfmu master "
+                "runs flat systems of FMU components only."
             )
         typ = el.get("type", FMU_MIME)
         if typ != FMU_MIME:
             raise SSPError(
-                f"{shown}:{el.sourceline}: component {name!r} has type {typ!r}; only FMUs are supported"
+                f"{shown}:{el.sourceline}: Component {name!r} has type {typ!r}; only FMUs are supported."
             )
         if name in components:
-            raise SSPError(f"{shown}:{el.sourceline}: two elements are named {name!r}")
+            raise SSPError(f"{shown}:{el.sourceline}: Two elements are named {name!r}.")
         conns: dict[str, Connector] = {}
         for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
             typ_c, unit = _type_of(c)
             cname = c.get("name", "")
             if cname in conns:
                 raise SSPError(
-                    f"{shown}:{c.sourceline}: component {name!r} declares connector {cname!r} twice"
+                    f"{shown}:{c.sourceline}: Component {name!r} declares connector {cname!r} twice."
                 )
             conns[cname] = Connector(cname, c.get("kind", ""), typ_c, unit)
         src = el.get("source", "")
@@ -400,8 +400,8 @@ def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = F
         se, ee = c.get("startElement"), c.get("endElement")
         if not se or not ee:
             raise SSPError(
-                f"{shown}:{line}: connection {c.get('startConnector')!r} -> {c.get('endConnector')!r} "
-                "uses a connector of the system itself; only connections between components are supported"
+                f"{shown}:{line}: Connection {c.get('startConnector')!r} -> {c.get('endConnector')!r} "
+                "uses a connector of the system itself; only connections between components are supported."
             )
         factor, offset = 1.0, 0.0
         for t in c:
@@ -413,7 +413,7 @@ def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = F
                 offset = _float(t.get("offset"), f"{shown}:{line}: offset", 0.0) or 0.0
             elif local.endswith("MappingTransformation"):
                 raise SSPError(
-                    f"{shown}:{line}: ssc:{local} is not supported (only ssc:LinearTransformation)"
+                    f"{shown}:{line}: Ssc:{local} is not supported (only ssc:LinearTransformation)."
                 )
         connections.append(
             Connection(se, c.get("startConnector", ""), ee, c.get("endConnector", ""), factor, offset, line)
@@ -470,8 +470,8 @@ def _extract(z: zipfile.ZipFile, info: zipfile.ZipInfo, root: Path, limit: int, 
             written += len(chunk)
             if written > limit:
                 raise SSPError(
-                    f"{shown}: archive member {info.filename!r} unpacks to more than {limit} bytes "
-                    "(SOFTFMU_SSP_MAX_BYTES)"
+                    f"{shown}: Archive member {info.filename!r} unpacks to more than {limit} bytes "
+                    "(SOFTFMU_SSP_MAX_BYTES)."
                 )
             out.write(chunk)
 
@@ -488,18 +488,18 @@ def open_ssp(path: str | Path, allow_external: bool = False) -> Iterator[SystemS
     p = Path(path)
     if not p.exists():
         raise SSPError(
-            f"{path}: no such SSP (give an .ssp archive, a folder with {SSD_NAME}, or an .ssd file)"
+            f"{path}: No such SSP (give an .ssp archive, a folder with {SSD_NAME}, or an .ssd file)."
         )
     if p.is_dir():
         if not (p / SSD_NAME).is_file():
-            raise SSPError(f"{path}: folder without {SSD_NAME}")
+            raise SSPError(f"{path}: Folder without {SSD_NAME}.")
         yield read_ssd(p / SSD_NAME, str(p / SSD_NAME), allow_external)
         return
     if p.suffix.lower() == ".ssd":
         yield read_ssd(p, None, allow_external)
         return
     if not zipfile.is_zipfile(p):
-        raise SSPError(f"{path}: not an SSP archive (not a zip file) and not an .ssd")
+        raise SSPError(f"{path}: Not an SSP archive (not a zip file) and not an .ssd.")
     tmp = tempdirs.mkdtemp("ssp-")
     try:
         try:
@@ -511,26 +511,26 @@ def open_ssp(path: str | Path, allow_external: bool = False) -> Iterator[SystemS
                     member = info.filename
                     target = os.path.realpath(os.path.join(tmp, member))
                     if not target.startswith(os.path.realpath(tmp) + os.sep):
-                        raise SSPError(f"{path}: archive member {member!r} points outside the archive")
+                        raise SSPError(f"{path}: Archive member {member!r} points outside the archive.")
                     total += info.file_size
                     if info.file_size > max_one:
                         raise SSPError(
-                            f"{path}: archive member {member!r} unpacks to {info.file_size} bytes, more than "
-                            f"the limit of {max_one} (SOFTFMU_SSP_MAX_BYTES)"
+                            f"{path}: Archive member {member!r} unpacks to {info.file_size} bytes, more than "
+                            f"the limit of {max_one} (SOFTFMU_SSP_MAX_BYTES)."
                         )
                     if total > max_all:
                         raise SSPError(
-                            f"{path}: the archive unpacks to more than {max_all} bytes in all "
-                            "(SOFTFMU_SSP_MAX_TOTAL_BYTES)"
+                            f"{path}: The archive unpacks to more than {max_all} bytes in all "
+                            "(SOFTFMU_SSP_MAX_TOTAL_BYTES)."
                         )
                 for info in z.infolist():  # member by member, each checked against its declared size
                     _extract(z, info, Path(tmp), max_one, path)
         except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
-            raise SSPError(f"{path}: damaged SSP archive ({exc})") from None
+            raise SSPError(f"{path}: Damaged SSP archive ({exc}).") from None
         except OSError as exc:
-            raise SSPError(f"{path}: cannot unpack the SSP archive ({exc.strerror or exc})") from None
+            raise SSPError(f"{path}: Cannot unpack the SSP archive ({exc.strerror or exc}).") from None
         if not Path(tmp, SSD_NAME).is_file():
-            raise SSPError(f"{path}: the archive has no {SSD_NAME} at its top")
+            raise SSPError(f"{path}: The archive has no {SSD_NAME} at its top.")
         yield read_ssd(Path(tmp, SSD_NAME), f"{path}!/{SSD_NAME}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -570,13 +570,13 @@ def fmu_info(path: Path, shown: str) -> FmuInfo:
     from fmpy import read_model_description
 
     if not path.is_file():
-        raise SSPError(f"{shown}: no such FMU")
+        raise SSPError(f"{shown}: No such FMU.")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives and XML
-        raise SSPError(f"{shown}: cannot read the FMU's modelDescription.xml ({exc})") from None
+        raise SSPError(f"{shown}: Cannot read the FMU's modelDescription.xml ({exc}).") from None
     if not str(md.fmiVersion).startswith("2.") or md.coSimulation is None:
-        raise SSPError(f"{shown}: not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion})")
+        raise SSPError(f"{shown}: Not an FMI 2.0 co-simulation FMU (fmiVersion {md.fmiVersion}).")
     variables = {}
     for v in md.modelVariables:
         variables[v.name] = Variable(
@@ -654,26 +654,26 @@ def check(
             v = info.variables.get(con.name)
             if v is None:
                 problems.append(
-                    f"component {c.name!r}: connector {con.name!r} is not a variable of {fname} "
+                    f"Component {c.name!r}: connector {con.name!r} is not a variable of {fname} "
                     f"(inputs: {ranges([x.name for x in info.of('input')]) or '-'}; "
-                    f"outputs: {ranges([x.name for x in info.of('output')]) or '-'})"
+                    f"outputs: {ranges([x.name for x in info.of('output')]) or '-'})."
                 )
                 continue
             if con.type and con.type != v.type:
                 problems.append(
-                    f"type mismatch: connector {c.name}.{con.name} is declared {con.type}, "
-                    f"the FMU variable is {v.type}"
+                    f"Type mismatch: connector {c.name}.{con.name} is declared {con.type}, "
+                    f"the FMU variable is {v.type}."
                 )
             kinds = {"input": ("input", "inout"), "output": ("output", "inout")}
             if v.causality in kinds and con.kind not in (*kinds[v.causality], "unspecified"):
                 problems.append(
-                    f"connector {c.name}.{con.name} has kind {con.kind!r}, "
-                    f"the FMU variable is an {v.causality}"
+                    f"Connector {c.name}.{con.name} has kind {con.kind!r}, "
+                    f"the FMU variable is an {v.causality}."
                 )
             if con.unit and v.unit and con.unit != v.unit:
                 problems.append(
-                    f"unit mismatch: connector {c.name}.{con.name} is in {con.unit!r}, the FMU variable in "
-                    f"{v.unit!r}"
+                    f"Unit mismatch: connector {c.name}.{con.name} is in {con.unit!r}, the FMU variable in "
+                    f"{v.unit!r}."
                 )
     incoming: dict[str, list[Connection]] = {}
     for k in system.connections:
@@ -682,8 +682,8 @@ def check(
             comp = system.components.get(elem)
             if comp is None:
                 problems.append(
-                    f"{where}:{k.line}: connection {k.start} -> {k.end}: no element named {elem!r} "
-                    f"(elements: {', '.join(system.components)})"
+                    f"{where}:{k.line}: Connection {k.start} -> {k.end}: no element named {elem!r} "
+                    f"(elements: {', '.join(system.components)})."
                 )
                 ok = False
                 continue
@@ -707,40 +707,40 @@ def check(
             continue  # reported above as a connector that is not a variable
         if sv.causality not in ("output", "parameter", "calculatedParameter"):
             problems.append(
-                f"{where}:{k.line}: connection {k.start} -> {k.end}: "
-                f"the start is an {sv.causality}, not an output"
+                f"{where}:{k.line}: Connection {k.start} -> {k.end}: "
+                f"the start is an {sv.causality}, not an output."
             )
         if ev.causality != "input":
             problems.append(
-                f"{where}:{k.line}: connection {k.start} -> {k.end}: "
-                f"the end is {ev.causality!r}, not an input"
+                f"{where}:{k.line}: Connection {k.start} -> {k.end}: "
+                f"the end is {ev.causality!r}, not an input."
             )
         if sv.type != ev.type:
             problems.append(
-                f"{where}:{k.line}: type mismatch: connection {k.start} ({sv.type}) -> {k.end} ({ev.type})"
+                f"{where}:{k.line}: Type mismatch: connection {k.start} ({sv.type}) -> {k.end} ({ev.type})."
             )
         elif sv.type != "Real":
             problems.append(
-                f"{where}:{k.line}: connection {k.start} -> {k.end}: {sv.type} connections are not supported"
+                f"{where}:{k.line}: Connection {k.start} -> {k.end}: {sv.type} connections are not supported."
             )
         if (k.factor != 1.0 or k.offset != 0.0) and sv.type != "Real":
             problems.append(
-                f"{where}:{k.line}: LinearTransformation on the {sv.type} connection {k.start} -> {k.end}"
+                f"{where}:{k.line}: LinearTransformation on the {sv.type} connection {k.start} -> {k.end}."
             )
         if not (math.isfinite(k.factor) and math.isfinite(k.offset)):
-            problems.append(f"{where}:{k.line}: LinearTransformation of {k.end} is not finite")
+            problems.append(f"{where}:{k.line}: LinearTransformation of {k.end} is not finite.")
         incoming.setdefault(k.end, []).append(k)
     for end, ks in incoming.items():
         if len(ks) > 1:
             problems.append(
-                f"input {end} is connected {len(ks)} times (lines {', '.join(str(k.line) for k in ks)})"
+                f"Input {end} is connected {len(ks)} times (lines {', '.join(str(k.line) for k in ks)})."
             )
     if not allow_unconnected:
         for c in system.components.values():
             missing = [v.name for v in fmus[c.name].of("input") if f"{c.name}.{v.name}" not in incoming]
             if missing:
                 problems.append(
-                    f"unconnected input(s) of {c.name!r}: {ranges(missing)} (every input must be connected)"
+                    f"Unconnected input(s) of {c.name!r}: {ranges(missing)} (every input must be connected)."
                 )
     sets = system.parameter_sets()
     if parameter_set not in (None, "*") and parameter_set not in sets:
@@ -771,16 +771,16 @@ def _check_values(
         key = resolve(b, p)
         target = names.get(key)
         if target is None:
-            out.append(f"{b.where}: parameter set {b.set_name!r}: {key!r} is not a variable {of}")
+            out.append(f"{b.where}: Parameter set {b.set_name!r}: {key!r} is not a variable {of}.")
             continue
         v = fmus[target[0]].variables[target[1]]
         if not settable(v):
             out.append(
-                f"{b.where}: parameter set {b.set_name!r}: {key!r} is an {v.causality} "
-                f"({v.variability}) and cannot be set"
+                f"{b.where}: Parameter set {b.set_name!r}: {key!r} is an {v.causality} "
+                f"({v.variability}) and cannot be set."
             )
         elif p.type != v.type and not (p.type == "Integer" and v.type == "Real"):
             out.append(
-                f"{b.where}: type mismatch: {key!r} is given as {p.type}, the FMU variable is {v.type}"
+                f"{b.where}: Type mismatch: {key!r} is given as {p.type}, the FMU variable is {v.type}."
             )
     return out

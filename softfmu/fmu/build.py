@@ -121,7 +121,7 @@ def _stage_package(spec: FmuSpec, root: Path) -> Path:
     # the runtime C library (noise, damped inverse, LQR gain) for every FMU, next to driver.py
     lib = driver.cached_library()
     if lib is None:
-        raise BuildError("no C compiler found: the runtime library cannot be compiled for the FMU")
+        raise BuildError("No C compiler found: the runtime library cannot be compiled for the FMU.")
     shutil.copyfile(lib, pkg / "runtime" / driver.LIBRARY)
     kernels = needed_kernels(spec)
     meta = dict(spec.to_json(), kernels=kernels)
@@ -214,7 +214,7 @@ def model_description(xml: bytes, spec: FmuSpec) -> bytes:
     for index, (sv, (g, k)) in enumerate(zip(svs, scalars, strict=True), start=1):
         if sv.get("name") != g.names()[k]:
             raise BuildError(
-                f"{spec.identifier}: variable {index} is {sv.get('name')}, expected {g.names()[k]}."
+                f"{spec.identifier}: Variable {index} is {sv.get('name')}, expected {g.names()[k]}."
             )
         first.setdefault(g.name, index)
         typ = sv[0]

@@ -51,7 +51,7 @@ def dlqr_gain_c(F: np.ndarray, G: np.ndarray, h: float, Q: np.ndarray, R: np.nda
         K.ctypes.data, work.ctypes.data,
     )  # fmt: skip
     if rc != 0:
-        raise ParameterError(f"LQR: no gain for this design: {_FAILURES.get(rc, f'code {rc}')}")
+        raise ParameterError(f"LQR: no gain for this design: {_FAILURES.get(rc, f'code {rc}')}.")
     return K
 
 

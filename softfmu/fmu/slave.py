@@ -228,7 +228,7 @@ class SoftSlave(Fmi2Slave):
         instead of one per group); the spec orders them so (checked here)."""
         slots = [self._slot[n] for n in names]
         if any(a.stop != b.start for a, b in zip(slots, slots[1:], strict=False)):
-            raise FMUError(f"{self.modelName}: the variable groups {names} are not consecutive.")
+            raise FMUError(f"{self.modelName}: The variable groups {names} are not consecutive.")
         return slice(slots[0].start, slots[-1].stop)
 
     def publish(self, name: str, values: Any) -> None:
@@ -413,7 +413,7 @@ def _velocity_error(index: int) -> str:
         raise ParameterError(
             "integrator_velocity_error must be "
             + " or ".join(f"{i} ({k})" for i, k in enumerate(VELOCITY_ERRORS))
-            + f", got {index}"
+            + f", got {index}."
         )
     return VELOCITY_ERRORS[index]
 
@@ -461,7 +461,7 @@ def make_controller(sp: dict[str, Any], get: Values, factory: ModelFactory = bun
     if which == "computed_torque":
         return ComputedTorque(model, get.vec("Kp"), get.vec("Kv"), act)
     raise ParameterError(
-        f"controller must be one of lqr, slotine_li, pd_plus, computed_torque, got {which!r}."
+        f"Controller must be one of lqr, slotine_li, pd_plus, computed_torque, got {which!r}."
     )
 
 
@@ -474,7 +474,7 @@ def make_reference(get: Values) -> Reference:
             raise ParameterError(
                 f"kind[{j + 1}] must be one of "
                 + ", ".join(f"{i} ({name})" for i, name in enumerate(REFERENCE_KINDS))
-                + f", got {k:g}"
+                + f", got {k:g}."
             )
         args = {
             key: float(get.vec(key)[j])
@@ -483,7 +483,7 @@ def make_reference(get: Values) -> Reference:
         try:
             chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
         except ValueError as exc:
-            raise ParameterError(f"channel {j + 1}: {exc}") from None
+            raise ParameterError(f"Channel {j + 1}: {exc}.") from None
     return Reference(chans)
 
 

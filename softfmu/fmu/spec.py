@@ -436,7 +436,7 @@ _CONTROLLER_NAMES = {
 def controller_spec(controller: str, kind: str, n: int = 4, variant: str = "auto") -> FmuSpec:
     """A controller of the model ``kind`` (n segments); ``variant``: the Slotine–Li regressor."""
     if controller not in CONTROLLERS:
-        raise ParameterError(f"controller must be one of {CONTROLLERS}, got {controller!r}.")
+        raise ParameterError(f"Controller must be one of {CONTROLLERS}, got {controller!r}.")
     model = _model(kind, n)
     if variant not in model.REGRESSOR_VARIANTS or (variant != "auto" and controller != "slotine_li"):
         raise ParameterError(f"{controller} of {kind} has no regressor variant {variant!r}.")

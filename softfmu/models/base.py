@@ -89,7 +89,7 @@ class Model:
         one)."""
         if not isinstance(params, self.Params):
             raise ParameterError(
-                f"{type(self).__name__} needs {self.Params.__name__}, got {type(params).__name__}"
+                f"{type(self).__name__} needs {self.Params.__name__}, got {type(params).__name__}."
             )
         self.params = params
         self.p = params.vector()
@@ -119,7 +119,7 @@ class Model:
         other = object.__new__(type(self))
         other.__dict__.update(self.__dict__)
         if not isinstance(params, self.Params) or params.n_segments != self.n:
-            raise ParameterError(f"with_params needs {self.Params.__name__} of {self.n} segments")
+            raise ParameterError(f"with_params needs {self.Params.__name__} of {self.n} segments.")
         other.params, other.p = params, params.vector()
         return other
 
@@ -129,7 +129,7 @@ class Model:
             return np.zeros(size)
         arr = np.asarray(v, dtype=float).reshape(-1)
         if arr.size != size:
-            raise ParameterError(f"{name} must have {size} entries, got {arr.size}")
+            raise ParameterError(f"{name} must have {size} entries, got {arr.size}.")
         return arr
 
     def _x(self, q: Any, qd: Any) -> np.ndarray:
@@ -199,7 +199,7 @@ class Model:
         if variant not in self.REGRESSOR_VARIANTS:
             raise ParameterError(
                 f"{type(self).__name__} has no regressor variant {variant!r}; "
-                f"it has {self.REGRESSOR_VARIANTS}"
+                f"it has {self.REGRESSOR_VARIANTS}."
             )
         return "" if variant == "auto" else f"_{variant}"
 
@@ -257,7 +257,7 @@ class Model:
         """Response to constant inputs, sampled every dt (rows of q, qd = samples)."""
         n_steps = int(round(t_end / dt))
         if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
-            raise ParameterError(f"t_end must be a positive multiple of dt, got t_end={t_end}, dt={dt}")
+            raise ParameterError(f"t_end must be a positive multiple of dt, got t_end={t_end}, dt={dt}.")
         integ = self.integrator(settings)
         x = self._x(q0, qd0)
         self.check_state(x)
@@ -274,7 +274,7 @@ class Model:
         """Raise StateError unless x is finite and inside the model's domain."""
         if not np.isfinite(x).all():
             bad = int(np.flatnonzero(~np.isfinite(x))[0])
-            raise StateError(f"state entry {bad + 1} is not finite ({x[bad]})")
+            raise StateError(f"State entry {bad + 1} is not finite ({x[bad]}).")
         self.check_domain(x)
 
     def check_domain(self, x: np.ndarray) -> None:
@@ -290,7 +290,7 @@ class Model:
         return None
 
     def _domain_message(self, i: int, x: np.ndarray) -> str:
-        return f"state entry {i + 1} must be > {self.domain_lower()[i]:g}, got {x[i]:g}"  # type: ignore[index]
+        return f"State entry {i + 1} must be > {self.domain_lower()[i]:g}, got {x[i]:g}."  # type: ignore[index]
 
 
 def regressor_rank(

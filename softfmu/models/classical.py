@@ -75,7 +75,7 @@ class ClassicalRobot3D:
 
     def __init__(self, model: SoftRobot3D) -> None:
         if not isinstance(model, SoftRobot3D):
-            raise ParameterError(f"ClassicalRobot3D needs a SoftRobot3D, got {type(model).__name__}")
+            raise ParameterError(f"ClassicalRobot3D needs a SoftRobot3D, got {type(model).__name__}.")
         self.model = model
         self.nq = model.nq
 

@@ -70,6 +70,6 @@ class PCCPendulum(_SoftPendulum):
     def regressor(self, q: Any, qd: Any, qdr: Any, qddr: Any, variant: str = "auto") -> np.ndarray:
         if variant == "text" and np.abs(self.gravity_direction - (0.0, -1.0)).max() > 1e-12:
             raise ParameterError(
-                f"the text's regressor assumes gravity along (0, -1), got g = {tuple(self.params.g)}"
+                f"The text's regressor assumes gravity along (0, -1), got g = {tuple(self.params.g)}."
             )
         return super().regressor(q, qd, qdr, qddr, variant)

@@ -41,8 +41,8 @@ class SoftRobot3D(Model):
     def _domain_message(self, i: int, x: np.ndarray) -> str:
         seg = i // 3
         return (
-            f"segment {seg + 1}: δL must be > −L0 = {-self.params.L0[seg]:g} m "
-            f"(segment length L0 + δL > 0), got δL = {x[i]:g} m"
+            f"Segment {seg + 1}: δL must be > −L0 = {-self.params.L0[seg]:g} m "
+            f"(segment length L0 + δL > 0), got δL = {x[i]:g} m."
         )
 
     # -- kinematics --------------------------------------------------------------------

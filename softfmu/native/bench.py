@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import BuildError
+
 
 def _interleaved(
     fns: dict[str, Callable[[], None]], number: int, rounds: int
@@ -169,7 +171,7 @@ def main_native(args: Any) -> None:
         native_ssp / "robot3d.ssp",
     ):
         if not need.exists():
-            raise SystemExit(f"softfmu bench --native: {need} is missing; run `softfmu build` first")
+            raise BuildError(f"softfmu bench --native: {need} is missing; run softfmu build first.")
     rounds = max(3, args.repeat)
     print(f"native vs pythonfmu vs library (interleaved blocks, {rounds} rounds; min / median µs)")
     r = exchange_step(fmu_dir, native_dir, rounds)

@@ -58,7 +58,7 @@ def fmi_headers() -> Path:
 
     path = Path(fmpy.__file__).resolve().parent / "c-code"
     if not (path / "fmi2Functions.h").exists():
-        raise BuildError(f"the FMI 2.0 headers are not in {path} (fmpy installation)")
+        raise BuildError(f"The FMI 2.0 headers are not in {path} (fmpy installation).")
     return path
 
 
@@ -75,7 +75,7 @@ def _needed_shared(spec: FmuSpec) -> list[str]:
         out = ["actuation"] if spec.controller != "lqr" else ["actuation", "lqr"]
         missing = [n for n in out if _shared(f"{n}.c") is None]
         if missing:
-            raise BuildError(f"{spec.identifier}: softfmu/runtime/{missing[0]}.c is missing")
+            raise BuildError(f"{spec.identifier}: Softfmu/runtime/{missing[0]}.c is missing.")
         return out
     return []
 
@@ -144,11 +144,11 @@ def generate_model(
     group, the variable table (from modelDescription.xml), the parameter fields, the kernels."""
     vars_ = _variables(xml)
     if [v["vr"] for v in vars_] != list(range(len(vars_))):
-        raise BuildError(f"{spec.identifier}: value references are not 0..{len(vars_) - 1} in order")
+        raise BuildError(f"{spec.identifier}: Value references are not 0..{len(vars_) - 1} in order.")
     by_name = {v["name"]: v for v in vars_}
     spec_names = [nm for g in spec.groups for nm in g.names()]
     if spec_names != [v["name"] for v in vars_]:
-        raise BuildError(f"{spec.identifier}: the modelDescription's variables are not the spec's")
+        raise BuildError(f"{spec.identifier}: The modelDescription's variables are not the spec's.")
     info = _model_info(spec)
     model, pcls = info["model"], info["params_cls"]
     n = spec.n
@@ -209,7 +209,7 @@ def generate_model(
     for v in vars_:
         if v["causality"] not in caus or v["type"] not in ("Real", "Integer"):
             raise BuildError(
-                f"{spec.identifier}: variable {v['name']} ({v['causality']} {v['type']}) unsupported"
+                f"{spec.identifier}: Variable {v['name']} ({v['causality']} {v['type']}) unsupported."
             )
         typ, start = f"SF_{v['type'].upper()}", _c_double(v["start"])
         c.append(f"    {{{_c_string(v['name'])}, {typ}, {caus[v['causality']]}, {start}}},")
@@ -237,16 +237,16 @@ def generate_model(
 def _compiler() -> str:
     cc = kcache.compiler()
     if cc is None:
-        raise BuildError("no C compiler found (set CC or install gcc): native FMUs are compiled C")
+        raise BuildError("No C compiler found (set CC or install gcc): native FMUs are compiled C.")
     return cc
 
 
 def _run(cmd: list[str], what: str) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise BuildError(f"compiling {what} failed:\n{proc.stderr[-3000:]}")
+        raise BuildError(f"Compiling {what} failed:\n{proc.stderr[-3000:]}")
     if proc.stderr.strip() and "-Wall" in cmd:
-        raise BuildError(f"compiling {what} gave warnings:\n{proc.stderr[-3000:]}")
+        raise BuildError(f"Compiling {what} gave warnings:\n{proc.stderr[-3000:]}")
 
 
 def kernel_object(ks: KernelSet, key: str) -> tuple[Path, Path, str]:
@@ -255,7 +255,7 @@ def kernel_object(ks: KernelSet, key: str) -> tuple[Path, Path, str]:
     ks.library(key)  # generates <key>.c (and the library) if needed
     src = ks.dir / f"{key}.c"
     if not src.exists():
-        raise BuildError(f"{ks.kind} n={ks.n}: generated C of {key!r} is not in the kernel cache {ks.dir}")
+        raise BuildError(f"{ks.kind} n={ks.n}: generated C of {key!r} is not in the kernel cache {ks.dir}.")
     tag = hashlib.sha256(" ".join(KERNEL_CFLAGS).encode()).hexdigest()[:8]
     obj = ks.dir / "native" / f"{key}-{tag}.o"
     if not obj.exists():

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..cosim.generate import generate_all, source
 from ..cosim.ssp import SSD_NAME
+from ..errors import BuildError
 
 SUBDIR = "native"
 
@@ -42,7 +43,7 @@ def build_native_ssps(
                 for s in g.fmus.values():
                     fmu = native_dir / f"{s.identifier}.fmu"
                     if not fmu.is_file():
-                        raise FileNotFoundError(f"{fmu}: build the native FMUs first (softfmu build)")
+                        raise BuildError(f"{fmu} does not exist: run softfmu build first.")
                     z.write(fmu, source(s))
             tmp.chmod(0o644)
             tmp.replace(target)

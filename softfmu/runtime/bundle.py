@@ -58,7 +58,7 @@ def write_bundle(ks: KernelSet, keys: Iterable[str], dest: Path, casadi: bool = 
     if "step" in shipped:  # the integrator's compiled substep loop goes with its kernel
         loop = ks.driver_library()
         if loop is None:
-            raise BuildError("no C compiler found: the substep loop cannot be compiled for the bundle")
+            raise BuildError("No C compiler found: the substep loop cannot be compiled for the bundle.")
         out.append(Path(shutil.copyfile(loop, dest / driver.LIBRARY)))
     bundled = dict(meta, bundled=shipped)
     (dest / META).write_text(json.dumps(bundled, indent=1), encoding="utf-8")
@@ -79,7 +79,7 @@ class BundledKernelSet(KernelSet):
         self.dir = Path(directory)
         meta_path = self.dir / META
         if not meta_path.exists():
-            raise BuildError(f"kernel bundle {self.dir} has no {META}")
+            raise BuildError(f"Kernel bundle {self.dir} has no {META}.")
         self._meta = json.loads(meta_path.read_text(encoding="utf-8"))
         self.kind, self.n = str(self._meta["kind"]), int(self._meta["n"])
         self.requested = backend
@@ -102,7 +102,7 @@ class BundledKernelSet(KernelSet):
     def library(self, key: str) -> Path:
         so = self.dir / f"{key}.so"
         if not so.exists():
-            raise BuildError(f"{self.kind} n={self.n}: function {key!r} is not in the bundle {self.dir}")
+            raise BuildError(f"{self.kind} n={self.n}: function {key!r} is not in the bundle {self.dir}.")
         return so
 
     def driver_library(self) -> Path | None:
@@ -118,13 +118,13 @@ class BundledKernelSet(KernelSet):
         if key not in self._casadi:
             path = self.dir / f"{key}.casadi"
             if not path.exists():
-                raise BuildError(f"{self.kind} n={self.n}: {path.name} is not in the bundle {self.dir}")
+                raise BuildError(f"{self.kind} n={self.n}: {path.name} is not in the bundle {self.dir}.")
             try:
                 import casadi as ca
             except ImportError as exc:
                 raise BuildError(
-                    "the CasADi fallback needs the casadi package in the host's Python, "
-                    f"which cannot be imported ({exc})"
+                    "The CasADi fallback needs the casadi package in the host's Python, "
+                    f"which cannot be imported ({exc})."
                 ) from exc
             self._casadi[key] = ca.Function.load(str(path))
         return self._casadi[key]
@@ -150,7 +150,7 @@ class BundledKernelSet(KernelSet):
             else:
                 problems.append(f"{so.name} is not in the bundle")
             if self.requested == "c":
-                raise BuildError(f"{self.kind} n={self.n}: {'; '.join(problems)} (back-end 'c' requested)")
+                raise BuildError(f"{self.kind} n={self.n}: {'; '.join(problems)} (back-end 'c' requested).")
         try:
             return CasadiFunction(self.casadi_function(key), sig)
         except BuildError as exc:

@@ -97,7 +97,7 @@ def _signature(f: Any) -> Signature:
 def check_backend(backend: str) -> None:
     """The one rule for a requested back-end (kernel sets of the cache and of a bundle)."""
     if backend not in BACKENDS:
-        raise ParameterError(f"backend must be one of {BACKENDS}, got {backend!r}.")
+        raise ParameterError(f"Backend must be one of {BACKENDS}, got {backend!r}.")
 
 
 class KernelSet:
@@ -177,7 +177,7 @@ class KernelSet:
 
         cc = compiler()
         if cc is None:
-            raise BuildError("no C compiler found (set CC or install gcc); use backend='casadi' instead")
+            raise BuildError("No C compiler found (set CC or install gcc); use backend='casadi' instead.")
         f = self.casadi_function(key)
         c_file = self.dir / f"{key}.c"
         with tempfile.TemporaryDirectory(dir=self.dir) as tmp:
@@ -194,7 +194,7 @@ class KernelSet:
             print(f"softfmu: compiling {self.kind} n={self.n} {key} ...", file=sys.stderr, flush=True)
             proc = subprocess.run(cmd, capture_output=True, encoding="utf-8")
             if proc.returncode != 0:
-                raise BuildError(f"compiling {key} failed:\n{proc.stderr[-2000:]}")
+                raise BuildError(f"Compiling {key} failed:\n{proc.stderr[-2000:]}")
             os.replace(Path(tmp) / f"{key}.c", c_file)
             os.replace(tmp_so, so)
 

@@ -86,7 +86,7 @@ def compile_library(dest: Path, cc: str) -> None:
         )
         if proc.returncode != 0:
             names = ", ".join(f.name for f in SOURCES)
-            raise BuildError(f"compiling {names} failed:\n{proc.stderr[-2000:]}")
+            raise BuildError(f"Compiling {names} failed:\n{proc.stderr[-2000:]}")
         os.replace(out, dest)
 
 

@@ -51,17 +51,17 @@ class IntegratorSettings:
         for name in ("rtol", "atol", "h_min"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"integrator: {name} must be > 0, got {v!r}")
+                raise ParameterError(f"Integrator: {name} must be > 0, got {v!r}.")
         for name in ("h_init", "h_max"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"integrator: {name} must be > 0 s or None, got {v!r}")
+                raise ParameterError(f"Integrator: {name} must be > 0 s or None, got {v!r}.")
         if self.velocity_error not in ("absolute", "position"):
             raise ParameterError(
-                f"integrator: velocity_error must be 'absolute' or 'position', got {self.velocity_error!r}"
+                f"Integrator: velocity_error must be 'absolute' or 'position', got {self.velocity_error!r}."
             )
         if self.max_substeps < 1:
-            raise ParameterError(f"integrator: max_substeps must be >= 1, got {self.max_substeps}")
+            raise ParameterError(f"Integrator: max_substeps must be >= 1, got {self.max_substeps}.")
 
     def with_(self, **kw: object) -> IntegratorSettings:
         return replace(self, **kw)  # type: ignore[arg-type]
@@ -69,13 +69,13 @@ class IntegratorSettings:
 
 def _too_many(s: IntegratorSettings, H: float, h: float) -> StateError:
     return StateError(
-        f"integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
-        f"(last substep {h:.3g} s): the state diverges or the problem is too stiff"
+        f"Integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
+        f"(last substep {h:.3g} s): the state diverges or the problem is too stiff."
     )
 
 
 def _below_h_min(s: IntegratorSettings, e: float) -> StateError:
-    return StateError(f"integrator: substep fell below h_min = {s.h_min:g} s (error norm {e:.3g})")
+    return StateError(f"Integrator: substep fell below h_min = {s.h_min:g} s (error norm {e:.3g}).")
 
 
 _SAFETY, _FAC_MIN, _FAC_MAX = 0.9, 0.2, 5.0
@@ -129,7 +129,7 @@ class IntegratorState:
                 int(d["rejected"]),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise StateError(f"not an integrator state: {exc!r} in {sorted(d)}.") from None
+            raise StateError(f"Not an integrator state: {exc!r} in {sorted(d)}.") from None
 
 
 class Integrator:
@@ -201,7 +201,7 @@ class Integrator:
         """Continue from ``state`` (from :meth:`get_state` of this or an equal integrator)."""
         u = state.u_prev
         if u is not None and len(u) != self._u.size:
-            raise StateError(f"integrator state has {len(u)} inputs, this integrator {self._u.size}.")
+            raise StateError(f"Integrator state has {len(u)} inputs, this integrator {self._u.size}.")
         self._h_next, self._h_jump = state.h_next, state.h_jump
         self._u_prev = None if u is None else np.array(u, dtype=float)
         self.stats.accepted, self.stats.rejected = state.accepted, state.rejected
@@ -213,7 +213,7 @@ class Integrator:
         """State at t + H from x at t, with u held; raises StateError on divergence."""
         s = self.settings
         if not H > 0:
-            raise ParameterError(f"interval H must be > 0 s, got {H!r}")
+            raise ParameterError(f"Interval H must be > 0 s, got {H!r}.")
         self._u[:] = u
         # bitwise comparison (a sign change of a zero counts as a jump: harmless, and 5x
         # cheaper than np.array_equal at these sizes)
@@ -296,7 +296,7 @@ class _NativeLoop:
         )
         self._lower = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
         if self._lower.shape != (nx,):
-            raise ParameterError(f"integrator: lower must have {nx} entries, got {self._lower.shape}")
+            raise ParameterError(f"Integrator: lower must have {nx} entries, got {self._lower.shape}.")
         self._x = np.zeros(nx)
         self._io = np.zeros(5)
         self._stats = np.zeros(2, dtype=np.int64)
@@ -326,6 +326,6 @@ class _NativeLoop:
                 integ._check(self._x.copy())
             i = int(io[4])
             raise StateError(
-                f"state entry {i + 1} left the domain (x = {self._x[i]:g} <= {self._lower[i]:g})"
+                f"State entry {i + 1} left the domain (x = {self._x[i]:g} <= {self._lower[i]:g})."
             )
         raise StateError(f"The compiled function {self._step.sig.name} failed.")

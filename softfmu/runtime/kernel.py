@@ -107,7 +107,7 @@ class Function:
             size = shape[0] * shape[1]
             if arr.size != size:
                 raise ParameterError(
-                    f"{self.sig.name}: input {name} must have {size} entries, got {arr.size}."
+                    f"{self.sig.name}: Input {name} must have {size} entries, got {arr.size}."
                 )
             out.append(np.ascontiguousarray(arr.T if arr.ndim == 2 else arr, dtype=float).reshape(-1))
         return out

@@ -78,7 +78,7 @@ class _Rng(ctypes.Structure):
 
 def _check_seed(seed: int) -> int:
     if isinstance(seed, bool) or int(seed) != seed or not 0 <= seed <= MASK:
-        raise ParameterError(f"noise: seed must be an integer in [0, 2^64), got {seed!r}")
+        raise ParameterError(f"Noise: seed must be an integer in [0, 2^64), got {seed!r}.")
     return int(seed)
 
 
@@ -115,7 +115,7 @@ class NormalGenerator:
         w = [int(v) for v in words]
         if len(w) != 4 or any(not 0 <= v <= MASK for v in w) or not any(w):
             raise ParameterError(
-                f"noise generator state must be 4 words in [0, 2^64), not all 0, got {words!r}."
+                f"Noise generator state must be 4 words in [0, 2^64), not all 0, got {words!r}."
             )
         if self._lib is not None:
             self._c.s[:] = w

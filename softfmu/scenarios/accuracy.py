@@ -48,7 +48,7 @@ def _run(
 ) -> tuple[ClosedLoopResult, dict[str, Any], float, float]:
     for what, v in (("rtol", rtol), ("atol", atol)):
         if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"accuracy: {what} must be > 0, got {v!r}")
+            raise ParameterError(f"Accuracy: {what} must be > 0, got {v!r}.")
     sc = load(
         name, list(variants), {**overrides, "plant.integrator.rtol": rtol, "plant.integrator.atol": atol}
     )

@@ -106,7 +106,7 @@ def _point(text: str) -> tuple[float, float]:
     try:
         rtol, atol = (float(v) for v in text.split(","))
     except ValueError:
-        raise ParameterError(f"--point needs RTOL,ATOL (e.g. 1e-6,1e-8), got {text!r}") from None
+        raise ParameterError(f"--point needs RTOL,ATOL (e.g. 1e-6,1e-8), got {text!r}.") from None
     return rtol, atol
 
 

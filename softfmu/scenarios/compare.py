@@ -29,7 +29,7 @@ def baseline_gains(kind: str, lam: np.ndarray, kd: np.ndarray) -> dict[str, Any]
         return {"Kp": (lam**2).tolist(), "Kv": (2 * lam).tolist()}
     if kind == "lqr":
         return {"Q_q": (kd * lam).tolist(), "Q_qd": kd.tolist(), "R": 1.0}
-    raise ParameterError(f"baseline must be pd, pd_plus, computed_torque or lqr, got {kind!r}.")
+    raise ParameterError(f"Baseline must be pd, pd_plus, computed_torque or lqr, got {kind!r}.")
 
 
 def compare(

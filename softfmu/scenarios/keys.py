@@ -136,7 +136,7 @@ def check(name: str, data: dict[str, Any]) -> None:
     missing = [g for g in req if g not in ctrl]
     if missing:
         raise ParameterError(
-            f"{sc}: controller {kind!r} needs the gain{'s' if len(missing) > 1 else ''} "
+            f"{sc}: Controller {kind!r} needs the gain{'s' if len(missing) > 1 else ''} "
             f"{', '.join(missing)} (not given)."
         )
     _params_keys(ctrl.get("nominal", {}), ctrl.get("model"), "controller.nominal", sc)

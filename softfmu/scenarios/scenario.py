@@ -93,7 +93,7 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
     if a.size == 1:
         a = np.full(size, a[0])
     if a.size != size:
-        raise ParameterError(f"{where} must have 1 or {size} entries, got {a.size}")
+        raise ParameterError(f"{where} must have 1 or {size} entries, got {a.size}.")
     return a
 
 
@@ -107,13 +107,13 @@ def per_column(spec: dict[str, Any], columns: list[str], pi_nominal: np.ndarray)
     elif "relative" in spec:
         out = float(spec["relative"]) * np.asarray(pi_nominal, dtype=float) ** 2
     else:
-        raise ParameterError(f"controller.K_pi table needs 'default' or 'relative', got keys {sorted(spec)}")
+        raise ParameterError(f"controller.K_pi table needs 'default' or 'relative', got keys {sorted(spec)}.")
     for key, value in spec.items():
         if key in ("default", "relative"):
             continue
         hit = np.array([key in c for c in columns])
         if not hit.any():
-            raise ParameterError(f"controller.K_pi: no regressor column name contains {key!r}")
+            raise ParameterError(f"controller.K_pi: no regressor column name contains {key!r}.")
         out[hit] = float(value)
     return out
 
@@ -128,7 +128,7 @@ class Scenario:
     def _section(self, key: str) -> dict[str, Any]:
         sec = self.data.get(key)
         if not isinstance(sec, dict):
-            raise ParameterError(f"scenario {self.name!r}: missing table [{key}]")
+            raise ParameterError(f"Scenario {self.name!r}: missing table [{key}].")
         return sec
 
     @property
@@ -141,7 +141,7 @@ class Scenario:
         for key in ("step", "stop"):
             v = exp.get(key)
             if not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}")
+                raise ParameterError(f"Scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}.")
         return exp
 
     @property
@@ -151,7 +151,7 @@ class Scenario:
         loop = self.experiment.get("loop", "sampled")
         if loop not in LOOPS:
             raise ParameterError(
-                f"scenario {self.name!r}: experiment.loop must be one of {LOOPS}, got {loop!r}"
+                f"Scenario {self.name!r}: experiment.loop must be one of {LOOPS}, got {loop!r}."
             )
         return str(loop)
 
@@ -168,7 +168,7 @@ class Scenario:
         v = self.experiment.get("record_every", 1)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ParameterError(
-                f"scenario {self.name!r}: experiment.record_every must be a positive integer, got {v!r}"
+                f"Scenario {self.name!r}: experiment.record_every must be a positive integer, got {v!r}."
             )
         return v
 
@@ -185,7 +185,7 @@ class Scenario:
         kind = self._section(section).get("model")
         if kind not in MODELS:
             raise ParameterError(
-                f"scenario {self.name!r}: {section}.model must be one of {sorted(MODELS)}, got {kind!r}"
+                f"Scenario {self.name!r}: {section}.model must be one of {sorted(MODELS)}, got {kind!r}."
             )
         return MODELS[kind]
 
@@ -203,7 +203,7 @@ class Scenario:
         sec = self._section("reference")
         chans = sec.get("channels")
         if not isinstance(chans, list) or not chans:
-            raise ParameterError(f"scenario {self.name!r}: reference.channels must be a non-empty list")
+            raise ParameterError(f"Scenario {self.name!r}: reference.channels must be a non-empty list.")
         return Reference([ReferenceChannel(**ch) for ch in chans])
 
     def initial_state(self, model: Model) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +251,7 @@ class Scenario:
         values.update(sec.get("nominal", {}))
         factor = float(sec.get("nominal_error", 1.0))
         if not (math.isfinite(factor) and factor > 0):
-            raise ParameterError(f"controller.nominal_error must be > 0, got {factor!r}")
+            raise ParameterError(f"controller.nominal_error must be > 0, got {factor!r}.")
         for f in cls.FIELDS:
             if f.name != "g" and f.name in values:
                 values[f.name] = np.asarray(values[f.name], float) * factor
@@ -284,7 +284,7 @@ class Scenario:
                 f"Scenario {self.name!r}: controller {kind!r} needs the gain {exc.args[0]} (not given)."
             ) from None
         raise ParameterError(
-            f"scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}"
+            f"Scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}."
         )
 
     def with_controller(self, kind: str, **gains: Any) -> Scenario:
@@ -308,14 +308,14 @@ class Scenario:
         exp = self.experiment
         loop = loop or self.loop
         if loop not in LOOPS:
-            raise ParameterError(f"loop must be one of {LOOPS}, got {loop!r}")
+            raise ParameterError(f"Loop must be one of {LOOPS}, got {loop!r}.")
         if loop == "continuous":
             from ..sim.continuous import simulate_continuous
 
             ctrl = self.controller()
             if not isinstance(ctrl, SlotineLi):
                 raise ParameterError(
-                    f"scenario {self.name!r}: the continuous loop needs controller.kind slotine_li or pd"
+                    f"Scenario {self.name!r}: the continuous loop needs controller.kind slotine_li or pd."
                 )
             res = simulate_continuous(
                 self.plant(), ctrl, self.reference(), self.h, self.t_end, self.loop_settings(), progress

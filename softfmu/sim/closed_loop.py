@@ -104,22 +104,22 @@ def simulate(
     """Run the loop from the plant's current time for round(t_end/h) steps of h, recording the
     outputs at every ``record_every``-th communication point (and the last)."""
     if scheme not in SCHEMES:
-        raise ParameterError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        raise ParameterError(f"Scheme must be one of {SCHEMES}, got {scheme!r}.")
     if not (math.isfinite(h) and h > 0):
-        raise ParameterError(f"step size h must be > 0 s, got {h!r}")
+        raise ParameterError(f"Step size h must be > 0 s, got {h!r}.")
     n_steps = int(round(t_end / h))
     if n_steps < 1:
-        raise ParameterError(f"stop time must be at least one step h = {h:g} s, got {t_end!r}")
+        raise ParameterError(f"Stop time must be at least one step h = {h:g} s, got {t_end!r}.")
     if int(record_every) != record_every or record_every < 1:
-        raise ParameterError(f"record_every must be a positive integer, got {record_every!r}")
+        raise ParameterError(f"record_every must be a positive integer, got {record_every!r}.")
     every = int(record_every)
     nc = controller.nq
     if reference.n != nc:
-        raise ParameterError(f"reference has {reference.n} channels, the controller {nc} coordinates")
+        raise ParameterError(f"Reference has {reference.n} channels, the controller {nc} coordinates.")
     if nc > plant.nq or controller.nu != plant.model.nu:
         raise ParameterError(
-            f"controller ({nc} coordinates, {controller.nu} inputs) does not fit the plant "
-            f"({plant.nq} coordinates, {plant.model.nu} inputs)"
+            f"Controller ({nc} coordinates, {controller.nu} inputs) does not fit the plant "
+            f"({plant.nq} coordinates, {plant.model.nu} inputs)."
         )
     t0 = plant.t
     rows = np.unique(np.r_[np.arange(0, n_steps + 1, every), n_steps])  # recorded steps

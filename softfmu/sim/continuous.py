@@ -49,8 +49,8 @@ def _reference_coefficients(reference: Reference) -> np.ndarray:
             rows.append((ch.offset, ch.amplitude, ch.omega, ch.phase))
         else:
             raise ParameterError(
-                f"continuous loop: reference channel {j + 1} has kind {ch.kind!r}; "
-                "it supports 'sine' and 'constant'"
+                f"Continuous loop: reference channel {j + 1} has kind {ch.kind!r}; "
+                "it supports 'sine' and 'constant'."
             )
     return np.asarray(rows, dtype=float).T.reshape(-1)
 
@@ -68,22 +68,22 @@ def simulate_continuous(
     every h up to t_end (settings: the loop integrator's tolerances; default the plant's)."""
     if not isinstance(controller, SlotineLi):
         raise ParameterError(
-            "continuous loop: the controller must be Slotine–Li (kind slotine_li or pd), "
-            f"got {type(controller).__name__}"
+            "Continuous loop: the controller must be Slotine–Li (kind slotine_li or pd), "
+            f"got {type(controller).__name__}."
         )
     if not (math.isfinite(h) and h > 0):
-        raise ParameterError(f"output interval h must be > 0 s, got {h!r}")
+        raise ParameterError(f"Output interval h must be > 0 s, got {h!r}.")
     n_steps = int(round(t_end / h))
     if n_steps < 1:
-        raise ParameterError(f"stop time must be at least one interval h = {h:g} s, got {t_end!r}")
+        raise ParameterError(f"Stop time must be at least one interval h = {h:g} s, got {t_end!r}.")
     model = plant.model
     n, nc, nu = model.nq, controller.nq, controller.nu
     if reference.n != nc:
-        raise ParameterError(f"reference has {reference.n} channels, the controller {nc} coordinates")
+        raise ParameterError(f"Reference has {reference.n} channels, the controller {nc} coordinates.")
     if nc > n or nu != model.nu:
         raise ParameterError(
-            f"controller ({nc} coordinates, {nu} inputs) does not fit the plant "
-            f"({n} coordinates, {model.nu} inputs)"
+            f"Controller ({nc} coordinates, {nu} inputs) does not fit the plant "
+            f"({n} coordinates, {model.nu} inputs)."
         )
     ks = loop_kernels(plant, controller)
     lay = ks.layout
@@ -99,7 +99,7 @@ def simulate_continuous(
         ]
     )
     if c.size != lay.n_const:
-        raise ParameterError(f"continuous loop: {c.size} constants for a kernel of {lay.n_const}")
+        raise ParameterError(f"Continuous loop: {c.size} constants for a kernel of {lay.n_const}.")
     settings = (settings or plant.integrator.settings).with_(velocity_error="absolute")
     lower = model.domain_lower()
     z_lower = None if lower is None else np.r_[lower, np.full(lay.n_pi + 1, -np.inf)]
@@ -140,7 +140,7 @@ def simulate_continuous(
             break
         try:
             if not np.isfinite(tau).all():
-                raise StateError("τ is not finite (A(q) singular)")
+                raise StateError("The actuation τ is not finite (A(q) singular).")
             jac(z, w, c)  # W for every substep of this interval
             for i, m in enumerate(jac.outputs):
                 cw[c.size + i * nq2 : c.size + (i + 1) * nq2] = m

@@ -41,9 +41,9 @@ class Noise:
         for name in ("q_std", "qd_std"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ParameterError(f"noise: {name} must be >= 0, got {v!r}")
+                raise ParameterError(f"Noise: {name} must be >= 0, got {v!r}.")
         if int(self.seed) != self.seed or not 0 <= self.seed < 2**64:
-            raise ParameterError(f"noise: seed must be an integer in [0, 2^64), got {self.seed!r}")
+            raise ParameterError(f"Noise: seed must be an integer in [0, 2^64), got {self.seed!r}.")
 
 
 @dataclass(frozen=True)
@@ -56,14 +56,14 @@ class Disturbance:
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.magnitude):
-            raise ParameterError(f"disturbance: magnitude must be finite, got {self.magnitude!r}")
+            raise ParameterError(f"Disturbance: magnitude must be finite, got {self.magnitude!r}.")
         d = np.asarray(self.direction, dtype=float)
         if not np.all(np.isfinite(d)) or (self.magnitude != 0 and np.linalg.norm(d) == 0):
             raise ParameterError(
-                f"disturbance: direction must be a finite non-zero vector, got {self.direction}"
+                f"Disturbance: direction must be a finite non-zero vector, got {self.direction}."
             )
         if math.isnan(self.start):
-            raise ParameterError("disturbance: start must be a time in s, got nan")
+            raise ParameterError("Disturbance: start must be a time in s, got nan.")
 
     def force(self, dim: int, n_tips: int) -> np.ndarray:
         """The force stacked over the tips, (dim · n_tips,)."""
@@ -114,7 +114,7 @@ class PlantState:
                 IntegratorState.from_dict(d["integrator"]),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise StateError(f"not a plant state: {exc!r} in {sorted(d)}.") from None
+            raise StateError(f"Not a plant state: {exc!r} in {sorted(d)}.") from None
 
 
 class Plant:
@@ -177,7 +177,7 @@ class Plant:
             bad = int(np.flatnonzero(~np.isfinite(u))[0])
             what = "tau" if bad < self.model.nu else "f_ext"
             idx = bad + 1 if bad < self.model.nu else bad - self.model.nu + 1
-            raise StateError(f"input {what}[{idx}] is not finite ({u[bad]})")
+            raise StateError(f"Input {what}[{idx}] is not finite ({u[bad]}).")
         if self.disturbance.active(self.t, h):
             u[self.model.nu :] += self._f_dist
         self.x = self.integrator.advance(self.x, u, h)
@@ -196,7 +196,7 @@ class Plant:
 
     def set_state(self, s: PlantState) -> None:
         if len(s.x) != self.x.size or len(s.y) != self.y.size:
-            raise StateError(f"plant state has {len(s.x)} entries, this plant {self.x.size}.")
+            raise StateError(f"Plant state has {len(s.x)} entries, this plant {self.x.size}.")
         self.integrator.set_state(s.integrator)
         self.t, self.x, self.y = float(s.t), np.array(s.x, dtype=float), np.array(s.y, dtype=float)
         self._rng.state = copy.deepcopy(s.rng)

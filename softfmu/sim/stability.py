@@ -90,9 +90,9 @@ def loop_stability(
     """The sampled loop's eigenvalues at q* (default 0) with the controller state z*
     (default: its current state)."""
     if scheme not in SCHEMES:
-        raise ParameterError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        raise ParameterError(f"Scheme must be one of {SCHEMES}, got {scheme!r}.")
     if not (math.isfinite(h) and h > 0):
-        raise ParameterError(f"h must be > 0 s, got {h!r}")
+        raise ParameterError(f"h must be > 0 s, got {h!r}.")
     n, nc, nu = plant_model.nq, controller.nq, plant_model.nu
     q_star = plant_model._vec(q_star, n, "q_star")
     z = controller.state if z_star is None else np.asarray(z_star, dtype=float).reshape(-1)

@@ -41,7 +41,7 @@ class ChainFrames:
 def forward_kinematics(joints: str, xi: SX) -> ChainFrames:
     """Frames after each joint of the chain ``joints`` (a string over {"R", "P"})."""
     if len(joints) != xi.numel() or set(joints) - {"R", "P"}:
-        raise ParameterError(f"joints must be a string over 'RP' of length {xi.numel()}, got {joints!r}.")
+        raise ParameterError(f"Joints must be a string over 'RP' of length {xi.numel()}, got {joints!r}.")
     o, phi = SX.zeros(2), SX(0)
     origins, angles = [], []
     for j, kind in enumerate(joints):

@@ -126,12 +126,12 @@ def regressor_parts(
         for j, aj in enumerate(a):
             if ca.depends_on(aj, L0):
                 raise ParameterError(
-                    f"mass {mname}: its position is not affine in the rest lengths (L0[{j}])."
+                    f"Mass {mname}: its position is not affine in the rest lengths (L0[{j}])."
                 )
         c = ca.substitute(pm.pos, L0, zeros_L)
         if ca.depends_on(ca.vertcat(c, *a), p):
             raise ParameterError(
-                f"mass {mname}: its position depends on parameters other than the rest lengths."
+                f"Mass {mname}: its position depends on parameters other than the rest lengths."
             )
         live = [j for j in range(n_L) if not a[j].is_zero()]
         ia = {j: vecs.index(a[j]) for j in live}

@@ -43,9 +43,9 @@ class Joint:
 
     def __post_init__(self) -> None:
         if self.kind not in ("R", "P"):
-            raise ParameterError(f"joint kind must be 'R' or 'P', got {self.kind!r}.")
+            raise ParameterError(f"Joint kind must be 'R' or 'P', got {self.kind!r}.")
         if self.axis not in _AXIS_INDEX:
-            raise ParameterError(f"joint axis must be 'x', 'y' or 'z', got {self.axis!r}.")
+            raise ParameterError(f"Joint axis must be 'x', 'y' or 'z', got {self.axis!r}.")
 
     @property
     def unit(self) -> SX:
@@ -96,7 +96,7 @@ class Chain:
         self.links = list(links)
         for link in self.links:
             if not 0 <= link.frame <= len(self.joints):
-                raise ParameterError(f"link frame must be in 0..{len(self.joints)}, got {link.frame}.")
+                raise ParameterError(f"Link frame must be in 0..{len(self.joints)}, got {link.frame}.")
 
     @property
     def n(self) -> int:

@@ -147,12 +147,12 @@ void sf_call_free(sf_call *c)
 static void element_label(const sf_field *f, int idx, char *buf, size_t size)
 {
     switch (f->per) {
-    case SF_PER_SEGMENT: snprintf(buf, size, "segment %d", idx + 1); break;
+    case SF_PER_SEGMENT: snprintf(buf, size, "Segment %d", idx + 1); break;
     case SF_PER_COORDINATE:
-        snprintf(buf, size, "coordinate %d (segment %d, %s)", idx + 1, idx / SF_DOF_PER_SEGMENT + 1,
+        snprintf(buf, size, "Coordinate %d (segment %d, %s)", idx + 1, idx / SF_DOF_PER_SEGMENT + 1,
                  SF_COORDINATE_NAMES[idx % SF_DOF_PER_SEGMENT]);
         break;
-    default: snprintf(buf, size, "component %d", idx + 1); break;
+    default: snprintf(buf, size, "Component %d", idx + 1); break;
     }
 }
 #endif
@@ -172,7 +172,7 @@ int sf_model_params(sf_instance *inst, double *p)
                 char label[96], num[40];
                 element_label(f, k, label, sizeof label);
                 const int unit = f->rule != SF_RULE_FINITE && f->unit[0] != '\0';
-                return sf_fail(inst, "%s: %s must be %s%s%s, got %s", label, f->name, rule_text[f->rule],
+                return sf_fail(inst, "%s: %s must be %s%s%s, got %s.", label, f->name, rule_text[f->rule],
                                unit ? " " : "", unit ? f->unit : "", sf_g(v, num, sizeof num));
             }
             p[at++] = v;

@@ -79,8 +79,8 @@ static int domain_message(sf_instance *inst, int i, const double *x)
     char a[40], b[40];
     const int seg = i / 3;
     return sf_fail(inst,
-                   "segment %d: \xce\xb4L must be > \xe2\x88\x92L0 = %s m (segment length L0 + \xce\xb4L > 0), "
-                   "got \xce\xb4L = %s m",
+                   "Segment %d: \xce\xb4L must be > \xe2\x88\x92L0 = %s m (segment length L0 + \xce\xb4L > 0), "
+                   "got \xce\xb4L = %s m.",
                    seg + 1, sf_g(-inst->s.r.p[SF_P_L0 + seg], a, sizeof a), sf_g(x[i], b, sizeof b));
 #else
     char a[40], b[40];
