@@ -60,8 +60,9 @@ _NOT_GAINS = ("self", "model", "h", "actuation", "q_star")
 
 def gains(kind: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(required, optional) gains of a controller kind, from its class's constructor."""
-    sig = inspect.signature(_CLASSES[kind].__init__)
-    req, opt = [], []
+    sig = inspect.signature(_CLASSES[kind])
+    req: list[str] = []
+    opt: list[str] = []
     for p in sig.parameters.values():
         if p.name in _NOT_GAINS or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
             continue
