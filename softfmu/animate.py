@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from .errors import ParameterError  # noqa: E402
+from .errors import ParameterError, one_of  # noqa: E402
 
 
 def frame_indices(t: np.ndarray, max_frames: int) -> np.ndarray:
@@ -188,7 +188,7 @@ def model_for(kind: str, n: int) -> Any:
     from .models import MODELS
 
     if kind not in MODELS:
-        raise ParameterError(f"Model must be one of {', '.join(MODELS)}, got {kind!r}.")
+        raise ParameterError(one_of("--model", kind, MODELS))
     cls = MODELS[kind]
     values = _starts(plant_spec(kind, n))
     fields = {

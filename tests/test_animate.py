@@ -47,7 +47,9 @@ def test_frame_selection_and_bad_requests(tmp_path: Path) -> None:
         animate(model, t, np.zeros((1001, 1)), tmp_path / "x.avi")
     with pytest.raises(ParameterError, match=r"q must be \(1001, 1\)"):
         animate(model, t, np.zeros((1001, 2)), tmp_path / "x.gif")
-    with pytest.raises(ParameterError, match="^Model must be one of"):
+    with pytest.raises(
+        ParameterError, match="^--model must be one of robot3d, planar, pendulum_affine, pendulum_pcc, got"
+    ):
         model_for("octopus", 1)
 
 

@@ -160,7 +160,7 @@ def test_grids_form_a_full_factorial() -> None:
         ({"target": {"scenario": "planar"}, "criteria": [{"metric": "rms_e"}]}, "needs exactly one of"),
         ({"target": {"scenario": "planar", "backend": "gpu"}}, "backend must be one of"),
         ({"target": {"scenario": "planar"}, "runs": 0}, "Runs must be a positive integer"),
-        ({"target": {"scenario": "planar"}, "colour": 1}, "Unknown top-level keys"),
+        ({"target": {"scenario": "planar"}, "colour": 1}, "Unknown top-level key 'colour'. Top-level keys: "),
     ],
 )
 def test_bad_campaign_files_are_refused_with_the_reason(data: dict[str, Any], needle: str) -> None:

@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from ..cliutil import read_toml
-from ..errors import ParameterError
+from ..errors import ParameterError, unknown_name
 
 BACKENDS = ("fmu", "native", "monolithic", "ssp")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice", "index", "grid")
@@ -389,15 +389,13 @@ class CampaignSpec:
 def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None) -> CampaignSpec:
     """A :class:`CampaignSpec` from the file's tables (see the module docstring)."""
     where = f"campaign {path or name!r}"
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise _fail(where, f"Unknown top-level keys {unknown}; known: {sorted(_TOP_KEYS)}.")
+    for key in sorted(set(data) - _TOP_KEYS):
+        raise _fail(where, unknown_name("top-level key", key, _TOP_KEYS))
     tgt = data.get("target")
     if not isinstance(tgt, dict):
         raise _fail(where, 'Missing table [target] (scenario = "…" or ssp = "…").')
-    unknown = sorted(set(tgt) - _TARGET_KEYS)
-    if unknown:
-        raise _fail(where, f"[target]: unknown keys {unknown}; known: {sorted(_TARGET_KEYS)}.")
+    for key in sorted(set(tgt) - _TARGET_KEYS):
+        raise _fail(where, unknown_name("key", key, _TARGET_KEYS, "[target]"))
     if ("scenario" in tgt) == ("ssp" in tgt):
         raise _fail(where, "[target] needs exactly one of scenario or ssp.")
     backend = tgt.get("backend", "ssp" if "ssp" in tgt else "fmu")
@@ -456,9 +454,8 @@ def parse(data: dict[str, Any], name: str = "campaign", path: str | None = None)
     if not isinstance(crit, list):
         raise _fail(where, "Criteria must be an array of tables ([[criteria]]).")
     windows = data.get("metrics", {})
-    bad = sorted(set(windows) - {"t_transient", "t_recover", "t_dist"})
-    if bad:
-        raise _fail(where, f"[metrics]: unknown keys {bad}; known: t_transient, t_recover, t_dist.")
+    for key in sorted(set(windows) - {"t_transient", "t_recover", "t_dist"}):
+        raise _fail(where, unknown_name("key", key, ("t_transient", "t_recover", "t_dist"), "[metrics]"))
     store = data.get("store", {})
     max_samples = store.get("max_samples", 1000)
     if not (isinstance(max_samples, int) and max_samples >= 2):

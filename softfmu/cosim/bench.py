@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import tempdirs
 from ..cliutil import emit_result, parse_result
-from ..errors import FMUError, ParameterError
+from ..errors import FMUError, ParameterError, did_you_mean
 
 #: (system, parameter set) pairs measured by default
 RUNS = (
@@ -49,8 +49,11 @@ def select_runs(names: list[str]) -> tuple[tuple[str, str], ...]:
         name, _, set_name = item.partition(":")
         hits = [r for r in RUNS if r[0] == name and (not set_name or r[1] == set_name)]
         if not hits:
-            known = ", ".join(f"{s}:{p}" for s, p in RUNS)
-            raise ParameterError(f"Bench: --system {item!r} is none of the measured runs ({known}).")
+            known = [f"{s}:{p}" for s, p in RUNS]
+            raise ParameterError(
+                f"softfmu bench --system {item!r} is none of the measured runs."
+                f"{did_you_mean(item, [*known, *(s for s, _ in RUNS)])} Runs: {', '.join(known)}."
+            )
         out.extend(h for h in hits if h not in out)
     return tuple(out)
 
@@ -210,7 +213,7 @@ def _print_row(r: dict[str, Any]) -> None:
 def main_cosim(args: Any = None) -> None:
     runs = int(getattr(args, "runs", 3))
     if runs < 1:
-        raise ParameterError(f"Bench: --runs must be >= 1, got {runs}.")
+        raise ParameterError(f"softfmu bench --runs must be >= 1, got {runs}.")
     selected = select_runs(getattr(args, "system", None) or [])
     print("SSPs through the FMUs and the softfmu master (one fresh process per run, whole experiment)")
     print("against the library's monolithic run of the same scenario (same sampling, same results);")

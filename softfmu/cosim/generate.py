@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from lxml import etree
 
-from ..errors import GenerationError
+from ..errors import GenerationError, unknown_name
 from ..fileio import atomic_path
 from ..fmu.spec import REFERENCE_KINDS, VELOCITY_ERRORS, FmuSpec, controller_spec, plant_spec, reference_spec
 from ..runtime.integrator import IntegratorSettings
@@ -90,7 +90,7 @@ def system(name: str) -> SystemSpec:
     for s in SYSTEMS:
         if s.name == name:
             return s
-    raise GenerationError(f"Unknown system {name!r}; systems: {', '.join(s.name for s in SYSTEMS)}.")
+    raise GenerationError(unknown_name("system", name, (s.name for s in SYSTEMS)))
 
 
 def parameter_sets(spec: SystemSpec) -> dict[str, tuple[str, ...]]:

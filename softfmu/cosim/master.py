@@ -430,7 +430,7 @@ def _layout(
         if v.type == "Real" and (record is None or _pattern_match(f"{c}.{v.name}", record))
     ]
     if record is not None and not rec_names:
-        raise SSPError(f"Record: no Real output matches {list(record)}.")
+        raise SSPError(f"The record patterns {list(record)} match no Real output.")
     needed: dict[str, dict[str, None]] = {c: {} for c in names}
     for full in rec_names:
         c, _, v = full.partition(".")
