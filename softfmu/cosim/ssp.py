@@ -413,7 +413,8 @@ def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = F
                 offset = _float(t.get("offset"), f"{shown}:{line}: offset", 0.0) or 0.0
             elif local.endswith("MappingTransformation"):
                 raise SSPError(
-                    f"{shown}:{line}: The element ssc:{local} is not supported (only ssc:LinearTransformation)."
+                    f"{shown}:{line}: The element ssc:{local} is not supported"
+                    " (only ssc:LinearTransformation)."
                 )
         connections.append(
             Connection(se, c.get("startConnector", ""), ee, c.get("endConnector", ""), factor, offset, line)
