@@ -264,3 +264,20 @@ def test_info_gives_the_unit_of_every_element(
     rc, out, _ = cli(capsys, "info", str(ssps / "robot3d.ssp"))
     assert rc == 0 and "variant 'point_mass' (scenario variants: point_mass)" in out
     assert re.search(r"^    k\[3,6,9,12\] +Real +N/m ", out, re.M)
+
+
+def test_run_of_a_missing_ssp_names_the_system_meant(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ssp").mkdir()
+    (tmp_path / "ssp" / "pendulum_pcc.ssp").write_bytes(b"")  # built systems are archives in ssp/
+    rc, _, err = cli(capsys, "run", "pendulum")
+    assert rc == 1
+    assert err == (
+        "softfmu: error: pendulum: No such SSP (give an .ssp archive, a folder with SystemStructure.ssd, "
+        "or an .ssd file). Did you mean 'ssp/pendulum_pcc.ssp'? Systems (softfmu list): planar, "
+        "pendulum_affine, pendulum_pcc, robot3d.\n"
+    )
+    rc, _, err = cli(capsys, "run", "robot3d")  # not built here: no suggestion of a missing file
+    assert rc == 1 and "Did you mean" not in err and err.count("\n") == 1

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..cliutil import parse_assignments, quiet_option, time_options, variant_option
-from ..errors import SoftFMUError
+from ..errors import SoftFMUError, did_you_mean
 from ..variables import split_index
 from .ssp import MAX_STEPS, SSPError
 
@@ -195,8 +195,24 @@ def _run_ssp(args: argparse.Namespace, path: Path, label: str, variant: str | No
     )
 
 
+def _no_such_ssp(path: Path) -> SSPError:
+    """A path that does not exist, with the built system it probably means (ssp/planar.ssp for
+    "planar", ssp/pendulum_pcc.ssp for "pendulum")."""
+    from .generate import SYSTEMS
+
+    built = {s.name: Path("ssp") / f"{s.name}.ssp" for s in SYSTEMS}
+    hit = did_you_mean(path.name.removesuffix(".ssp"), built).removeprefix(" Did you mean ").strip("'?")
+    hint = f" Did you mean {str(built[hit])!r}?" if hit in built and built[hit].exists() else ""
+    return SSPError(
+        f"{path}: No such SSP (give an .ssp archive, a folder with SystemStructure.ssd, or an .ssd "
+        f"file).{hint} Systems (softfmu list): {', '.join(built)}."
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     path = Path(args.ssp)
+    if not path.exists():
+        raise _no_such_ssp(path)
     label = path.name.removesuffix(".ssp")
     variant = one_variant(args)
     printer = _Printer(args.verbose)
