@@ -57,7 +57,7 @@ def test_the_run_commands_spell_the_same_ideas_the_same_way() -> None:
         assert opts["variant"] == {"-v", "--variant"}, name
         assert opts["stop_time"] == {"--stop-time"} and opts["step_size"] == {"--step-size"}, name
         assert opts["quiet"] == {"-q", "--quiet"}, name
-        assert opts["out"] == {"--out"}, name
+        assert opts["out"] == {"--out"} and opts["set"] == {"--set"}, name
     for sub in ("compare", "accuracy"):
         opts = options(subparsers(top["scenario"])[sub])
         assert opts["variant"] == {"-v", "--variant"} and opts["stop_time"] == {"--stop-time"}, sub
@@ -183,6 +183,14 @@ def test_campaign_overrides_variant_and_times(tmp_path: Path) -> None:
     assert (
         spec.target.variants == ("high",) and spec.target.stop_time == 2.0 and spec.target.step_size is None
     )
+    smoke = str(root / "campaigns/smoke_planar.toml")
+    assert _load(parse(["campaign", smoke, "--set", "controller.Lambda=3"])).overrides == {
+        "controller.Lambda": 3
+    }
+    with pytest.raises(
+        Exception, match=r"^--set plant\.params\.m: the campaign file varies plant\.params\.m in"
+    ):
+        _load(parse(["campaign", smoke, "--set", "plant.params.m=1"]))
     ssp = tmp_path / "c.toml"
     ssp.write_text('name = "c"\n[target]\nssp = "ssp/planar.ssp"\n', encoding="utf-8")
     assert _load(parse(["campaign", str(ssp), "-v", "push"])).target.parameter_set == "push"

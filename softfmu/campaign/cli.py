@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..cliutil import quiet_option, time_options, variant_option
+from ..cliutil import parse_assignments, quiet_option, time_options, variant_option
 from ..errors import ParameterError
 
 
@@ -33,6 +33,13 @@ def add_commands(sub: Any) -> None:
     c.add_argument("--runs", type=int, help="override the file's number of runs (per grid point)")
     variant_option(c, "override the target's variants (an SSP target: its one parameter set)")
     time_options(c, "the target's")
+    c.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a fixed value for every run, added to the file's [overrides] (e.g. controller.Lambda=3)",
+    )
     c.add_argument(
         "--restart",
         action="store_true",
@@ -75,7 +82,14 @@ def _load(args: argparse.Namespace) -> Any:
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"--{option.replace('_', '-')} must be > 0 s, got {value!r}.")
             t = replace(t, **{option: value})
-    return replace(spec, target=t)
+    fixed = parse_assignments(args.set, "KEY=VALUE (TOML value)", strings=t.ssp is not None)
+    for key in fixed:
+        if any(d.key == key for d in spec.parameters):
+            raise ParameterError(
+                f"--set {key}: the campaign file varies {key} in [parameters]; a key is varied or "
+                "fixed, not both."
+            )
+    return replace(spec, target=t, overrides={**spec.overrides, **fixed})
 
 
 def _campaign(args: argparse.Namespace) -> int:
