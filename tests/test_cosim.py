@@ -426,14 +426,14 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
     pend = str(ssps / "pendulum_pcc.ssp")
     cases = [
         (["run", str(tmp_path / "nowhere.ssp")], "No such SSP"),
-        (["run", str(b["invalid_xml"])], "invalid XML"),
+        (["run", str(b["invalid_xml"])], "Invalid XML: Premature end of data"),
         (["run", str(b["no_variable"])], "has no connector 'torque[1]'"),
         (["run", str(b["undeclared"])], "connector 'tau_x' is not a variable of Plant_pendulum_pcc.fmu"),
         (["run", str(b["type_mismatch"])], "Type mismatch: connector reference.q_d[1] is declared Integer"),
         (["run", str(b["unconnected"])], "Unconnected input(s) of 'plant': f_ext[2] (every input must be"),
         (
-            ["run", pend, "-v", "k5"],
-            "The SSP has no variant (parameter set) 'k5'. Did you mean 'k4'? Variants: k4, nominal.",
+            ["run", pend, "-v", "k44"],
+            "The SSP has no variant (parameter set) 'k44'. Did you mean 'k4'? Variants: k4, nominal.",
         ),
         (["run", pend, "-p", "k5"], "The SSP has no variant (parameter set) 'k5'."),  # the old spelling
         (["run", pend, "--set", "plant.m[1]=-1", "--stop-time", "0.1"], "m must be > 0 kg, got -1"),
@@ -443,7 +443,7 @@ def test_malformed_input_gives_a_message_and_exit_status(ssps: Path, tmp_path: P
         ),
         (["run", pend, "--set", "plant.q[1]=1"], "plant.q[1] is an output and cannot be set"),
         (["run", pend, "--stop-time", "0.013"], "whole number"),
-        (["validate", str(b["type_mismatch"])], "type mismatch"),
+        (["validate", str(b["type_mismatch"])], "Type mismatch"),
         (["info", str(tmp_path / "nowhere.fmu")], "No such FMU."),
         (
             ["run", pend, "--algorithm", "gauss-seidel", "--order", "plant,controller"],
