@@ -118,7 +118,8 @@ class DaskPool:
         except (OSError, TimeoutError) as exc:
             from ..errors import ParameterError
 
-            raise ParameterError(f"Cannot reach the Dask scheduler at {address!r}: {exc}.") from exc
+            why = str(exc).rstrip(".")
+            raise ParameterError(f"Cannot reach the Dask scheduler at {address!r}: {why}.") from exc
         threads = sum(self.client.nthreads().values())
         if threads < 1:
             self.client.wait_for_workers(1, timeout=connect_timeout)

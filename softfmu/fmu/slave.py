@@ -483,7 +483,7 @@ def make_reference(get: Values) -> Reference:
         try:
             chans.append(ReferenceChannel(REFERENCE_KINDS[int(k)], **args))
         except ValueError as exc:
-            raise ParameterError(f"Channel {j + 1}: {exc}.") from None
+            raise ParameterError(f"Channel {j + 1}: {str(exc).rstrip('.')}.") from None
     return Reference(chans)
 
 
