@@ -446,7 +446,8 @@ def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None
     bad = tmp_path / "bad.toml"
     bad.write_text('[target]\nscenario = "nowhere"\n', encoding="utf-8")
     r = subprocess.run([*cmd[:4], str(bad)], capture_output=True, text=True, cwd=ROOT, timeout=60)
-    assert r.returncode == 1 and "softfmu: error:" in r.stderr and "unknown scenario" in r.stderr
+    assert r.returncode == 1 and "softfmu: error:" in r.stderr
+    assert "Unknown scenario 'nowhere'. Scenarios: pendulum, planar, robot3d." in r.stderr
     assert "Traceback" not in r.stderr
 
 
