@@ -24,21 +24,32 @@ def test_every_scenario_and_variant_builds() -> None:
 
 
 def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(ParameterError, match="unknown scenario 'nope'"):
+    with pytest.raises(
+        ParameterError, match=r"^Unknown scenario 'nope'\. Scenarios: pendulum, planar, robot3d\.$"
+    ):
         load("nope")
-    with pytest.raises(ParameterError, match="has no variant 'x'; variants"):
+    with pytest.raises(
+        ParameterError, match=r"^Scenario 'planar' has no variant 'x'\. Variants: continuous, high,"
+    ):
         load("planar", ["x"])
-    with pytest.raises(ParameterError, match="'nosuch' is not a table"):
+    with pytest.raises(
+        ParameterError,
+        match=r"^Override 'nosuch\.value': the scenario has no table 'nosuch'\. Tables: controller,",
+    ):
         load("planar", overrides={"nosuch.value": 1})
     bad = tmp_path / "bad.toml"
     bad.write_text("[plant\nmodel = 1", encoding="utf-8")
     with pytest.raises(ParameterError, match="is not valid TOML"):
         load(bad)
-    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['mass'\]"):
+    with pytest.raises(
+        ParameterError,
+        match=r"^Scenario 'planar': \[plant\.params\] \(planar\) has no parameter 'mass'\. "
+        r"Parameters: L0, beta, g, k, m\.$",
+    ):
         load("planar", overrides={"plant.params.mass": 1.0}).plant_params()
     with pytest.raises(ParameterError, match="plant.model must be one of"):
         load("planar", overrides={"plant.model": "robot9d"}).plant_model()
-    with pytest.raises(ParameterError, match=r"segment 2: m must be > 0 kg, got -1"):
+    with pytest.raises(ParameterError, match=r"^Segment 2: m must be > 0 kg, got -1\.$"):
         load("planar", overrides={"plant.params.m": [0.01, -1.0, 0.01, 0.01]}).plant_params()
     with pytest.raises(ParameterError, match="controller.kind must be one of"):
         load("planar", overrides={"controller.kind": "fuzzy"}).controller()
@@ -157,7 +168,7 @@ def test_accuracy_study_measures_what_it_says(tmp_path) -> None:  # type: ignore
     cmd = ["scenario", "accuracy", "planar", "--set", "experiment.stop=1.0", "--out", str(tmp_path)]
     assert cli_main(cmd) == 0
     assert {f.name for f in tmp_path.iterdir()} == {f"planar_accuracy.{e}" for e in ("md", "json", "png")}
-    with pytest.raises(ParameterError, match="accuracy: rtol must be > 0, got -1"):
+    with pytest.raises(ParameterError, match="^Accuracy: rtol must be > 0, got -1"):
         accuracy("planar", (), [(-1.0, 1e-6)], overrides=over)
     assert cli_main(["scenario", "accuracy", "planar", "--point", "1e-6"]) == 1
 

@@ -51,7 +51,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         timings["import_s"] = time.perf_counter() - t0
         res = run_ssp_job(job, timings)
     else:
-        raise ParameterError(f"job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
+        raise ParameterError(f"Job kind must be 'ssp' or 'monolithic', got {job['kind']!r}.")
     t1 = time.perf_counter()
     w = job["windows"]
     m = metrics(res, w["t_transient"], w.get("t_dist", math.inf), w["t_recover"])

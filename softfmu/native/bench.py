@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import BuildError
+
 
 def _interleaved(
     fns: dict[str, Callable[[], None]], number: int, rounds: int
@@ -178,7 +180,7 @@ def main_native(args: Any) -> None:
         native_ssp / "robot3d.ssp",
     ):
         if not need.exists():
-            raise SystemExit(f"softfmu bench --native: {need} is missing; run `softfmu build` first")
+            raise BuildError(f"softfmu bench --native: {need} is missing; run softfmu build first.")
     if getattr(args, "breakdown", False):
         main_breakdown(native_ssp, getattr(args, "system", None) or [], max(3, args.repeat))
         return

@@ -14,12 +14,13 @@ import numpy as np
 from ..cliutil import parse_assignments, read_toml
 from ..control import LQR, ComputedTorque, PDPlus, Reference, ReferenceChannel, SlotineLi
 from ..control.slotine_li import Controller
-from ..errors import ParameterError
+from ..errors import ParameterError, unknown_name
 from ..models import MODELS, Model
 from ..params import ModelParams
 from ..runtime.integrator import IntegratorSettings
 from ..sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
 from ..sim.plant import Disturbance, Noise, Plant
+from .keys import TABLES, check
 
 DATA = Path(__file__).with_name("data")
 CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
@@ -40,9 +41,13 @@ def available() -> list[str]:
 def _set_dotted(d: dict[str, Any], key: str, value: Any, where: str) -> None:
     parts = key.split(".")
     node = d
-    for p in parts[:-1]:
+    for i, p in enumerate(parts[:-1]):
+        if p in TABLES and i > 0 and p not in node:
+            node[p] = {}  # e.g. controller.nominal.m on a scenario without a [controller.nominal]
         if not isinstance(node.get(p), dict):
-            raise ParameterError(f"{where}: override {key!r}: {p!r} is not a table of the scenario")
+            tables = [k for k, v in node.items() if isinstance(v, dict) and k != "variants"]
+            owner = f"{where} {key!r}: " + (f"[{'.'.join(parts[:i])}]" if i else "the scenario")
+            raise ParameterError(unknown_name("table", p, tables, owner))
         node = node[p]
     node[parts[-1]] = value
 
@@ -58,27 +63,28 @@ def load(
     if not path.suffix:
         path = DATA / f"{name}.toml"
         if not path.exists():
-            raise ParameterError(f"unknown scenario {str(name)!r}; available: {available()}")
+            raise ParameterError(unknown_name("scenario", str(name), available()))
     data = read_toml(path, "scenario file")
     known = data.get("variants", {})
     for v in variants:
         if v not in known:
-            raise ParameterError(f"scenario {path.stem!r} has no variant {v!r}; variants: {sorted(known)}")
+            raise ParameterError(unknown_name("variant", v, known, f"Scenario {path.stem!r}"))
         for key, value in known[v].items():
-            _set_dotted(data, key, value, f"variant {v!r}")
+            _set_dotted(data, key, value, f"Variant {v!r}, key")
     for key, value in (overrides or {}).items():
-        _set_dotted(data, key, value, "overrides")
+        _set_dotted(data, key, value, "Override")
+    check(path.stem, data)
     return Scenario(path.stem, data, tuple(variants))
 
 
 def _params(cls: type[ModelParams], n: int, values: dict[str, Any], where: str) -> ModelParams:
     names = {f.name for f in cls.FIELDS}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ParameterError(f"{where}: unknown parameter(s) {unknown}; known: {sorted(names)}")
+    for key in values:
+        if key not in names:
+            raise ParameterError(unknown_name("parameter", key, names, where))
     missing = sorted(names - set(values))
     if missing:
-        raise ParameterError(f"{where}: missing parameter(s) {missing}")
+        raise ParameterError(f"{where} lacks the parameter(s) {', '.join(missing)}.")
     return cls.from_values(n, values)
 
 
@@ -87,7 +93,7 @@ def _vector(value: Any, size: int, where: str) -> np.ndarray:
     if a.size == 1:
         a = np.full(size, a[0])
     if a.size != size:
-        raise ParameterError(f"{where} must have 1 or {size} entries, got {a.size}")
+        raise ParameterError(f"{where} must have 1 or {size} entries, got {a.size}.")
     return a
 
 
@@ -101,13 +107,13 @@ def per_column(spec: dict[str, Any], columns: list[str], pi_nominal: np.ndarray)
     elif "relative" in spec:
         out = float(spec["relative"]) * np.asarray(pi_nominal, dtype=float) ** 2
     else:
-        raise ParameterError(f"controller.K_pi table needs 'default' or 'relative', got keys {sorted(spec)}")
+        raise ParameterError(f"controller.K_pi table needs 'default' or 'relative', got keys {sorted(spec)}.")
     for key, value in spec.items():
         if key in ("default", "relative"):
             continue
         hit = np.array([key in c for c in columns])
         if not hit.any():
-            raise ParameterError(f"controller.K_pi: no regressor column name contains {key!r}")
+            raise ParameterError(f"controller.K_pi: no regressor column name contains {key!r}.")
         out[hit] = float(value)
     return out
 
@@ -122,7 +128,7 @@ class Scenario:
     def _section(self, key: str) -> dict[str, Any]:
         sec = self.data.get(key)
         if not isinstance(sec, dict):
-            raise ParameterError(f"scenario {self.name!r}: missing table [{key}]")
+            raise ParameterError(f"Scenario {self.name!r}: missing table [{key}].")
         return sec
 
     @property
@@ -135,7 +141,7 @@ class Scenario:
         for key in ("step", "stop"):
             v = exp.get(key)
             if not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}")
+                raise ParameterError(f"Scenario {self.name!r}: experiment.{key} must be > 0 s, got {v!r}.")
         return exp
 
     @property
@@ -145,7 +151,7 @@ class Scenario:
         loop = self.experiment.get("loop", "sampled")
         if loop not in LOOPS:
             raise ParameterError(
-                f"scenario {self.name!r}: experiment.loop must be one of {LOOPS}, got {loop!r}"
+                f"Scenario {self.name!r}: experiment.loop must be one of {LOOPS}, got {loop!r}."
             )
         return str(loop)
 
@@ -162,7 +168,7 @@ class Scenario:
         v = self.experiment.get("record_every", 1)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ParameterError(
-                f"scenario {self.name!r}: experiment.record_every must be a positive integer, got {v!r}"
+                f"Scenario {self.name!r}: experiment.record_every must be a positive integer, got {v!r}."
             )
         return v
 
@@ -179,7 +185,7 @@ class Scenario:
         kind = self._section(section).get("model")
         if kind not in MODELS:
             raise ParameterError(
-                f"scenario {self.name!r}: {section}.model must be one of {sorted(MODELS)}, got {kind!r}"
+                f"Scenario {self.name!r}: {section}.model must be one of {sorted(MODELS)}, got {kind!r}."
             )
         return MODELS[kind]
 
@@ -197,7 +203,7 @@ class Scenario:
         sec = self._section("reference")
         chans = sec.get("channels")
         if not isinstance(chans, list) or not chans:
-            raise ParameterError(f"scenario {self.name!r}: reference.channels must be a non-empty list")
+            raise ParameterError(f"Scenario {self.name!r}: reference.channels must be a non-empty list.")
         return Reference([ReferenceChannel(**ch) for ch in chans])
 
     def initial_state(self, model: Model) -> tuple[np.ndarray, np.ndarray]:
@@ -245,7 +251,7 @@ class Scenario:
         values.update(sec.get("nominal", {}))
         factor = float(sec.get("nominal_error", 1.0))
         if not (math.isfinite(factor) and factor > 0):
-            raise ParameterError(f"controller.nominal_error must be > 0, got {factor!r}")
+            raise ParameterError(f"controller.nominal_error must be > 0, got {factor!r}.")
         for f in cls.FIELDS:
             if f.name != "g" and f.name in values:
                 values[f.name] = np.asarray(values[f.name], float) * factor
@@ -273,12 +279,12 @@ class Scenario:
                 return ComputedTorque(model, g["Kp"], g["Kv"])
             if kind == "lqr":
                 return LQR(model, self.h, **{k: g[k] for k in ("Q_q", "Q_qd", "R") if k in g})
-        except (TypeError, KeyError) as exc:
+        except KeyError as exc:  # keys.check has named unknown gains and missing required ones
             raise ParameterError(
-                f"scenario {self.name!r}: controller {kind!r}: bad or missing gain ({exc})"
-            ) from exc
+                f"Scenario {self.name!r}: controller {kind!r} needs the gain {exc.args[0]} (not given)."
+            ) from None
         raise ParameterError(
-            f"scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}"
+            f"Scenario {self.name!r}: controller.kind must be one of {CONTROLLERS}, got {kind!r}."
         )
 
     def with_controller(self, kind: str, **gains: Any) -> Scenario:
@@ -302,14 +308,14 @@ class Scenario:
         exp = self.experiment
         loop = loop or self.loop
         if loop not in LOOPS:
-            raise ParameterError(f"loop must be one of {LOOPS}, got {loop!r}")
+            raise ParameterError(f"Loop must be one of {LOOPS}, got {loop!r}.")
         if loop == "continuous":
             from ..sim.continuous import simulate_continuous
 
             ctrl = self.controller()
             if not isinstance(ctrl, SlotineLi):
                 raise ParameterError(
-                    f"scenario {self.name!r}: the continuous loop needs controller.kind slotine_li or pd"
+                    f"Scenario {self.name!r}: the continuous loop needs controller.kind slotine_li or pd."
                 )
             res = simulate_continuous(
                 self.plant(), ctrl, self.reference(), self.h, self.t_end, self.loop_settings(), progress
