@@ -82,6 +82,8 @@ _WHERE: dict[str, str] = {
     "GenerationError": "errors",
     "FMUError": "errors",
     "FMUCallError": "errors",
+    "StoreError": "errors",
+    "CampaignLocked": "errors",
 }
 #: public names that are another name in their module
 _ALIAS = {
@@ -100,6 +102,7 @@ __all__ = [
     "available_scenarios",
     "build_fmus",
     "BuildError",
+    "CampaignLocked",
     "ClosedLoopResult",
     "ComputedTorque",
     "Controller",
@@ -150,6 +153,7 @@ __all__ = [
     "SoftFMUError",
     "SoftRobot3D",
     "SSPError",
+    "StoreError",
     "StateError",
 ]
 

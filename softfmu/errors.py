@@ -57,6 +57,15 @@ class FMUError(SoftFMUError, RuntimeError):
     """An FMU failed while it ran (it could not be instantiated, initialized or stepped)."""
 
 
+class StoreError(SoftFMUError, OSError):
+    """Stored data (a campaign folder's index or series, a run's recorded rows) cannot be read
+    or written (the message says which)."""
+
+
+class CampaignLocked(SoftFMUError, RuntimeError):
+    """The campaign folder is in use by another live process (the message names it)."""
+
+
 class FMUCallError(FMUError):
     """An FMI function returned a status that stops the run.
 

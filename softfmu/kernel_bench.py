@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from .errors import BuildError
 from .params import Robot3DParams
 from .runtime.cache import KernelSet
 from .runtime.kernel import Function
@@ -63,7 +64,7 @@ def run(segments: list[int], rounds: int, lagrangian_max: int) -> dict[tuple[int
         if other is not None and other is not fn:
             a, b = fn.outputs[0], other.outputs[0]
             if np.abs(a - b).max() > 1e-9 * max(1.0, np.abs(b).max()):
-                raise RuntimeError(f"{kind} n={n} {key} disagrees with robot3d")
+                raise BuildError(f"The {kind} n={n} {key} kernel disagrees with robot3d's.")
     times: dict[tuple[int, str, str], list[float]] = {k: [] for k in fns}
     for _ in range(rounds):
         for k, fn in fns.items():

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import tempdirs
+from .errors import StoreError
 
 CHUNK_BYTES = 1 << 20  # the writer's chunk
 BLOCK_ROWS = 1 << 18  # rows per block of the chunked readers (metrics, thinning)
@@ -55,8 +56,7 @@ class RowWriter:
 
     def drop_last(self) -> None:
         """Forget the row last given by :meth:`row` (not filled in after all)."""
-        if self.n_buf == 0:
-            raise ValueError("no unflushed row to drop")
+        assert self.n_buf > 0, "no unflushed row to drop"
         self.n_buf -= 1
 
     def flush(self) -> None:
@@ -122,7 +122,7 @@ class RowFile:
         size = (stop - start) * self.width * 8
         data = os.pread(self._file.fileno(), size, start * self.width * 8)
         if len(data) != size:
-            raise OSError(f"recorded rows: read {len(data)} of {size} bytes")
+            raise StoreError(f"Recorded rows: read {len(data)} of {size} bytes.")
         return np.frombuffer(data, dtype=np.float64).reshape(stop - start, self.width)
 
     def blocks(self, rows: int = BLOCK_ROWS) -> Iterator[tuple[int, np.ndarray]]:

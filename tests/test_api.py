@@ -39,6 +39,8 @@ def test_every_error_is_a_softfmu_error_and_its_builtin() -> None:
         errors.BuildError: RuntimeError,
         errors.FMUError: RuntimeError,
         errors.FMUCallError: RuntimeError,
+        errors.StoreError: OSError,
+        errors.CampaignLocked: RuntimeError,
     }
     classes = [v for v in vars(errors).values() if isinstance(v, type) and issubclass(v, Exception)]
     assert set(classes) == {errors.SoftFMUError, *family}

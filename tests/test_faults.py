@@ -297,7 +297,7 @@ def test_archive_size_limits_and_damaged_deflate_data(
         pass
     from softfmu.cosim import run_ssp
 
-    with pytest.raises(SSPError, match="damaged SSP archive"):  # the Python API: SSPError, not zlib.error
+    with pytest.raises(SSPError, match="Damaged SSP archive"):  # the Python API: SSPError, not zlib.error
         run_ssp(broken, log=None)
     ssd = folder / "SystemStructure.ssd"  # a schema violation: SSPError, not lxml's exception
     ssd.write_text(ssd.read_text(encoding="utf-8").replace("<ssd:System ", "<ssd:System bogus='1' ", 1))
@@ -534,8 +534,8 @@ def test_validate_initializes_the_parameter_sets(
     rc, out, err = cli(capsys, "validate", str(nan), str(negative), str(ssps / "pendulum_pcc"))
     assert rc == 1 and "2 of 3 invalid" in err
     assert f"{nan}: 1 problem:\n  parameter set 'nominal': component 'plant' does not initialize: " in out
-    assert "segment 1: m must be a finite number > 0 kg, got nan" in out
-    assert "segment 1: m must be > 0 kg, got -1" in out
+    assert "Segment 1: m must be a finite number > 0 kg, got nan." in out
+    assert "Segment 1: m must be > 0 kg, got -1." in out
     assert f"{ssps / 'pendulum_pcc'}: ok" in out
 
 
@@ -547,9 +547,9 @@ def test_a_bad_mass_reads_the_same_in_the_library_and_both_fmu_kinds(ssp_folders
     if len(ssp_folders) < 2:
         pytest.skip("no native FMUs on this platform")
     for value, text in (
-        (math.nan, "segment 1: m must be a finite number > 0 kg, got nan"),
-        (-math.inf, "segment 1: m must be a finite number > 0 kg, got -inf"),
-        (-1.0, "segment 1: m must be > 0 kg, got -1"),
+        (math.nan, "Segment 1: m must be a finite number > 0 kg, got nan."),
+        (-math.inf, "Segment 1: m must be a finite number > 0 kg, got -inf."),
+        (-1.0, "Segment 1: m must be > 0 kg, got -1."),
     ):
         with pytest.raises(ParameterError) as lib:
             Robot3DParams.uniform(1).replace(m=[value])
@@ -562,7 +562,7 @@ def test_a_bad_mass_reads_the_same_in_the_library_and_both_fmu_kinds(ssp_folders
                     overrides={"plant.m[1]": value},
                     log=None,
                 )
-            assert str(fmu.value).endswith(f"initialization failed: {text}"), (folder, str(fmu.value))
+            assert str(fmu.value).endswith(f": {text}"), (folder, str(fmu.value))
 
 
 def test_a_run_that_diverges_at_t0_says_so(

@@ -22,13 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..errors import SoftFMUError
+from ..errors import CampaignLocked
 
 LOCK_NAME = ".lock"
-
-
-class CampaignLocked(SoftFMUError, RuntimeError):
-    """The campaign folder is in use by another live process (the message names it)."""
 
 
 _HELD: dict[Path, list[Any]] = {}  # folder -> [file object, depth]

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .. import fileio
-from ..errors import ParameterError, SoftFMUError
+from ..errors import ParameterError, StoreError
 from ..recording import thin_index
 
 _SCHEMA = """
@@ -332,10 +332,6 @@ def series_file(idx: int) -> str:
 
 def run_name(idx: int) -> str:
     return "the nominal run" if idx < 0 else f"run {idx}"
-
-
-class StoreError(SoftFMUError, OSError):
-    """The campaign folder's stored data cannot be read or written (the message says which)."""
 
 
 # -- time series -------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BuildError
+from ..errors import BuildError, SSPError, unknown_name
 
 
 def _interleaved(
@@ -227,7 +227,7 @@ def main_breakdown(native_ssp: Path, names: list[str], rounds: int) -> None:
     chosen = [n.partition(":")[0] for n in names] or list(known)
     for n in chosen:
         if n not in known:
-            raise SystemExit(f"softfmu bench: --system {n!r} is none of {', '.join(known)}")
+            raise SSPError(unknown_name("system", n, known))
     print(
         f"where an exchange step's time goes: the native systems, {rounds} interleaved rounds "
         f"(master, C loop, instrumented master); load average {os.getloadavg()[0]:.1f} "

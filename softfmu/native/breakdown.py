@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import BuildError, FMUError, SSPError
+
 _TIMER = Path(__file__).resolve().parent / "c" / "timer.c"
 
 
@@ -59,7 +61,7 @@ def timer_library(folder: Path) -> ctypes.CDLL:
     out = folder / "sf_timer.so"
     cc = kcache.compiler()
     if cc is None:
-        raise RuntimeError("no C compiler (set CC): the breakdown times the calls in C")
+        raise BuildError("No C compiler (set CC): the breakdown times the calls in C.")
     subprocess.run(
         [cc, "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-o", str(out), str(_TIMER)],
         check=True,
@@ -123,7 +125,7 @@ def master_loop(p: Prepared) -> tuple[float, float]:
     cpu = time.thread_time() - c0
     writer.discard()
     if status != "ok":
-        raise RuntimeError(f"The master's run ended {status}: {message}")
+        raise FMUError(f"The master's run ended {status} ({message}).")
     return loop_s / p.loop.n_steps, cpu / p.loop.n_steps
 
 
@@ -137,7 +139,7 @@ def c_loop(p: Prepared, lib: ctypes.CDLL) -> tuple[np.ndarray, float, float]:
     cports = (_CPort * len(seq))()
     for cp, port in zip(cports, seq, strict=True):
         if port.linear:
-            raise RuntimeError("the C loop has no linear transformations")
+            raise SSPError("The C loop takes no linear transformations.")
         inst = port.inst
         idx = np.ascontiguousarray(port.in_idx, dtype=np.int64)
         keep.append(idx)
@@ -166,7 +168,7 @@ def c_loop(p: Prepared, lib: ctypes.CDLL) -> tuple[np.ndarray, float, float]:
     if done < n:
         fn = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal")[where[1].value]
         seq[where[0].value].inst.check(fn, where[2].value)  # raises with the FMU's message
-        raise RuntimeError(f"the C loop stopped at step {done}: {fn} discarded")
+        raise FMUError(f"The C loop stopped at step {done}: {fn} discarded.")
     return ns, wall / n, cpu / n
 
 
@@ -178,13 +180,13 @@ def instrumented_loop(p: Prepared) -> dict[str, np.ndarray]:
     seq = [(c, p.ports[c]) for c in p.loop.order]
     M._exchange([x for _, x in seq], p.y)
     if any(port.linear for _, port in seq):
-        raise RuntimeError("the instrumented loop has no linear transformations")
+        raise SSPError("The instrumented loop takes no linear transformations.")
     n, h, t0 = p.loop.n_steps, p.loop.h, p.loop.t0
     keys = [f"{c}.{k}" for c, _ in seq for k in ("step", "read", "write")] + ["record", "step total"]
     out = {k: np.zeros(n, dtype=np.int64) for k in keys}
     rows = np.empty((n + 1, p.rec_idx.size))
     if p.rec_idx.size != p.y.size:
-        raise RuntimeError("the instrumented loop records every output")
+        raise SSPError("The instrumented loop records every output.")
     pc, y = time.perf_counter_ns, p.y
     take = y.take
     t_c, h_c, true = ctypes.c_double(t0), ctypes.c_double(h), ctypes.c_int(1)
@@ -253,7 +255,7 @@ def _library_kernels(
         for key, fn in kernels.items():
             rc = lib.sf_time_kernel(*fn.pointers, calls, ns.ctypes.data)
             if rc != 0:
-                raise RuntimeError(f"kernel {key} failed")
+                raise FMUError(f"Kernel {key} failed.")
             med = float(np.median(ns)) / 1e3
             best[key] = min(best.get(key, med), med)
     out.update(best)

@@ -333,7 +333,7 @@ def add_commands(sub: Any) -> None:
     pp.add_argument(
         "--ssp-dir",
         default="ssp",
-        help="where `softfmu build` put the SSPs (scenario 3 runs through SSP_DIR/native)",
+        help="where softfmu build put the SSPs (scenario 3 runs through SSP_DIR/native)",
     )
     pp.set_defaults(func=_paper)
     sg = ss.add_parser(

@@ -32,6 +32,7 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 
 from .. import ros34pw2 as tab
+from ..errors import GenerationError
 from .lagrangian import Dynamics, Mechanics, dynamics
 from .linalg import chol_factor, chol_solve, chol_solve_factored
 
@@ -153,7 +154,7 @@ def _step(
         stage_in = [Lv, Bs]
     else:  # M = B + diag(hγ D + h²γ² K) factored by the model (D, K diagonal)
         if not (ca.is_equal(K, ca.diag(ca.diag(K))) and ca.is_equal(D, ca.diag(ca.diag(D)))):
-            raise ValueError("a MassOperator needs diagonal K and D")
+            raise GenerationError("A MassOperator needs diagonal K and D.")
         Fx = solver.factor(hg * ca.diag(D) + hg**2 * ca.diag(K))
         start = ca.Function(f"{name}_step_start", [x, u, p, h], [qdd, Fx], cse)
         Fs = SX.sym("F", Fx.numel())
