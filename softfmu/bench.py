@@ -129,6 +129,10 @@ def main_planar_pendulum(args: argparse.Namespace) -> None:
 def main(args: argparse.Namespace) -> int:
     from .cosim.bench import main_cosim  # the scenarios' SSPs through the FMUs and the master
 
+    if getattr(args, "peers", False):
+        from .peers.bench import main_peers
+
+        return main_peers(args)
     if getattr(args, "native", False):
         from .native.bench import main_native
 

@@ -94,6 +94,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NAME[:SET]",
         help="co-simulation: only this system (and parameter set; repeatable), e.g. planar:high",
     )
+    b.add_argument(
+        "--peers",
+        action="store_true",
+        help="only softfmu against SoRoMoX (installs nothing; skipped when SoRoMoX is not importable)",
+    )
+    b.add_argument("--peer-python", help="a Python that can import soromox (default $SOFTFMU_PEER_PYTHON)")
+    b.add_argument("--rounds", type=int, default=5, help="--peers: interleaved rounds per segment count")
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)

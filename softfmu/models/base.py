@@ -14,18 +14,21 @@ import numpy as np
 
 from ..errors import ParameterError, StateError
 from ..params import ModelParams
+from ..runtime import dense
 from ..runtime.cache import Backend, KernelSet
 from ..runtime.integrator import Integrator, IntegratorSettings, IntegratorStats
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """t : (N,) [s]; q, qd : (N, nq); stats: integrator substep counts."""
+    """t : (N,) [s]; q, qd : (N, nq); stats: integrator substep counts; switched: the time
+    ``simulate(method="auto")`` changed from DOPRI5 to ROS34PW2 (None: it did not)."""
 
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
     stats: IntegratorStats
+    switched: float | None = None
 
 
 #: outputs of ``terms`` that are matrices (kept 2-D even when they have one column)
@@ -253,22 +256,37 @@ class Model:
         tau: Any = None,
         f_ext: Any = None,
         settings: IntegratorSettings | None = None,
+        method: str = "auto",
     ) -> Trajectory:
-        """Response to constant inputs, sampled every dt (rows of q, qd = samples)."""
+        """Response to constant inputs, sampled every dt (rows of q, qd = samples).
+
+        The samples come from the method's dense output: the substeps do not end on them
+        (:mod:`softfmu.runtime.dense`).  ``method``: ``"auto"`` (DOPRI5, changing to ROS34PW2
+        for good when its stiffness test fires), ``"dopri5"`` or ``"ros34pw2"``."""
+        dense.check_method(method)
         n_steps = int(round(t_end / dt))
         if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
             raise ParameterError(f"t_end must be a positive multiple of dt, got t_end={t_end}, dt={dt}")
-        integ = self.integrator(settings)
         x = self._x(q0, qd0)
         self.check_state(x)
         u = self._u(tau, f_ext)
-        xs = np.empty((n_steps + 1, 2 * self.nq))
-        xs[0] = x
-        for k in range(n_steps):
-            x = integ.advance(x, u, dt)
-            xs[k + 1] = x
         t = np.arange(n_steps + 1) * dt
-        return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], integ.stats)
+        t[-1] = t_end
+        res = dense.run(
+            self.kernels["step"].clone(),
+            None if method == "ros34pw2" else self.kernels["step_dopri5"].clone(),
+            self.p,
+            x,
+            u,
+            t[1:],
+            settings,
+            method,
+            self.check_domain,
+            self.domain_lower(),
+            self.kernels.driver(),
+        )
+        xs = np.vstack([x, res.xs])
+        return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], res.stats, res.switched)
 
     def check_state(self, x: np.ndarray) -> None:
         """Raise StateError unless x is finite and inside the model's domain."""

@@ -120,3 +120,193 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
     io[0] = h;
     return SF_OK;
 }
+
+/* -- dense output: a whole run over output points, the substeps not ending on them ---------
+ *
+ * softfmu_dense integrates from x at t = 0 to t_out[n_out - 1] and writes x at every output
+ * time t_out[0 .. n_out - 1] (strictly increasing, > 0) into x_out (row by row), by the
+ * method's continuous extension between accepted substeps; only the last substep lands
+ * exactly on the end.  Inputs are held, so nothing forces a substep end in between.
+ *
+ * method 0: ROS34PW2 (`ros`, outputs x_new, err, f0 = ẋ at x): the cubic Hermite interpolant
+ *   of x, ẋ at both ends of the substep (ẋ at its end is the next call's f0; one more call
+ *   after the last substep), order 3 like the method.
+ * method 1: DOPRI5 (`dp`, outputs x_new, err, dense = (r2, r3, r4), stiff = (‖k7 − k6‖²,
+ *   ‖x_new − x6‖²)): its own continuous extension (order 4).
+ * method 2: DOPRI5 with DOPRI5's stiffness test (h ρ > 3.25 on 15 accepted substeps, six
+ *   below it in a row reset the count); once it fires, ROS34PW2 for the rest of the run.
+ *
+ * The error norm, the step-size controller (exponent −1/(embedded order + 1)), h_max, h_min
+ * and the domain check are those of softfmu_advance; max_substeps counts the substeps since
+ * the last output point.  io[0] in: the first substep; out: the proposed next.  io[1] out: the
+ * time of the switch to ROS34PW2 (NAN: none).  io[2..4] as in softfmu_advance.  io[5] out: the
+ * time reached (x holds the state there).  stats[0], stats[1]: accepted, rejected substeps;
+ * stats[2]: output rows written. */
+typedef struct {
+    sf_kernel fn;
+    const double **arg;
+    double **res;
+    sf_int *iw;
+    double *w;
+} sf_kernel_ref;
+
+static double error_norm(const sf_settings *s, const double *x, const double *x_new, const double *err,
+                         double h)
+{
+    const sf_int nx = s->nx, nq = nx / 2;
+    double sum = 0.0;
+    for (sf_int i = 0; i < nx; ++i) {
+        double r;
+        if (s->by_position && i >= nq) {
+            const sf_int j = i - nq;
+            r = h * err[i] / (s->atol + s->rtol * absmax(x[j], x_new[j]));
+        } else {
+            r = err[i] / (s->atol + s->rtol * absmax(x[i], x_new[i]));
+        }
+        sum += r * r;
+    }
+    const double e = sqrt(sum / (double)nx);
+    return isfinite(e) ? e : INFINITY;
+}
+
+/* x(t0 + θh) = (1 − θ) x0 + θ x1 + θ(θ − 1)((1 − 2θ)(x1 − x0) + (θ − 1) h f0 + θ h f1) */
+static void hermite(sf_int nx, double theta, double h, const double *x0, const double *f0,
+                    const double *x1, const double *f1, double *out)
+{
+    for (sf_int i = 0; i < nx; ++i) {
+        const double d = x1[i] - x0[i];
+        out[i] = (1.0 - theta) * x0[i] + theta * x1[i] +
+                 theta * (theta - 1.0) * ((1.0 - 2.0 * theta) * d + (theta - 1.0) * h * f0[i] + theta * h * f1[i]);
+    }
+}
+
+static int call(const sf_kernel_ref *k, sf_int nx, const double *x, double h)
+{
+    memcpy((double *)k->arg[0], x, (size_t)nx * sizeof(double));
+    ((double *)k->arg[3])[0] = h;
+    return k->fn(k->arg, k->res, k->iw, k->w, 0);
+}
+
+int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_settings *s, const double *lower,
+                  sf_int method, const double *t_out, sf_int n_out, double *x, double *x_out, double *io,
+                  sf_int *stats)
+{
+    const sf_int nx = s->nx;
+    const double T = t_out[n_out - 1];
+    double t = 0.0, h = io[0];
+    double x0[nx], f0[nx]; /* the pending ROS34PW2 substep: its start and ẋ there */
+    double t0 = 0.0, h0 = 0.0;
+    int pending = 0, use_dp = method != 0;
+    sf_int j = 0, passed = 0, n_since = 0, stiff_count = 0, nonstiff_count = 0;
+    io[1] = NAN;
+    io[5] = 0.0;
+    while (t < T) {
+        if (++n_since > s->max_substeps) {
+            io[0] = h;
+            io[2] = h;
+            return SF_TOO_MANY;
+        }
+        const int last = h >= (T - t) * (1 - 1e-12);
+        const double h_try = last ? (T - t) : h;
+        const sf_kernel_ref *k = use_dp ? dp : ros;
+        if (call(k, nx, x, h_try) != 0) {
+            io[2] = h_try;
+            return SF_KERNEL;
+        }
+        const double *x_new = k->res[0];
+        if (pending) { /* this call's f0 is ẋ at the end of the pending substep */
+            for (; j < n_out && t_out[j] <= t; ++j)
+                hermite(nx, (t_out[j] - t0) / h0, h0, x0, f0, x, ros->res[2], x_out + j * nx);
+            pending = 0;
+            stats[2] = j;
+        }
+        const double e = error_norm(s, x, x_new, k->res[1], h_try);
+        if (e <= 1.0) {
+            const double t_new = last ? T : t + h_try;
+            if (use_dp) {
+                const double *r = k->res[2];
+                for (; j < n_out && (t_out[j] < t_new || last); ++j) {
+                    double *out = x_out + j * nx;
+                    if (t_out[j] >= T) {
+                        memcpy(out, x_new, (size_t)nx * sizeof(double));
+                        continue;
+                    }
+                    const double th = (t_out[j] - t) / h_try, th1 = 1.0 - th;
+                    for (sf_int i = 0; i < nx; ++i)
+                        out[i] = x[i] + th * ((x_new[i] - x[i]) +
+                                              th1 * (r[i] + th * (r[nx + i] + th1 * r[2 * nx + i])));
+                }
+                stats[2] = j;
+            } else if (j < n_out && t_out[j] < t_new) {
+                memcpy(x0, x, (size_t)nx * sizeof(double));
+                memcpy(f0, ros->res[2], (size_t)nx * sizeof(double));
+                t0 = t;
+                h0 = h_try;
+                pending = 1;
+            } else if (last && j < n_out) {
+                memcpy(x_out + j * nx, x_new, (size_t)nx * sizeof(double));
+                stats[2] = ++j;
+            }
+            if (use_dp && method == 2) {
+                const double num = k->res[3][0], den = k->res[3][1];
+                if (den > 0.0 && h_try * sqrt(num / den) > 3.25) {
+                    nonstiff_count = 0;
+                    if (++stiff_count == 15) {
+                        use_dp = 0;
+                        io[1] = t_new;
+                    }
+                } else if (++nonstiff_count == 6) {
+                    stiff_count = 0;
+                }
+            }
+            const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
+            memcpy(x, x_new, (size_t)nx * sizeof(double));
+            t = t_new;
+            io[5] = t;
+            stats[0] += 1;
+            if (passed < n_out && t_out[passed] <= t) {
+                while (passed < n_out && t_out[passed] <= t) ++passed;
+                n_since = 0;
+            }
+            if (s->has_lower) {
+                for (sf_int i = 0; i < nx; ++i) {
+                    if (!(x[i] > lower[i])) {
+                        io[0] = h;
+                        io[2] = h_try;
+                        io[4] = (double)i;
+                        return SF_DOMAIN;
+                    }
+                }
+            }
+            const double fac = e == 0.0 ? FAC_MAX : fmin(FAC_MAX, fmax(FAC_MIN, SAFETY * pow(e, exponent)));
+            h = last ? fmax(h, h_try * fac) : h_try * fac;
+        } else {
+            stats[1] += 1;
+            const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
+            const double fac = !isfinite(e) ? FAC_MIN : fmax(FAC_MIN, SAFETY * pow(e, exponent));
+            h = h_try * fac;
+            if (h < s->h_min) {
+                io[0] = h;
+                io[2] = h_try;
+                io[3] = e;
+                return SF_H_MIN;
+            }
+        }
+        h = fmin(h, s->h_max);
+    }
+    if (pending) { /* ẋ at the end: one more call (its step is not used) */
+        if (call(ros, nx, x, h) != 0) {
+            io[2] = h;
+            return SF_KERNEL;
+        }
+        for (; j < n_out; ++j) {
+            if (t_out[j] >= T)
+                memcpy(x_out + j * nx, x, (size_t)nx * sizeof(double));
+            else
+                hermite(nx, (t_out[j] - t0) / h0, h0, x0, f0, x, ros->res[2], x_out + j * nx);
+        }
+        stats[2] = j;
+    }
+    io[0] = h;
+    return SF_OK;
+}

@@ -39,7 +39,7 @@ BACKENDS: tuple[str, ...] = ("auto", "c", "casadi")
 #: gcc flags; -O1 compiles these large straight-line functions ~2x faster than -O2 at equal speed
 CFLAGS = ("-O1", "-fPIC", "-shared")
 _PKG = Path(__file__).resolve().parent.parent
-_SOURCES = ("symbolic", "params.py", "ros34pw2.py")
+_SOURCES = ("symbolic", "params.py", "ros34pw2.py", "dopri5.py")
 
 
 def cache_root() -> Path:

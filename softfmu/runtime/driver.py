@@ -65,6 +65,12 @@ class Settings(ctypes.Structure):
     ]
 
 
+class KernelRef(ctypes.Structure):
+    """``sf_kernel_ref`` of advance.c: a compiled kernel and its argument buffers."""
+
+    _fields_ = [("fn", _ptr), ("arg", _ptr), ("res", _ptr), ("iw", _ptr), ("w", _ptr)]
+
+
 @functools.cache
 def source_hash() -> str:
     h = hashlib.sha256()
@@ -102,6 +108,10 @@ def load(path: Path) -> ctypes.CDLL | None:
     fn.restype = ctypes.c_int
     # step, arg, res, iw, w, settings, lower, H, x, io, stats
     fn.argtypes = [_ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, ctypes.c_double, _ptr, _ptr, _ptr]
+    dense = getattr(lib, "softfmu_dense", None)
+    if dense is not None:  # ros, dp, settings, lower, method, t_out, n_out, x, x_out, io, stats
+        dense.restype = ctypes.c_int
+        dense.argtypes = [_ptr, _ptr, _ptr, _ptr, _int, _ptr, _int, _ptr, _ptr, _ptr, _ptr]
     for name, restype, argtypes in _SIGNATURES:
         f = getattr(lib, name, None)
         if f is None:  # an older library without this source: its users run their Python twin

@@ -157,7 +157,7 @@ class Integrator:
         self._step = step
         self._x, self._u, self._p, self._h = step.inputs
         self._p[:] = p
-        self._x_new, self._err = step.outputs
+        self._x_new, self._err = step.outputs[0], step.outputs[1]
         self._check = check
         # the state (IntegratorState): the proposed substep; the restart after a jump of u,
         # the first substep accepted after the previous jump (the sampled τ jumps every

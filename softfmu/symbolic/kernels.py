@@ -4,7 +4,12 @@ Signature conventions (shared with :mod:`softfmu.runtime`):
 
 * x = (q, q̇) : (2 nq,)   u = (τ, f_ext) : (nu + dim·n_tips,)   p : model parameter vector
 * ``dyn(x, u, p) -> q̈``  forward dynamics (Cholesky of B)
-* ``step(x, u, p, h) -> (x_new, err)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below
+* ``step(x, u, p, h) -> (x_new, err, f0)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below;
+  f0 = ẋ at x (its first stage, free), which with x, x_new and ẋ at x_new gives the cubic
+  Hermite interpolant between the two (the dense output of ``simulate``)
+* ``step_dopri5(x, u, p, h) -> (x_new, err, dense, stiff)``  one DOPRI5 step (explicit, order 5,
+  for the non-stiff models): ``dense`` = (r₂, r₃, r₄) of its continuous extension and
+  ``stiff`` = (‖k₇ − k₆‖², ‖x_new − x₆‖²), its stiffness test (:mod:`softfmu.dopri5`)
 * ``terms(q, qd, p) -> (B, C q̇, G, A, J_tip, K, D)``, ``C(q, qd, p) -> C`` (Christoffel),
   ``energy(x, p) -> (T, U_g, U_e)``
 
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .. import dopri5
 from .. import ros34pw2 as tab
 from .lagrangian import Mechanics, dynamics
 from .linalg import chol_factor, chol_solve, chol_solve_factored
@@ -55,7 +61,39 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
         f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
     )
     f["step"] = _step(mech, x, u, qdd, d.B, name)
+    f["step_dopri5"] = _step_dopri5(mech, x, u, qdd, name)
     return f
+
+
+def _step_dopri5(mech: Mechanics, x: SX, u: SX, qdd: SX, name: str) -> ca.Function:
+    """One DOPRI5 step as an MX graph over one shared SX function (ẋ = (q̇, q̈)), called once
+    per stage: the generated code holds the dynamics once."""
+    n, p = mech.nq, mech.p
+    rhs = ca.Function(f"{name}_dopri5_rhs", [x, u, p], [ca.vertcat(x[n:], qdd)], {"cse": True})
+    X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
+    k: list[ca.MX] = []
+    xi = X
+    for i in range(7):
+        if i > 0:
+            xi = X + H * sum((a * k[j] for j, a in enumerate(dopri5.A[i]) if a != 0.0), ca.MX.zeros(2 * n))
+        if i == 5:
+            x6 = xi
+        k.append(rhs(xi, Uin, P))
+    x_new = xi  # the seventh stage sits at x + h Σ b_i k_i (first same as last)
+    err = H * sum((e * k[i] for i, e in enumerate(dopri5.E) if e != 0.0), ca.MX.zeros(2 * n))
+    r1 = x_new - X
+    r2 = H * k[0] - r1
+    r3 = r1 - H * k[6] - r2
+    r4 = H * sum((dd * k[i] for i, dd in enumerate(dopri5.D) if dd != 0.0), ca.MX.zeros(2 * n))
+    dk, dx = k[6] - k[5], x_new - x6
+    stiff = ca.vertcat(ca.dot(dk, dk), ca.dot(dx, dx))
+    return ca.Function(
+        f"{name}_step_dopri5",
+        [X, Uin, P, H],
+        [x_new, err, ca.vertcat(r2, r3, r4), stiff],
+        ["x", "u", "p", "h"],
+        ["x_new", "err", "dense", "stiff"],
+    )
 
 
 def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Function:
@@ -96,4 +134,7 @@ def _step(mech: Mechanics, x: SX, u: SX, qdd: SX, B: SX, name: str) -> ca.Functi
     # filtered estimate (I − hγW)⁻¹ err (Shampine's filter, as in RADAU5): the embedded
     # solution does not damp the stiff modes; one more stage solve
     err = stage(err_raw / (H * tab.GAMMA), Lval, Bval, P, H)
-    return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])
+    f0 = ca.vertcat(X[n:], qdd0)
+    return ca.Function(
+        f"{name}_step", [X, Uin, P, H], [x_new, err, f0], ["x", "u", "p", "h"], ["x_new", "err", "f0"]
+    )

@@ -1,0 +1,1 @@
+"""Benchmarks against other soft-robot simulators (``softfmu bench --peers``)."""

@@ -1,0 +1,279 @@
+"""A whole run with inputs held, sampled at output points by dense output (``Model.simulate``).
+
+The substeps do not end on the output points: between two accepted substeps the state is the
+method's continuous extension.  Only the end of the run is landed on.  Three methods:
+
+* ``"ros34pw2"``: the stiff integrator of :mod:`.integrator` (its ``step`` kernel), with the
+  cubic Hermite interpolant of x and ẋ at both ends of a substep (order 3, as the method);
+* ``"dopri5"``: the explicit pair DOPRI5 (``step_dopri5``, order 5) with its own continuous
+  extension (order 4), for the non-stiff models;
+* ``"auto"``: DOPRI5 with its stiffness test (:mod:`softfmu.dopri5`); when the test fires the
+  rest of the run continues with ROS34PW2.
+
+The loop runs in C (``softfmu_dense`` of ``advance.c``) when both kernels are generated C and
+the runtime library is there, otherwise in Python (:func:`_run_python`, the same algorithm line
+for line and the reference of the tests).  Co-simulation steps (inputs that jump at every
+communication point) stay with :meth:`Integrator.advance`, which ends a substep on each.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import dopri5
+from ..errors import ParameterError, StateError
+from . import driver as native
+from .integrator import (
+    _FAC_MAX,
+    _FAC_MIN,
+    _SAFETY,
+    IntegratorSettings,
+    IntegratorStats,
+    _below_h_min,
+    _too_many,
+)
+from .kernel import CFunction, Function
+
+METHODS = ("auto", "dopri5", "ros34pw2")
+_CODE = {"ros34pw2": 0, "dopri5": 1, "auto": 2}
+
+
+@dataclass
+class DenseResult:
+    """xs : (len(t_out), nx) the states at the output times; stats : substeps; switched : the
+    time the ``auto`` method changed to ROS34PW2 (None: it did not)."""
+
+    xs: np.ndarray
+    stats: IntegratorStats
+    switched: float | None
+
+
+def check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ParameterError(f"simulate: method must be one of {METHODS}, got {method!r}")
+
+
+def run(
+    ros: Function,
+    dp: Function | None,
+    p: np.ndarray,
+    x0: np.ndarray,
+    u: np.ndarray,
+    t_out: np.ndarray,
+    settings: IntegratorSettings | None = None,
+    method: str = "auto",
+    check: Callable[[np.ndarray], None] | None = None,
+    lower: np.ndarray | None = None,
+    driver: ctypes.CDLL | None = None,
+) -> DenseResult:
+    """x at the times ``t_out`` (strictly increasing, > 0; the run starts at 0 from ``x0``).
+
+    ros, dp : the model's ``step`` and ``step_dopri5`` kernels (own copies: their buffers are
+    used); ``dp`` may be None for ``method="ros34pw2"``.  check, lower, driver : as for
+    :class:`Integrator`.  Raises StateError when the run fails.
+    """
+    check_method(method)
+    s = settings or IntegratorSettings()
+    t_out = np.ascontiguousarray(t_out, dtype=float)
+    if t_out.ndim != 1 or t_out.size < 1 or not (t_out[0] > 0 and np.all(np.diff(t_out) > 0)):
+        raise ParameterError("simulate: output times must be strictly increasing and > 0")
+    if method != "ros34pw2" and dp is None:
+        raise ParameterError(f"simulate: method {method!r} needs the model's step_dopri5 kernel")
+    for k in (ros, dp):
+        if k is not None:
+            k.inputs[1][:] = u
+            k.inputs[2][:] = p
+    h0 = min(s.h_init or float(t_out[-1]), s.h_max or math.inf)
+    x = np.array(x0, dtype=float)
+    use_c = (
+        driver is not None
+        and getattr(driver, "softfmu_dense", None) is not None
+        and isinstance(ros, CFunction)
+        and (dp is None or isinstance(dp, CFunction))
+    )
+    if use_c:
+        return _run_c(driver, ros, dp, s, lower, method, t_out, x, h0, check)  # type: ignore[arg-type]
+    return _run_python(ros, dp, s, method, t_out, x, h0, check)
+
+
+def _hermite(
+    th: float, h: float, x0: np.ndarray, f0: np.ndarray, x1: np.ndarray, f1: np.ndarray
+) -> np.ndarray:
+    d = x1 - x0
+    cubic = (1.0 - 2.0 * th) * d + (th - 1.0) * h * f0 + th * h * f1
+    return (1.0 - th) * x0 + th * x1 + th * (th - 1.0) * cubic
+
+
+def _error_norm(s: IntegratorSettings, x: np.ndarray, x_new: np.ndarray, err: np.ndarray, h: float) -> float:
+    nq = x.size // 2
+    scale = s.atol + s.rtol * np.maximum(np.abs(x), np.abs(x_new))
+    r = err / scale
+    if s.velocity_error == "position":
+        r[nq:] = h * err[nq:] / scale[:nq]
+    e = math.sqrt(float(r @ r) / r.size)
+    return e if math.isfinite(e) else math.inf
+
+
+def _run_python(
+    ros: Function,
+    dp: Function | None,
+    s: IntegratorSettings,
+    method: str,
+    t_out: np.ndarray,
+    x: np.ndarray,
+    h: float,
+    check: Callable[[np.ndarray], None] | None,
+) -> DenseResult:
+    """The loop of ``softfmu_dense`` in Python (see advance.c for the algorithm)."""
+    nx, n_out, T = x.size, t_out.size, float(t_out[-1])
+    xs = np.empty((n_out, nx))
+    stats = IntegratorStats()
+    t, j, passed, n_since = 0.0, 0, 0, 0
+    stiff_count = nonstiff_count = 0
+    use_dp = method != "ros34pw2"
+    switched: float | None = None
+    pending: tuple[float, float, np.ndarray, np.ndarray] | None = None
+    h_max = s.h_max or math.inf
+
+    def call(k: Function, x: np.ndarray, h: float) -> None:
+        k.inputs[0][:] = x
+        k.inputs[3][0] = h
+        k.eval()
+
+    while t < T:
+        n_since += 1
+        if n_since > s.max_substeps:
+            raise _too_many(s, T, h)
+        last = h >= (T - t) * (1 - 1e-12)
+        h_try = (T - t) if last else h
+        k = dp if use_dp else ros
+        assert k is not None
+        call(k, x, h_try)
+        x_new, err = k.outputs[0], k.outputs[1]
+        if pending is not None:
+            t0, h0, x0, f0 = pending
+            while j < n_out and t_out[j] <= t:
+                xs[j] = _hermite((t_out[j] - t0) / h0, h0, x0, f0, x, ros.outputs[2])
+                j += 1
+            pending = None
+        e = _error_norm(s, x, x_new, err, h_try)
+        if e <= 1.0:
+            t_new = T if last else t + h_try
+            if use_dp:
+                r = k.outputs[2]
+                r2, r3, r4 = r[:nx], r[nx : 2 * nx], r[2 * nx :]
+                while j < n_out and (t_out[j] < t_new or last):
+                    if t_out[j] >= T:
+                        xs[j] = x_new
+                    else:
+                        th = (t_out[j] - t) / h_try
+                        th1 = 1.0 - th
+                        xs[j] = x + th * ((x_new - x) + th1 * (r2 + th * (r3 + th1 * r4)))
+                    j += 1
+            elif j < n_out and t_out[j] < t_new:
+                pending = (t, h_try, x.copy(), ros.outputs[2].copy())
+            elif last and j < n_out:
+                xs[j] = x_new
+                j += 1
+            if use_dp and method == "auto":
+                num, den = k.outputs[3]
+                if den > 0.0 and h_try * math.sqrt(num / den) > dopri5.STIFF_BOUND:
+                    nonstiff_count = 0
+                    stiff_count += 1
+                    if stiff_count == dopri5.STIFF_COUNT:
+                        use_dp = False
+                        switched = t_new
+                else:
+                    nonstiff_count += 1
+                    if nonstiff_count == dopri5.NONSTIFF_RESET:
+                        stiff_count = 0
+            exponent = -1.0 / 5.0 if k is dp else -1.0 / 3.0
+            x = x_new.copy()
+            t = t_new
+            stats.accepted += 1
+            if passed < n_out and t_out[passed] <= t:
+                while passed < n_out and t_out[passed] <= t:
+                    passed += 1
+                n_since = 0
+            if check is not None:
+                check(x)
+            fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**exponent))
+            h = max(h, h_try * fac) if last else h_try * fac
+        else:
+            stats.rejected += 1
+            exponent = -1.0 / 5.0 if k is dp else -1.0 / 3.0
+            fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**exponent)
+            h = h_try * fac
+            if h < s.h_min:
+                raise _below_h_min(s, e)
+        h = min(h, h_max)
+    if pending is not None:
+        call(ros, x, h)
+        t0, h0, x0, f0 = pending
+        while j < n_out:
+            xs[j] = x if t_out[j] >= T else _hermite((t_out[j] - t0) / h0, h0, x0, f0, x, ros.outputs[2])
+            j += 1
+    return DenseResult(xs, stats, switched)
+
+
+def _run_c(
+    lib: ctypes.CDLL,
+    ros: CFunction,
+    dp: CFunction | None,
+    s: IntegratorSettings,
+    lower: np.ndarray | None,
+    method: str,
+    t_out: np.ndarray,
+    x: np.ndarray,
+    h: float,
+    check: Callable[[np.ndarray], None] | None,
+) -> DenseResult:
+    nx = x.size
+    settings = native.Settings(
+        s.rtol,
+        s.atol,
+        math.inf if s.h_max is None else s.h_max,
+        s.h_min,
+        s.max_substeps,
+        int(s.velocity_error == "position"),
+        nx,
+        int(lower is not None),
+    )
+    low = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
+    refs = [native.KernelRef(*k.pointers) for k in (ros, dp if dp is not None else ros)]
+    xs = np.zeros((t_out.size, nx))
+    io = np.zeros(6)
+    io[0] = h
+    st = np.zeros(3, dtype=np.int64)
+    status = lib.softfmu_dense(
+        ctypes.addressof(refs[0]),
+        ctypes.addressof(refs[1]),
+        ctypes.addressof(settings),
+        low.ctypes.data,
+        _CODE[method],
+        t_out.ctypes.data,
+        t_out.size,
+        x.ctypes.data,
+        xs.ctypes.data,
+        io.ctypes.data,
+        st.ctypes.data,
+    )
+    stats = IntegratorStats(int(st[0]), int(st[1]))
+    if status == native.OK:
+        return DenseResult(xs, stats, None if math.isnan(io[1]) else float(io[1]))
+    T = float(t_out[-1])
+    if status == native.TOO_MANY:
+        raise _too_many(s, T, float(io[2]))
+    if status == native.H_MIN:
+        raise _below_h_min(s, float(io[3]))
+    if status == native.DOMAIN:
+        if check is not None:
+            check(x.copy())
+        i = int(io[4])
+        raise StateError(f"state entry {i + 1} left the domain (x = {x[i]:g} <= {low[i]:g})")
+    raise StateError("a compiled step kernel failed")
