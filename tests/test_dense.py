@@ -82,7 +82,7 @@ def test_dense_output_matches_reference_with_few_substeps(method: str) -> None:
     steps = tr.stats.accepted + tr.stats.rejected
     assert steps < {"ros34pw2": 600, "dopri5": 150, "auto": 150}[method], tr.stats
     assert tr.switched is None
-    assert tr.t[-1] == 1.0 and tr.q.shape == (1001, 12)
+    assert tr.t[-1] == 1.0 and tr.q.shape == (1001, 12) and np.array_equal(tr.q[0], Q0)
 
 
 @pytest.mark.parametrize("method", ["auto", "ros34pw2"])

@@ -17,6 +17,7 @@ from ..params import ModelParams
 from ..runtime import dense
 from ..runtime.cache import Backend, KernelSet
 from ..runtime.integrator import Integrator, IntegratorSettings, IntegratorStats
+from ..runtime.kernel import Function
 
 
 @dataclass(frozen=True)
@@ -272,21 +273,23 @@ class Model:
         u = self._u(tau, f_ext)
         t = np.arange(n_steps + 1) * dt
         t[-1] = t_end
+        ros, dp, driver = self._dense_kernels(method != "ros34pw2")
         res = dense.run(
-            self.kernels["step"].clone(),
-            None if method == "ros34pw2" else self.kernels["step_dopri5"].clone(),
-            self.p,
-            x,
-            u,
-            t[1:],
-            settings,
-            method,
-            self.check_domain,
-            self.domain_lower(),
-            self.kernels.driver(),
+            ros, dp, self.p, x, u, t[1:], settings, method, self.check_domain, self.domain_lower(), driver
         )
-        xs = np.vstack([x, res.xs])
+        xs = res.xs
         return Trajectory(t, xs[:, : self.nq], xs[:, self.nq :], res.stats, res.switched)
+
+    def _dense_kernels(self, with_dopri5: bool) -> tuple[Function, Function | None, Any]:
+        """simulate's own copies of the step kernels and the runtime library, made on first use
+        (each run writes its p and u into them: a model and its with_params copies share them,
+        one run at a time)."""
+        cached = self.__dict__.get("_dense")
+        if cached is None or (with_dopri5 and cached[1] is None):
+            dp = self.kernels["step_dopri5"].clone() if with_dopri5 else None
+            cached = (self.kernels["step"].clone(), dp, self.kernels.driver())
+            self.__dict__["_dense"] = cached
+        return cached
 
     def check_state(self, x: np.ndarray) -> None:
         """Raise StateError unless x is finite and inside the model's domain."""

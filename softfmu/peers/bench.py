@@ -5,7 +5,9 @@ Installs nothing.  SoRoMoX (jax) runs in a Python of its own (``--peer-python``,
 (:mod:`.soromox_worker`) pinned with ``taskset`` to the same core as this process, XLA on one
 thread; without such a Python the peer part is skipped with a message.
 
-Per segment count n, in interleaved rounds (softfmu, then SoRoMoX, then the ratio):
+Per segment count n, in interleaved rounds (softfmu, then SoRoMoX, then the ratio; each
+figure of a round is the best of a few runs, the table gives the median over rounds and the
+ratio's minimum and median over rounds):
 
 * f: one forward-dynamics evaluation (softfmu: the compiled ``dyn`` kernel called from
   Python, median of blocks; SoRoMoX: ``forward_dynamics`` inside one compiled ``fori_loop``);
@@ -126,14 +128,15 @@ class Ours:
         for buf, v in zip(dyn.inputs, (self.x0, u, self.robot.p), strict=True):
             buf[:] = v
 
-    def f_us(self, number: int, blocks: int = 5) -> float:
-        times = []
+    def f_us(self, number: int, blocks: int = 3) -> float:
+        """µs per call, the best of ``blocks`` blocks."""
+        best = float("inf")
         for _ in range(blocks):
             t0 = time.perf_counter()
             for _ in range(number):
                 self.dyn.eval()
-            times.append((time.perf_counter() - t0) / number)
-        return statistics.median(times) * 1e6
+            best = min(best, (time.perf_counter() - t0) / number)
+        return best * 1e6
 
     def run(self, rtol: float) -> tuple[Any, float]:
         n = self.n
@@ -142,10 +145,15 @@ class Ours:
         return tr, float(np.abs(tr.q[1:] - self.ref[:, : 3 * n]).max())
 
     def sim_ms(self, rtol: float, number: int) -> float:
-        t0 = time.perf_counter()
+        """ms per free response (``simulate`` alone), the best of ``number`` runs."""
+        n, best = self.n, float("inf")
+        s = IntegratorSettings(rtol=rtol, atol=rtol * 1e-2)
+        q0, qd0 = self.x0[: 3 * n], self.x0[3 * n :]
         for _ in range(number):
-            self.run(rtol)
-        return (time.perf_counter() - t0) / number * 1e3
+            t0 = time.perf_counter()
+            self.robot.simulate(q0, qd0, T_END, DT, settings=s)
+            best = min(best, time.perf_counter() - t0)
+        return best * 1e3
 
 
 def _ratios(a: list[float], b: list[float]) -> str:
@@ -189,7 +197,7 @@ def main_peers(args: argparse.Namespace) -> int:
             for _ in range(rounds):
                 f_a.append(ours.f_us(2000))
                 f_b.append(peer.ask(cmd="f", number=200)["us"])
-                s_a.append(ours.sim_ms(rtol, 5))
+                s_a.append(ours.sim_ms(rtol, 3))
                 s_b.append(peer.ask(cmd="sim", number=3, rtol=PEER_TOL[0], atol=PEER_TOL[1])["ms"])
         finally:
             peer.close()

@@ -11,8 +11,9 @@ they are bending angles), stiffness 1 and damping 0.1 on every active coordinate
 Requests: ``{"cmd": "setup", "n", "y0", "t_end", "dt", "rtol", "atol", "ref_rtol"}`` builds
 the model, compiles f and the free response, and computes the tight reference;
 ``{"cmd": "f", "number"}`` times ``number`` forward-dynamics calls inside one compiled loop
-(µs per call); ``{"cmd": "sim", "number", "rtol", "atol"}`` times the free response (Tsit5,
-PID step-size control, saved at every output point; ms per run) and reports its steps and
+(µs per call, the best of 3 loops); ``{"cmd": "sim", "number", "rtol", "atol"}`` times the
+free response (Tsit5, PID step-size control, saved at every output point; ms, the best of
+``number`` runs) and reports its steps and
 its largest deviation from the reference over the outputs; ``{"cmd": "quit"}``.
 """
 
@@ -99,20 +100,25 @@ class Worker:
         compile_s = time.perf_counter() - t0
         return {"compile_s": compile_s, "nq": int(robot.num_active_strains)}
 
-    def f(self, number: int, **_: object) -> dict:
+    def f(self, number: int, blocks: int = 3, **_: object) -> dict:
         jax.block_until_ready(self.f_loop(self.y0, number))
-        t0 = time.perf_counter()
-        jax.block_until_ready(self.f_loop(self.y0, number))
-        return {"us": (time.perf_counter() - t0) / number * 1e6}
+        best = float("inf")
+        for _i in range(blocks):
+            t0 = time.perf_counter()
+            jax.block_until_ready(self.f_loop(self.y0, number))
+            best = min(best, time.perf_counter() - t0)
+        return {"us": best / number * 1e6}
 
     def sim_run(self, number: int, rtol: float, atol: float, **_: object) -> dict:
         out = self.sim(self.y0, rtol, atol)
         jax.block_until_ready(out)
-        t0 = time.perf_counter()
+        best = float("inf")
         for _i in range(number):
+            t0 = time.perf_counter()
             out = self.sim(self.y0, rtol, atol)
             jax.block_until_ready(out)
-        ms = (time.perf_counter() - t0) / number * 1e3
+            best = min(best, time.perf_counter() - t0)
+        ms = best * 1e3
         ys, acc, rej = out
         nq = self.y0.size // 2
         err = float(np.abs(np.asarray(ys)[:, :nq] - self.ref[:, :nq]).max())

@@ -45,7 +45,7 @@ _CODE = {"ros34pw2": 0, "dopri5": 1, "auto": 2}
 
 @dataclass
 class DenseResult:
-    """xs : (len(t_out), nx) the states at the output times; stats : substeps; switched : the
+    """xs : (1 + len(t_out), nx) the state at 0, then at the output times; stats : substeps; switched : the
     time the ``auto`` method changed to ROS34PW2 (None: it did not)."""
 
     xs: np.ndarray
@@ -131,7 +131,9 @@ def _run_python(
 ) -> DenseResult:
     """The loop of ``softfmu_dense`` in Python (see advance.c for the algorithm)."""
     nx, n_out, T = x.size, t_out.size, float(t_out[-1])
-    xs = np.empty((n_out, nx))
+    rows = np.empty((n_out + 1, nx))
+    rows[0] = x
+    xs = rows[1:]
     stats = IntegratorStats()
     t, j, passed, n_since = 0.0, 0, 0, 0
     stiff_count = nonstiff_count = 0
@@ -218,7 +220,7 @@ def _run_python(
         while j < n_out:
             xs[j] = x if t_out[j] >= T else _hermite((t_out[j] - t0) / h0, h0, x0, f0, x, ros.outputs[2])
             j += 1
-    return DenseResult(xs, stats, switched)
+    return DenseResult(rows, stats, switched)
 
 
 def _run_c(
@@ -246,7 +248,8 @@ def _run_c(
     )
     low = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
     refs = [native.KernelRef(*k.pointers) for k in (ros, dp if dp is not None else ros)]
-    xs = np.zeros((t_out.size, nx))
+    rows = np.zeros((t_out.size + 1, nx))
+    rows[0] = x
     io = np.zeros(6)
     io[0] = h
     st = np.zeros(3, dtype=np.int64)
@@ -259,13 +262,13 @@ def _run_c(
         t_out.ctypes.data,
         t_out.size,
         x.ctypes.data,
-        xs.ctypes.data,
+        rows[1:].ctypes.data,
         io.ctypes.data,
         st.ctypes.data,
     )
     stats = IntegratorStats(int(st[0]), int(st[1]))
     if status == native.OK:
-        return DenseResult(xs, stats, None if math.isnan(io[1]) else float(io[1]))
+        return DenseResult(rows, stats, None if math.isnan(io[1]) else float(io[1]))
     T = float(t_out[-1])
     if status == native.TOO_MANY:
         raise _too_many(s, T, float(io[2]))
