@@ -128,7 +128,7 @@ class Ours:
         for buf, v in zip(dyn.inputs, (self.x0, u, self.robot.p), strict=True):
             buf[:] = v
 
-    def f_us(self, number: int, blocks: int = 3) -> float:
+    def f_us(self, number: int, blocks: int = 15) -> float:
         """µs per call, the best of ``blocks`` blocks."""
         best = float("inf")
         for _ in range(blocks):
@@ -195,8 +195,8 @@ def main_peers(args: argparse.Namespace) -> int:
                     break
             f_a, f_b, s_a, s_b = [], [], [], []
             for _ in range(rounds):
-                f_a.append(ours.f_us(2000))
-                f_b.append(peer.ask(cmd="f", number=200)["us"])
+                f_a.append(ours.f_us(500))
+                f_b.append(peer.ask(cmd="f", number=100, blocks=5)["us"])
                 s_a.append(ours.sim_ms(rtol, 3))
                 s_b.append(peer.ask(cmd="sim", number=3, rtol=PEER_TOL[0], atol=PEER_TOL[1])["ms"])
         finally:
@@ -230,7 +230,7 @@ def _peer_only(python: str, core: int | None, n: int, rounds: int) -> dict[str, 
         y0 = initial_state(n).tolist()
         setup = peer.ask(cmd="setup", n=n, y0=y0, t_end=T_END, dt=DT, ref_rtol=REF_RTOL)
         p_sim = peer.ask(cmd="sim", number=1, rtol=PEER_TOL[0], atol=PEER_TOL[1])
-        f_b = [peer.ask(cmd="f", number=200)["us"] for _ in range(rounds)]
+        f_b = [peer.ask(cmd="f", number=100, blocks=5)["us"] for _ in range(rounds)]
         s_b = [peer.ask(cmd="sim", number=3, rtol=PEER_TOL[0], atol=PEER_TOL[1])["ms"] for _ in range(rounds)]
     finally:
         peer.close()

@@ -11,7 +11,7 @@ they are bending angles), stiffness 1 and damping 0.1 on every active coordinate
 Requests: ``{"cmd": "setup", "n", "y0", "t_end", "dt", "rtol", "atol", "ref_rtol"}`` builds
 the model, compiles f and the free response, and computes the tight reference;
 ``{"cmd": "f", "number"}`` times ``number`` forward-dynamics calls inside one compiled loop
-(µs per call, the best of 3 loops); ``{"cmd": "sim", "number", "rtol", "atol"}`` times the
+(µs per call, the best of `blocks` loops); ``{"cmd": "sim", "number", "rtol", "atol"}`` times the
 free response (Tsit5, PID step-size control, saved at every output point; ms, the best of
 ``number`` runs) and reports its steps and
 its largest deviation from the reference over the outputs; ``{"cmd": "quit"}``.
