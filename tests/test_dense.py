@@ -146,3 +146,18 @@ def test_dense_run_errors() -> None:
         )
     with pytest.raises(StateError, match=r"segment 1: δL must be > −L0"):
         r.simulate(np.zeros(3), np.zeros(3), 20.0, 0.01, f_ext=[0, 0, -50.0])
+
+
+def test_peer_benchmark_is_skipped_without_soromox(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`softfmu bench --peers` installs nothing: without a Python that imports soromox it says
+    so and succeeds."""
+    import argparse
+
+    from softfmu.peers import bench
+
+    monkeypatch.delenv("SOFTFMU_PEER_PYTHON", raising=False)
+    monkeypatch.setattr(bench.sys, "executable", "/nonexistent/python")
+    assert bench.peer_python("/nonexistent/python3") is None
+    args = argparse.Namespace(peer_python=None, segments=[1], rounds=1)
+    assert bench.main_peers(args) == 0
+    assert "peer benchmark skipped" in capsys.readouterr().out

@@ -38,6 +38,7 @@ _PKG = Path(__file__).resolve().parent.parent
 #: the parts of softfmu an FMU runs (no symbolic maths, no casadi, no python-control)
 RUNTIME_FILES = (
     "__init__.py",
+    "dopri5.py",
     "errors.py",
     "fileio.py",
     "params.py",
@@ -50,6 +51,7 @@ RUNTIME_FILES = (
     "runtime/kernel.py",
     "runtime/cache.py",
     "runtime/integrator.py",
+    "runtime/dense.py",
     "runtime/driver.py",
     "runtime/noise.py",
     "runtime/bundle.py",

@@ -163,16 +163,16 @@ def _ratios(a: list[float], b: list[float]) -> str:
 
 def main_peers(args: argparse.Namespace) -> int:
     python = peer_python(getattr(args, "peer_python", None))
-    core: int | None = None
-    if hasattr(os, "sched_getaffinity"):
-        core = max(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
     if python is None:
         print(
             "SoRoMoX is not importable here (set --peer-python or SOFTFMU_PEER_PYTHON to a Python "
             "that has soromox and jax): peer benchmark skipped."
         )
         return 0
+    core: int | None = None
+    if hasattr(os, "sched_getaffinity"):
+        core = max(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {core})
     rounds = max(1, args.rounds)
     print(f"softfmu against SoRoMoX ({python}), both pinned to core {core}, {rounds} interleaved rounds")
     rows = []
