@@ -7,7 +7,11 @@ thread; without such a Python the peer part is skipped with a message.
 
 Per segment count n, in interleaved rounds (softfmu, then SoRoMoX, then the ratio; each
 figure of a round is the best of a few runs, the table gives the median over rounds and the
-ratio's minimum and median over rounds):
+ratio's minimum and median over rounds).  Times are the process's CPU time
+(``time.process_time``), not wall time: on a machine shared with other jobs a wall-clock block
+that fits in one scheduler slice runs at full speed and a longer one does not, which would
+favour whichever side has the shorter blocks.  XLA runs on one thread, so its CPU time is its
+time:
 
 * f: one forward-dynamics evaluation (softfmu: the compiled ``dyn`` kernel called from
   Python, median of blocks; SoRoMoX: ``forward_dynamics`` inside one compiled ``fori_loop``);
@@ -132,10 +136,10 @@ class Ours:
         """µs per call, the best of ``blocks`` blocks."""
         best = float("inf")
         for _ in range(blocks):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             for _ in range(number):
                 self.dyn.eval()
-            best = min(best, (time.perf_counter() - t0) / number)
+            best = min(best, (time.process_time() - t0) / number)
         return best * 1e6
 
     def run(self, rtol: float) -> tuple[Any, float]:
@@ -150,9 +154,9 @@ class Ours:
         s = IntegratorSettings(rtol=rtol, atol=rtol * 1e-2)
         q0, qd0 = self.x0[: 3 * n], self.x0[3 * n :]
         for _ in range(number):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             self.robot.simulate(q0, qd0, T_END, DT, settings=s)
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
         return best * 1e3
 
 

@@ -61,7 +61,7 @@ def build(n: int):  # type: ignore[no-untyped-def]
 
 class Worker:
     def setup(self, n: int, y0: list, t_end: float, dt: float, ref_rtol: float, **_: object) -> dict:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         self.robot = robot = build(n)
         self.y0 = jnp.asarray(y0, dtype=float)
         self.ts = jnp.asarray(np.arange(1, int(round(t_end / dt)) + 1) * dt)
@@ -97,16 +97,16 @@ class Worker:
         ys, _, _ = ref(self.y0, ref_rtol, ref_rtol * 1e-2)
         self.ref = np.asarray(ys)
         jax.block_until_ready(self.f_loop(self.y0, 1000))
-        compile_s = time.perf_counter() - t0
+        compile_s = time.process_time() - t0
         return {"compile_s": compile_s, "nq": int(robot.num_active_strains)}
 
     def f(self, number: int, blocks: int = 3, **_: object) -> dict:
         jax.block_until_ready(self.f_loop(self.y0, number))
         best = float("inf")
         for _i in range(blocks):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             jax.block_until_ready(self.f_loop(self.y0, number))
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
         return {"us": best / number * 1e6}
 
     def sim_run(self, number: int, rtol: float, atol: float, **_: object) -> dict:
@@ -114,10 +114,10 @@ class Worker:
         jax.block_until_ready(out)
         best = float("inf")
         for _i in range(number):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             out = self.sim(self.y0, rtol, atol)
             jax.block_until_ready(out)
-            best = min(best, time.perf_counter() - t0)
+            best = min(best, time.process_time() - t0)
         ms = best * 1e3
         ys, acc, rej = out
         nq = self.y0.size // 2
