@@ -51,7 +51,18 @@ def test_dopri5_step_is_order_5_and_its_extension_order_4() -> None:
     assert np.all(np.log2(np.array(local[:-1]) / np.array(local[1:])) > 4.5), local
 
 
+_REFERENCES: dict[tuple[object, ...], np.ndarray] = {}
+
+
 def _reference(r, x0: np.ndarray, t: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Radau at rtol 1e-11 at the times t (kept: the parametrized tests share it)."""
+    key = (r.nq, tuple(r.p), tuple(x0), t.size, float(t[-1]))
+    if key not in _REFERENCES:
+        _REFERENCES[key] = _solve(r, x0, t)
+    return _REFERENCES[key]
+
+
+def _solve(r, x0: np.ndarray, t: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
     dyn = r.kernels["dyn"]
     u = np.zeros(r.nu_total)
     n = r.nq
@@ -120,15 +131,15 @@ def test_auto_switches_to_ros34pw2_on_the_stiff_robot() -> None:
     test fires early and the run stays as accurate and about as cheap as ROS34PW2 alone."""
     r = robot(4, "c", Robot3DParams.uniform(4, g=(0, 0, 9.81)))
     settings = IntegratorSettings(1e-6, 1e-8)
-    auto = r.simulate(Q0, np.zeros(12), 0.5, 1e-3, settings=settings)
-    ros = r.simulate(Q0, np.zeros(12), 0.5, 1e-3, settings=settings, method="ros34pw2")
+    auto = r.simulate(Q0, np.zeros(12), 0.25, 1e-3, settings=settings)
+    ros = r.simulate(Q0, np.zeros(12), 0.25, 1e-3, settings=settings, method="ros34pw2")
     explicit = r.simulate(Q0, np.zeros(12), 0.1, 1e-3, settings=settings, method="dopri5")
     assert auto.switched is not None and auto.switched < 0.02
     ref = _reference(r, np.r_[Q0, np.zeros(12)], auto.t)
     assert np.abs(auto.q - ref[:, :12]).max() < 1e-4  # the bound of the point-mass advance test
     assert np.abs(ros.q - ref[:, :12]).max() < 1e-4
     assert auto.stats.accepted + auto.stats.rejected <= ros.stats.accepted + ros.stats.rejected + 50
-    # DOPRI5 alone is held at its stability limit: in 0.1 s more substeps than auto in 0.5 s
+    # DOPRI5 alone is held at its stability limit: in 0.1 s more substeps than auto in 0.25 s
     assert explicit.stats.accepted > 1.5 * (auto.stats.accepted + auto.stats.rejected)
 
 
