@@ -136,8 +136,8 @@ class FmuSpec:
                 else:
                     deps[g.name] = tuple(f.name for f in MODELS[self.model].Params.FIELDS)
             else:
-                deps[g.name] = (
-                    ("f_ext_const",) if g.name == "f_ext" else tuple(p for p in params if p != "f_ext_const")
+                deps[g.name] = ("f_ext_const",) if g.name == "f_ext" else tuple(
+                    p for p in params if p != "f_ext_const"
                 )
         return deps
 
