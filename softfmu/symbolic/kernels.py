@@ -61,16 +61,24 @@ def build(mech: Mechanics, name: str) -> dict[str, ca.Function]:
         f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
     )
     f["step"] = _step(mech, x, u, qdd, d.B, name)
-    f["step_dopri5"] = _step_dopri5(mech, x, u, qdd, name)
+    f["step_dopri5"] = _step_dopri5(f["dyn"], name)
     return f
 
 
-def _step_dopri5(mech: Mechanics, x: SX, u: SX, qdd: SX, name: str) -> ca.Function:
-    """One DOPRI5 step as an MX graph over one shared SX function (ẋ = (q̇, q̈)), called once
-    per stage: the generated code holds the dynamics once."""
-    n, p = mech.nq, mech.p
-    rhs = ca.Function(f"{name}_dopri5_rhs", [x, u, p], [ca.vertcat(x[n:], qdd)], {"cse": True})
-    X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", u.numel()), ca.MX.sym("p", p.numel()), ca.MX.sym("h")
+def _step_dopri5(dyn: ca.Function, name: str) -> ca.Function:
+    """One DOPRI5 step as an MX graph over the model's ``dyn(x, u, p) -> q̈`` (called once per
+    stage: the generated code holds the dynamics once).  It needs nothing else of the model,
+    so any formulation of ``dyn`` serves."""
+    n = dyn.size1_in(0) // 2
+    nu, n_p = dyn.size1_in(1), dyn.size1_in(2)
+    if dyn.is_a("SXFunction"):  # common subexpressions merged, as in the other kernels
+        ins = dyn.sx_in()
+        dyn = ca.Function(f"{name}_dopri5_dyn", ins, dyn.call(ins), {"cse": True})
+
+    def rhs(xi: ca.MX, Uin: ca.MX, P: ca.MX) -> ca.MX:
+        return ca.vertcat(xi[n:], dyn(xi, Uin, P))
+
+    X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
     k: list[ca.MX] = []
     xi = X
     for i in range(7):
