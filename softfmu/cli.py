@@ -126,6 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME[:VARIANT]",
         help="co-simulation: only this system (and variant; repeatable), e.g. planar:high",
     )
+    b.add_argument(
+        "--peers",
+        action="store_true",
+        help="only softfmu against SoRoMoX (installs nothing; skipped when SoRoMoX is not importable)",
+    )
+    b.add_argument("--peer-python", help="a Python that can import soromox (default $SOFTFMU_PEER_PYTHON)")
+    b.add_argument("--rounds", type=int, default=5, help="--peers: interleaved rounds per segment count")
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)

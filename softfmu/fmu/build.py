@@ -38,6 +38,7 @@ _PKG = Path(__file__).resolve().parent.parent
 #: the parts of softfmu an FMU runs (no symbolic maths, no casadi, no python-control)
 RUNTIME_FILES = (
     "__init__.py",
+    "dopri5.py",
     "errors.py",
     "fileio.py",
     "params.py",
@@ -51,6 +52,7 @@ RUNTIME_FILES = (
     "runtime/cache.py",
     "runtime/cachedir.py",
     "runtime/integrator.py",
+    "runtime/dense.py",
     "runtime/driver.py",
     "runtime/noise.py",
     "runtime/bundle.py",

@@ -4,7 +4,12 @@ Signature conventions (shared with :mod:`softfmu.runtime`):
 
 * x = (q, q̇) : (2 nq,)   u = (τ, f_ext) : (nu + dim·n_tips,)   p : model parameter vector
 * ``dyn(x, u, p) -> q̈``  forward dynamics (Cholesky of B)
-* ``step(x, u, p, h) -> (x_new, err)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below
+* ``step(x, u, p, h) -> (x_new, err, f0)``  one ROS34PW2 step on ẋ = (q̇, q̈), see below;
+  f0 = ẋ at x (its first stage, free), which with x, x_new and ẋ at x_new gives the cubic
+  Hermite interpolant between the two (the dense output of ``simulate``)
+* ``step_dopri5(x, u, p, h) -> (x_new, err, dense, stiff)``  one DOPRI5 step (explicit, order 5,
+  for the non-stiff models): ``dense`` = (r₂, r₃, r₄) of its continuous extension and
+  ``stiff`` = (‖k₇ − k₆‖², ‖x_new − x₆‖²), its stiffness test (:mod:`softfmu.dopri5`)
 * ``terms(q, qd, p) -> (B, C q̇, G, A, J_tip, K, D)``, ``C(q, qd, p) -> C`` (Christoffel),
   ``energy(x, p) -> (T, U_g, U_e)``
 
@@ -31,6 +36,7 @@ from typing import Protocol, runtime_checkable
 
 import casadi as ca
 
+from .. import dopri5
 from .. import ros34pw2 as tab
 from ..errors import GenerationError
 from .lagrangian import Dynamics, Mechanics, dynamics
@@ -114,7 +120,47 @@ def build(
         f"{name}_energy", [x, p], [d.T, d.U_gravity, d.U_elastic], ["x", "p"], ["T", "U_g", "U_e"]
     )
     f["step"] = _step(mech, x, u, qdd, d.B, name, solver)
+    f["step_dopri5"] = _step_dopri5(f["dyn"], name)
     return f
+
+
+def _step_dopri5(dyn: ca.Function, name: str) -> ca.Function:
+    """One DOPRI5 step as an MX graph over the model's ``dyn(x, u, p) -> q̈`` (called once per
+    stage: the generated code holds the dynamics once).  It needs nothing else of the model,
+    so any formulation of ``dyn`` serves."""
+    n = dyn.size1_in(0) // 2
+    nu, n_p = dyn.size1_in(1), dyn.size1_in(2)
+    if dyn.is_a("SXFunction"):  # common subexpressions merged, as in the other kernels
+        ins = dyn.sx_in()
+        dyn = ca.Function(f"{name}_dopri5_dyn", ins, dyn.call(ins), {"cse": True})
+
+    def rhs(xi: ca.MX, Uin: ca.MX, P: ca.MX) -> ca.MX:
+        return ca.vertcat(xi[n:], dyn(xi, Uin, P))
+
+    X, Uin, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
+    k: list[ca.MX] = []
+    xi = X
+    for i in range(7):
+        if i > 0:
+            xi = X + H * sum((a * k[j] for j, a in enumerate(dopri5.A[i]) if a != 0.0), ca.MX.zeros(2 * n))
+        if i == 5:
+            x6 = xi
+        k.append(rhs(xi, Uin, P))
+    x_new = xi  # the seventh stage sits at x + h Σ b_i k_i (first same as last)
+    err = H * sum((e * k[i] for i, e in enumerate(dopri5.E) if e != 0.0), ca.MX.zeros(2 * n))
+    r1 = x_new - X
+    r2 = H * k[0] - r1
+    r3 = r1 - H * k[6] - r2
+    r4 = H * sum((dd * k[i] for i, dd in enumerate(dopri5.D) if dd != 0.0), ca.MX.zeros(2 * n))
+    dk, dx = k[6] - k[5], x_new - x6
+    stiff = ca.vertcat(ca.dot(dk, dk), ca.dot(dx, dx))
+    return ca.Function(
+        f"{name}_step_dopri5",
+        [X, Uin, P, H],
+        [x_new, err, ca.vertcat(r2, r3, r4), stiff],
+        ["x", "u", "p", "h"],
+        ["x_new", "err", "dense", "stiff"],
+    )
 
 
 def _step(
@@ -177,7 +223,10 @@ def _step(
     # filtered estimate (I − hγW)⁻¹ err (Shampine's filter, as in RADAU5): the embedded
     # solution does not damp the stiff modes; one more stage solve
     err = stage(err_raw / (H * tab.GAMMA), *fac, P, H)
-    return ca.Function(f"{name}_step", [X, Uin, P, H], [x_new, err], ["x", "u", "p", "h"], ["x_new", "err"])
+    f0 = ca.vertcat(X[n:], qdd0)
+    return ca.Function(
+        f"{name}_step", [X, Uin, P, H], [x_new, err, f0], ["x", "u", "p", "h"], ["x_new", "err", "f0"]
+    )
 
 
 def _split_stage_functions(
