@@ -305,6 +305,39 @@ def test_archive_size_limits_and_damaged_deflate_data(
         run_ssp(folder, log=None)
 
 
+def test_a_member_whose_header_understates_its_size_is_refused(
+    ssps: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A member that declares 100 bytes but inflates to 5 MB passes the declared-size check and
+    is cut off while it unpacks: refused as damaged (zipfile reads no more than the declared
+    size, and the CRC of what it read does not match), nothing above the limit is written."""
+    folder = _ssp_copy(ssps, tmp_path)
+    archive = tmp_path / "liar.ssp"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(folder).as_posix())
+        z.writestr("resources/big.bin", bytes(5 << 20))
+    data = bytearray(archive.read_bytes())
+    with zipfile.ZipFile(archive) as z:
+        info = z.getinfo("resources/big.bin")
+    real = info.file_size.to_bytes(4, "little")
+    lie = (100).to_bytes(4, "little")
+    data[info.header_offset + 22 : info.header_offset + 26] = lie  # the local header
+    name = info.filename.encode()
+    heads = [k for k in range(len(data) - 46) if data[k : k + 4] == b"PK\x01\x02"]  # central entries
+    (central,) = [k for k in heads if data[k + 46 : k + 46 + len(name)] == name]
+    assert data[central + 24 : central + 28] == real
+    data[central + 24 : central + 28] = lie  # and the central directory
+    archive.write_bytes(bytes(data))
+    with zipfile.ZipFile(archive) as z:
+        assert z.getinfo("resources/big.bin").file_size == 100  # the lie is what a reader sees
+    monkeypatch.setenv("SOFTFMU_SSP_MAX_BYTES", str(1 << 20))
+    with pytest.raises(SSPError, match="Damaged SSP archive") as exc, open_ssp(archive):
+        pass
+    assert "CRC" in str(exc.value) and "big.bin" in str(exc.value)  # cut off at the declared 100 bytes
+
+
 def test_validate_reports_every_file(ssps: Path, tmp_path: Path) -> None:
     folder = _ssp_copy(ssps, tmp_path)
     r = softfmu("validate", str(folder), str(tmp_path / "missing.ssp"), str(folder))
