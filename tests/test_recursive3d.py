@@ -91,10 +91,11 @@ def _check(n: int, split: bool = False) -> None:
         assert np.abs(B_dq).max() <= TOL * scale, f"dyn: {where}"
         assert _rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {_rel(qdd_n, qdd_o):.2e}"
         for h in (1e-4, 1e-2):
-            xo, eo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
-            xn, en = (np.asarray(v).ravel() for v in new["step"](x, u, p, h))
+            xo, eo, fo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
+            xn, en, fn = (np.asarray(v).ravel() for v in new["step"](x, u, p, h))
             assert _rel(xn, xo) <= solve_tol, f"step x_new, h={h}: {where}: {_rel(xn, xo):.2e}"
             assert np.abs(en - eo).max() <= solve_tol * np.abs(xo).max(), f"step err, h={h}: {where}"
+            assert _rel(fn, fo) <= solve_tol, f"step f0, h={h}: {where}: {_rel(fn, fo):.2e}"
 
 
 @pytest.mark.parametrize("split", [False, True])

@@ -96,7 +96,7 @@ def test_no_nan_at_or_near_straight() -> None:
         qd = rng.normal(size=3 * n)
         for out in (r.forward_dynamics(q, qd, rng.normal(size=12)), r.C(q, qd), *r.terms(q, qd).values()):
             assert np.all(np.isfinite(out))
-        x_new, err = r.kernels["step"](np.r_[q, qd], np.zeros(24), r.p, 1e-3)
+        x_new, err, _ = r.kernels["step"](np.r_[q, qd], np.zeros(24), r.p, 1e-3)
         assert np.all(np.isfinite(x_new)) and np.all(np.isfinite(err))
 
 

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import BuildError, StateError
 from ..models import SoftRobot3D
 from ..params import Robot3DParams
 from ..runtime.integrator import IntegratorSettings
@@ -93,10 +94,10 @@ class Peer:
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
         if not line:
-            raise RuntimeError("the SoRoMoX worker ended")
+            raise BuildError("The SoRoMoX worker ended before it answered.")
         ans: dict[str, Any] = json.loads(line)
         if "error" in ans:
-            raise RuntimeError(f"SoRoMoX worker: {ans['error']}")
+            raise BuildError(f"The SoRoMoX worker failed ({ans['error']}).")
         return ans
 
     def close(self) -> None:
@@ -126,7 +127,7 @@ class Ours:
         tol = {"rtol": REF_RTOL, "atol": REF_RTOL * 1e-2}
         ref = solve_ivp(f, (0, T_END), self.x0, method="DOP853", t_eval=t, **tol)
         if not ref.success:
-            raise RuntimeError(f"softfmu reference failed: {ref.message}")
+            raise StateError(f"The softfmu reference run failed ({ref.message}).")
         self.ref = ref.y.T
         self.dyn = dyn
         for buf, v in zip(dyn.inputs, (self.x0, u, self.robot.p), strict=True):

@@ -55,7 +55,7 @@ class DenseResult:
 
 def check_method(method: str) -> None:
     if method not in METHODS:
-        raise ParameterError(f"simulate: method must be one of {METHODS}, got {method!r}")
+        raise ParameterError(f"Simulate: method must be one of {METHODS}, got {method!r}.")
 
 
 def run(
@@ -81,9 +81,9 @@ def run(
     s = settings or IntegratorSettings()
     t_out = np.ascontiguousarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 1 or not (t_out[0] > 0 and np.all(np.diff(t_out) > 0)):
-        raise ParameterError("simulate: output times must be strictly increasing and > 0")
+        raise ParameterError("Simulate: output times must be strictly increasing and > 0.")
     if method != "ros34pw2" and dp is None:
-        raise ParameterError(f"simulate: method {method!r} needs the model's step_dopri5 kernel")
+        raise ParameterError(f"Simulate: method {method!r} needs the model's step_dopri5 kernel.")
     for k in (ros, dp):
         if k is not None:
             k.inputs[1][:] = u
@@ -278,5 +278,5 @@ def _run_c(
         if check is not None:
             check(x.copy())
         i = int(io[4])
-        raise StateError(f"state entry {i + 1} left the domain (x = {x[i]:g} <= {low[i]:g})")
-    raise StateError("a compiled step kernel failed")
+        raise StateError(f"State entry {i + 1} left the domain (x = {x[i]:g} <= {low[i]:g}).")
+    raise StateError("A compiled step kernel failed.")
