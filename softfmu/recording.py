@@ -16,6 +16,7 @@ from __future__ import annotations
 import mmap
 import os
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -37,7 +38,7 @@ def csv_lines(block: np.ndarray) -> list[str]:
 class RowWriter:
     """Rows of ``width`` float64 values, appended in chunks to an anonymous file; ``on_block``
     (writing the CSV, say) is called with every chunk as it is written.  ``row()`` is the next
-    row's slot: fill it in."""
+    row's slot: fill it in.  ``block_s``: the wall time spent in ``on_block`` so far [s]."""
 
     def __init__(self, width: int, on_block: Callable[[np.ndarray], None] | None = None) -> None:
         self.width = int(width)
@@ -46,6 +47,7 @@ class RowWriter:
         self.n_rows = 0
         self._file: Any = None  # created when the first chunk is full (a short run stays in memory)
         self._on_block = on_block
+        self.block_s = 0.0
 
     def row(self) -> np.ndarray:
         if self.n_buf == len(self.buf):
@@ -66,7 +68,9 @@ class RowWriter:
                 self._file = tempfile.TemporaryFile(prefix="rows-", dir=tempdirs.process_dir())
             self._file.write(block.tobytes())
             if self._on_block is not None:
+                t0 = time.perf_counter()
                 self._on_block(block)
+                self.block_s += time.perf_counter() - t0
         self.n_rows += self.n_buf
         self.n_buf = 0
 

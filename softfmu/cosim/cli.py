@@ -276,7 +276,9 @@ def _run(args: argparse.Namespace) -> int:
     print(
         f"{label}: {res.status}{' (' + res.message + ')' if res.message else ''}; {i['steps_done']} of "
         f"{i['n_steps']} steps of {i['h']:g} s to t = {res.t[-1]:g} s in {i['loop_s']:.2f} s "
-        f"({i['real_time_factor']:.1f}x real time)"
+        f"({i['real_time_factor']:.1f}x real time"
+        + (f"; {i['csv_s']:.2f} s of it writing the CSV" if i.get("csv_s", 0) >= 0.01 else "")
+        + ")"
     )
     if args.animate:
         from ..animate import animate

@@ -374,6 +374,7 @@ def _run(
             "n_steps": loop.n_steps,
             "steps_done": rows.n_rows - 1,
             "loop_s": loop_s,
+            "csv_s": writer.block_s,  # of loop_s: writing the CSV as the run goes
             "loop_cpu_s": loop_cpu_s,  # this thread's CPU time: what the loop costs on a busy machine
             "wall_s": time.perf_counter() - wall0,
             "real_time_factor": (t_last - loop.t0) / loop_s if loop_s > 0 else math.inf,
