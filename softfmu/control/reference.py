@@ -91,25 +91,15 @@ class Reference:
         return cls([ReferenceChannel("constant", offset=float(v)) for v in values])
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # sin and cos from libm (math), not numpy's: numpy may use its own SIMD versions, which
-        # need not round as libm's sin/cos do, and a C twin calls libm (docs/numerics.md)
-        arg = (self._w * t + self._phi).tolist()
-        sin = np.array([math.sin(x) for x in arg])
-        q = self._c + self._a_sine * sin
-        qd = self._aw_sine * np.array([math.cos(x) for x in arg])
-        qdd = self._aww_sine * sin
-        if self._any_step:
-            a, T = self._a, self._T
-            s = np.clip((t - self._t0) / T, 0.0, 1.0)
-            q = np.where(self._step, self._c + a * (s * s * s) * (10 - 15 * s + 6 * s * s), q)
-            qd = np.where(self._step, a * 30 * s * s * ((1 - s) * (1 - s)) / T, qd)
-            qdd = np.where(self._step, a * 60 * s * (1 - s) * (1 - 2 * s) / (T * T), qdd)
-        return q, qd, qdd
+        """(q_d, q̇_d, q̈_d) at time t: :meth:`sample_block` at one time."""
+        q, qd, qdd = self.sample_block(np.array([t], dtype=float))
+        return q[0], qd[0], qdd[0]
 
     def sample_block(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_d, q̇_d, q̈_d) at every time of ``t`` (K,), each (K, n): row k equals
-        ``sample(t[k])`` bit for bit (the same operations in the same order, libm's sin and
-        cos), at a fraction of the cost per sample."""
+        """(q_d, q̇_d, q̈_d) at every time of ``t`` (K,), each (K, n): row k depends on t[k]
+        alone (elementwise operations; sin and cos from libm (math), not numpy's: numpy may use
+        its own SIMD versions, which need not round as libm's do, and the C twin calls libm,
+        docs/numerics.md)."""
         t = np.asarray(t, dtype=float).reshape(-1, 1)
         arg = self._w * t + self._phi
         flat = arg.reshape(-1).tolist()

@@ -39,6 +39,33 @@ static inline double absmax(double a, double b)
     return a > b ? a : b;
 }
 
+/* The first entry of x at or below its lower bound, or -1 (none, or no bounds). */
+static sf_int below_lower(const sf_settings *s, const double *lower, const double *x)
+{
+    if (s->has_lower) {
+        for (sf_int i = 0; i < s->nx; ++i) {
+            if (!(x[i] > lower[i]))
+                return i;
+        }
+    }
+    return -1;
+}
+
+/* The standard controller after an accepted substep h_try of error norm e (the interval's last
+ * substep, shortened to land on its end, keeps the larger of h and the proposal). */
+static double next_after_accepted(double e, double exponent, double h, double h_try, int last)
+{
+    const double fac = e == 0.0 ? FAC_MAX : fmin(FAC_MAX, fmax(FAC_MIN, SAFETY * pow(e, exponent)));
+    return last ? fmax(h, h_try * fac) : h_try * fac;
+}
+
+/* ... and after a rejected one (a non-finite norm shrinks it the most). */
+static double next_after_rejected(double e, double exponent, double h_try)
+{
+    const double fac = !isfinite(e) ? FAC_MIN : fmax(FAC_MIN, SAFETY * pow(e, exponent));
+    return h_try * fac;
+}
+
 /* One interval [t, t + H] from x (overwritten with the result, or with the last accepted
  * state on failure).  io[0] in: the first substep; out: the proposed next substep.
  * io[1] out: the first accepted substep (NAN if none).  io[2] out: on failure, the last
@@ -92,22 +119,17 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
                 first = h_try;
                 io[1] = first;
             }
-            if (s->has_lower) {
-                for (sf_int i = 0; i < nx; ++i) {
-                    if (!(x[i] > lower[i])) {
-                        io[0] = h;
-                        io[2] = h_try;
-                        io[4] = (double)i;
-                        return SF_DOMAIN;
-                    }
-                }
+            const sf_int i_low = below_lower(s, lower, x);
+            if (i_low >= 0) {
+                io[0] = h;
+                io[2] = h_try;
+                io[4] = (double)i_low;
+                return SF_DOMAIN;
             }
-            const double fac = e == 0.0 ? FAC_MAX : fmin(FAC_MAX, fmax(FAC_MIN, SAFETY * pow(e, exponent)));
-            h = last ? fmax(h, h_try * fac) : h_try * fac;
+            h = next_after_accepted(e, exponent, h, h_try, last);
         } else {
             stats[1] += 1;
-            const double fac = !isfinite(e) ? FAC_MIN : fmax(FAC_MIN, SAFETY * pow(e, exponent));
-            h = h_try * fac;
+            h = next_after_rejected(e, exponent, h_try);
             if (h < s->h_min) {
                 io[0] = h;
                 io[2] = h_try;
@@ -268,23 +290,18 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
                 while (passed < n_out && t_out[passed] <= t) ++passed;
                 n_since = 0;
             }
-            if (s->has_lower) {
-                for (sf_int i = 0; i < nx; ++i) {
-                    if (!(x[i] > lower[i])) {
-                        io[0] = h;
-                        io[2] = h_try;
-                        io[4] = (double)i;
-                        return SF_DOMAIN;
-                    }
-                }
+            const sf_int i_low = below_lower(s, lower, x);
+            if (i_low >= 0) {
+                io[0] = h;
+                io[2] = h_try;
+                io[4] = (double)i_low;
+                return SF_DOMAIN;
             }
-            const double fac = e == 0.0 ? FAC_MAX : fmin(FAC_MAX, fmax(FAC_MIN, SAFETY * pow(e, exponent)));
-            h = last ? fmax(h, h_try * fac) : h_try * fac;
+            h = next_after_accepted(e, exponent, h, h_try, last);
         } else {
             stats[1] += 1;
             const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
-            const double fac = !isfinite(e) ? FAC_MIN : fmax(FAC_MIN, SAFETY * pow(e, exponent));
-            h = h_try * fac;
+            h = next_after_rejected(e, exponent, h_try);
             if (h < s->h_min) {
                 io[0] = h;
                 io[2] = h_try;

@@ -36,6 +36,7 @@ from .integrator import (
     IntegratorStats,
     _below_h_min,
     _too_many,
+    c_settings,
 )
 from .kernel import CFunction, Function
 
@@ -236,16 +237,7 @@ def _run_c(
     check: Callable[[np.ndarray], None] | None,
 ) -> DenseResult:
     nx = x.size
-    settings = native.Settings(
-        s.rtol,
-        s.atol,
-        math.inf if s.h_max is None else s.h_max,
-        s.h_min,
-        s.max_substeps,
-        int(s.velocity_error == "position"),
-        nx,
-        int(lower is not None),
-    )
+    settings = c_settings(s, nx, lower is not None)
     low = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
     refs = [native.KernelRef(*k.pointers) for k in (ros, dp if dp is not None else ros)]
     rows = np.zeros((t_out.size + 1, nx))

@@ -67,6 +67,20 @@ class IntegratorSettings:
         return replace(self, **kw)  # type: ignore[arg-type]
 
 
+def c_settings(s: IntegratorSettings, nx: int, has_lower: bool) -> native.Settings:
+    """The settings as the C loops (advance.c: softfmu_advance, softfmu_dense) take them."""
+    return native.Settings(
+        s.rtol,
+        s.atol,
+        math.inf if s.h_max is None else s.h_max,
+        s.h_min,
+        s.max_substeps,
+        int(s.velocity_error == "position"),
+        nx,
+        int(has_lower),
+    )
+
+
 def _too_many(s: IntegratorSettings, H: float, h: float) -> StateError:
     return StateError(
         f"Integrator: more than {s.max_substeps} substeps in one interval of {H:g} s "
@@ -284,16 +298,7 @@ class _NativeLoop:
         self._fn = lib.softfmu_advance
         self._step = step  # keeps the buffers the pointers refer to alive
         nx = step.sig.in_shapes[0][0]
-        self._settings = native.Settings(
-            s.rtol,
-            s.atol,
-            math.inf if s.h_max is None else s.h_max,
-            s.h_min,
-            s.max_substeps,
-            int(s.velocity_error == "position"),
-            nx,
-            int(lower is not None),
-        )
+        self._settings = c_settings(s, nx, lower is not None)
         self._lower = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
         if self._lower.shape != (nx,):
             raise ParameterError(f"Integrator: lower must have {nx} entries, got {self._lower.shape}.")
