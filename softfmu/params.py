@@ -22,6 +22,9 @@ from .errors import ParameterError
 Rule = Literal["positive", "nonnegative", "finite"]
 Per = Literal["segment", "coordinate", "axis", "scalar"]
 
+#: the largest 3D robot this version builds (``softfmu build --segments``, ``softfmu bench --peers``)
+ROBOT3D_MAX_SEGMENTS = 16
+
 _RULE_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "finite": "finite"}
 
 

@@ -98,7 +98,7 @@ def _build_segments(args: argparse.Namespace) -> int:
 
 
 #: the largest number of segments ``softfmu build --segments`` accepts
-MAX_SEGMENTS = 16
+from ..params import ROBOT3D_MAX_SEGMENTS as MAX_SEGMENTS  # noqa: E402
 
 
 # -- run --------------------------------------------------------------------------------------

@@ -50,7 +50,7 @@ PEER_TOL = (1e-6, 1e-8)
 LADDER = (1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9)
 REF_RTOL = 1e-12
 #: the largest 3D robot whose kernels this version builds in reasonable time
-MAX_SEGMENTS = 8
+from ..params import ROBOT3D_MAX_SEGMENTS as MAX_SEGMENTS  # noqa: E402
 
 
 def initial_state(n: int) -> np.ndarray:

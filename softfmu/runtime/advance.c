@@ -39,6 +39,27 @@ static inline double absmax(double a, double b)
     return a > b ? a : b;
 }
 
+/* The scaled RMS error norm of a substep of h (inf if it is not finite: a non-finite x_new
+ * enters the scale too). */
+static double error_norm(const sf_settings *s, const double *x, const double *x_new, const double *err,
+                         double h)
+{
+    const sf_int nx = s->nx, nq = nx / 2;
+    double sum = 0.0;
+    for (sf_int i = 0; i < nx; ++i) {
+        double r;
+        if (s->by_position && i >= nq) {
+            const sf_int j = i - nq;
+            r = h * err[i] / (s->atol + s->rtol * absmax(x[j], x_new[j]));
+        } else {
+            r = err[i] / (s->atol + s->rtol * absmax(x[i], x_new[i]));
+        }
+        sum += r * r;
+    }
+    const double e = sqrt(sum / (double)nx);
+    return isfinite(e) ? e : INFINITY;
+}
+
 /* The first entry of x at or below its lower bound, or -1 (none, or no bounds). */
 static sf_int below_lower(const sf_settings *s, const double *lower, const double *x)
 {
@@ -77,7 +98,7 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
                     const sf_settings *s, const double *lower, double H, double *x, double *io,
                     sf_int *stats)
 {
-    const sf_int nx = s->nx, nq = nx / 2;
+    const sf_int nx = s->nx;
     double *x_in = (double *)arg[0], *h_in = (double *)arg[3];
     const double *x_new = res[0], *err = res[1];
     const double exponent = -1.0 / 3.0; /* 1/(embedded order + 1) */
@@ -98,19 +119,7 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
             io[2] = h_try;
             return SF_KERNEL;
         }
-        double sum = 0.0;
-        for (sf_int i = 0; i < nx; ++i) {
-            double r;
-            if (s->by_position && i >= nq) {
-                const sf_int j = i - nq;
-                r = h_try * err[i] / (s->atol + s->rtol * absmax(x[j], x_new[j]));
-            } else {
-                r = err[i] / (s->atol + s->rtol * absmax(x[i], x_new[i]));
-            }
-            sum += r * r;
-        }
-        double e = sqrt(sum / (double)nx);
-        if (!isfinite(e)) e = INFINITY; /* also a non-finite x_new (it enters the scale) */
+        const double e = error_norm(s, x, x_new, err, h_try);
         if (e <= 1.0) {
             memcpy(x, x_new, (size_t)nx * sizeof(double));
             done = last ? H : done + h_try;
@@ -171,25 +180,6 @@ typedef struct {
     sf_int *iw;
     double *w;
 } sf_kernel_ref;
-
-static double error_norm(const sf_settings *s, const double *x, const double *x_new, const double *err,
-                         double h)
-{
-    const sf_int nx = s->nx, nq = nx / 2;
-    double sum = 0.0;
-    for (sf_int i = 0; i < nx; ++i) {
-        double r;
-        if (s->by_position && i >= nq) {
-            const sf_int j = i - nq;
-            r = h * err[i] / (s->atol + s->rtol * absmax(x[j], x_new[j]));
-        } else {
-            r = err[i] / (s->atol + s->rtol * absmax(x[i], x_new[i]));
-        }
-        sum += r * r;
-    }
-    const double e = sqrt(sum / (double)nx);
-    return isfinite(e) ? e : INFINITY;
-}
 
 /* x(t0 + θh) = (1 − θ) x0 + θ x1 + θ(θ − 1)((1 − 2θ)(x1 − x0) + (θ − 1) h f0 + θ h f1) */
 static void hermite(sf_int nx, double theta, double h, const double *x0, const double *f0,
