@@ -237,6 +237,17 @@ def _ssp_copy(ssps: Path, tmp_path: Path, name: str = "pendulum_pcc") -> Path:
     return dst
 
 
+def _zip_ssp(folder: Path, archive: Path, extra: dict[str, bytes] | None = None) -> Path:
+    """``folder`` packed as the SSP archive ``archive`` (deflated), plus the members ``extra``."""
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                z.write(f, f.relative_to(folder).as_posix())
+        for name, data in (extra or {}).items():
+            z.writestr(name, data)
+    return archive
+
+
 def test_an_ssp_may_not_point_outside_itself(ssps: Path, tmp_path: Path) -> None:
     folder = _ssp_copy(ssps, tmp_path)
     ssd = folder / "SystemStructure.ssd"
@@ -267,11 +278,7 @@ def test_archive_size_limits_and_damaged_deflate_data(
     ssps: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     folder = _ssp_copy(ssps, tmp_path)
-    archive = tmp_path / "s.ssp"
-    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-        for f in sorted(folder.rglob("*")):
-            if f.is_file():
-                z.write(f, f.relative_to(folder).as_posix())
+    archive = _zip_ssp(folder, tmp_path / "s.ssp")
     with open_ssp(archive):
         pass
     monkeypatch.setenv("SOFTFMU_SSP_MAX_BYTES", "1000")
@@ -310,14 +317,9 @@ def test_a_member_whose_header_understates_its_size_is_refused(
 ) -> None:
     """A member that declares 100 bytes but inflates to 5 MB passes the declared-size check and
     is cut off while it unpacks: refused as damaged (zipfile reads no more than the declared
-    size, and the CRC of what it read does not match), nothing above the limit is written."""
+    size, and the CRC of what it read does not match)."""
     folder = _ssp_copy(ssps, tmp_path)
-    archive = tmp_path / "liar.ssp"
-    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-        for f in sorted(folder.rglob("*")):
-            if f.is_file():
-                z.write(f, f.relative_to(folder).as_posix())
-        z.writestr("resources/big.bin", bytes(5 << 20))
+    archive = _zip_ssp(folder, tmp_path / "liar.ssp", {"resources/big.bin": bytes(5 << 20)})
     data = bytearray(archive.read_bytes())
     with zipfile.ZipFile(archive) as z:
         info = z.getinfo("resources/big.bin")
