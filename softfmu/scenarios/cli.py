@@ -163,6 +163,8 @@ PAPER_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("robot3d", ()),
     ("robot3d", ("paper",)),
     ("robot3d", ("paper_continuous",)),
+    ("robot3d", ("continuous",)),
+    ("robot3d", ("paper", "continuous")),
     ("planar", ("continuous",)),
     ("planar", ("high", "continuous")),
     ("planar", ("uniform",)),
@@ -183,75 +185,135 @@ PAPER_COMPARISONS: tuple[tuple[str, tuple[str, ...]], ...] = (
 #: the parameter sets of scenario 3 run through the native FMUs (the default and ``paper``)
 FMU_SETS: tuple[str, ...] = ("nominal", "paper")
 
+_METRIC_KEYS = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
 
-def _fmu_rows(ssp_dir: Path, progress: bool, stop_time: float | None = None) -> list[str]:
-    """Scenario 3's default and ``paper`` through the native FMUs and softfmu's master (the
-    set's step and exchange), with the library's metrics; a note if the SSP is not built."""
+
+def _conditions(wall: float, cpu: float, load: tuple[float, float]) -> list[str]:
+    """The cells wall time, CPU time and the 1-minute load average over the run."""
+    return [f"{wall:.0f}", f"{cpu:.0f}", f"{load[0]:.1f}–{load[1]:.1f}"]
+
+
+def _run_row(out: str, name: str, variants: tuple[str, ...], progress: bool) -> str:
+    """One row of the runs table: ``softfmu scenario run NAME -v …`` with its files in ``out``."""
+    from .report import run_scenario
+
+    s = run_scenario(name, variants, out, progress=progress)
+    m = s["metrics"]
+    cells = [name, " ".join(variants) or "–", s["loop"], f"{s['h']:g}", s["status"]]
+    cells += [f"{m[k]:.4g}" for k in _METRIC_KEYS]
+    cells += [f"{s['real_time_factor']:.3g}", *_conditions(s["wall_s"], s["cpu_s"], s["load_average"])]
+    return "| " + " | ".join(cells) + " |"
+
+
+def _fmu_row(ssp: str, set_name: str, progress: bool, stop_time: float | None = None) -> str:
+    """One row of scenario 3 through the native FMUs and softfmu's master (the set's step and
+    exchange), with the library's metrics."""
+    import os
+    import time
+
     from ..cosim.master import run_ssp
     from ..progress import fraction_bar
     from .scenario import load
 
-    ssp = ssp_dir / "native" / "robot3d.ssp"
-    lines = ["", f"## Scenario 3 through the native FMUs (`softfmu run {ssp} --parameter-set SET`)", ""]
-    if not ssp.exists():
-        lines.append(f"not run: {ssp} does not exist (`softfmu build` makes it)")
-        print(lines[-1], flush=True)
-        return lines
-    lines += [
-        "| set | exchange, step | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
-        "| peak e after dist. | max ‖π̂‖ | max abs τ | real time × |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    bar = fraction_bar(f"{Path(ssp).name} {set_name}") if progress else None
     record = ("plant.q_true", "reference.q_d", "controller.tau", "controller.pi_hat")
-    for set_name in FMU_SETS:
-        bar = fraction_bar(f"{ssp.name} {set_name}") if progress else None
-        res: Any = run_ssp(  # a CosimResult: the metrics read it as a closed-loop result
-            ssp, set_name, stop_time=stop_time, algorithm=None, record=record, progress=bar, max_steps=10**6
-        )
-        m = load(res.info["scenario"], res.info["scenario_variants"]).metrics(res).as_dict()
-        keys = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
-        cells = [set_name, f"{res.info['algorithm']}, {res.info['h']:g} s", res.status]
-        cells += [f"{m[k]:.4g}" for k in keys]
-        cells.append(f"{res.info['real_time_factor']:.3g}")
-        lines.append("| " + " | ".join(cells) + " |")
-        print(lines[-1], flush=True)
-    return lines
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
+    res: Any = run_ssp(  # a CosimResult: the metrics read it as a closed-loop result
+        ssp, set_name, stop_time=stop_time, algorithm=None, record=record, progress=bar, max_steps=10**6
+    )
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    m = load(res.info["scenario"], res.info["scenario_variants"]).metrics(res).as_dict()
+    cells = [set_name, f"{res.info['algorithm']}, {res.info['h']:g} s", res.status]
+    cells += [f"{m[k]:.4g}" for k in _METRIC_KEYS]
+    cells += [f"{res.info['real_time_factor']:.3g}", *_conditions(wall, cpu, (load0, os.getloadavg()[0]))]
+    return "| " + " | ".join(cells) + " |"
+
+
+def _compare_block(name: str, variants: tuple[str, ...], error: float) -> str:
+    from .compare import compare, markdown_table
+
+    table = markdown_table(compare(name, variants, error))
+    return "\n".join([f"### {name} {' '.join(variants)}", "", table, ""])
+
+
+def _cost(task: tuple[Any, ...]) -> int:
+    """A rough rank of a row's run time: scenario 3 at 0.25 ms or in the continuous loop (also
+    through the FMUs) first, then scenario 3's other rows and the planar continuous ones."""
+    words = {str(w) for w in task[1:] if isinstance(w, str)} | {
+        w for a in task if isinstance(a, tuple) for w in a
+    }
+    if "robot3d" in words or task[0] is _fmu_row:
+        return 3 if words & {"paper", "paper_continuous", "continuous"} else 2
+    return 1 + bool(words & {"continuous", "uniform"})
 
 
 def _paper(args: argparse.Namespace) -> int:
-    """Every run and comparison of the tables in docs/scenarios.md; writes ``summary.md`` and the plots."""
-    from .compare import compare, markdown_table
-    from .report import run_scenario
+    """Every run and comparison of the tables in docs/scenarios.md; writes ``summary.md`` and the
+    plots.  ``--jobs N`` runs N rows at a time in worker processes (printed in table order)."""
+    from concurrent.futures import Future, ProcessPoolExecutor
 
     out = Path(args.out)
-    lines = [
-        "# The paper's scenarios, reproduced",
-        "",
-        "## Runs",
-        "",
-        "| scenario | variants | loop | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
-        "| peak e after dist. | max ‖π̂‖ | max abs τ | real time × |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    jobs = int(args.jobs)
+    if jobs < 1:
+        raise ParameterError(f"--jobs must be at least 1, got {jobs}.")
+    progress = not args.quiet and jobs == 1
+    ssp = Path(args.ssp_dir) / "native" / "robot3d.ssp"
+    times = "real time × | wall s | CPU s | load"
+    sections: list[tuple[list[str], list[tuple[Any, ...]]]] = [
+        (
+            [
+                "# The paper's scenarios, reproduced",
+                "",
+                "Wall and CPU time of each run's process, and the machine's 1-minute load average"
+                " at its start and end.",
+                "",
+                "## Runs",
+                "",
+                "| scenario | variants | loop | h [s] | status | RMS e | RMS e after dist. | mean ‖e‖₂ "
+                f"| mean ‖e‖₂ after | peak e after dist. | max ‖π̂‖ | max abs τ | {times} |",
+                "|---" * 16 + "|",
+            ],
+            [(_run_row, str(out), name, variants, progress) for name, variants in PAPER_RUNS],
+        )
     ]
-    for name, variants in PAPER_RUNS:
-        s = run_scenario(name, variants, out, progress=not args.quiet)
-        m = s["metrics"]
-        cells = [name, " ".join(variants) or "–", s["loop"], s["status"]]
-        keys = ("rms_e", "rms_e_dist", "e_norm", "e_norm_dist", "e_dist_peak", "pi_hat_max", "tau_peak")
-        cells += [f"{m[k]:.4g}" for k in keys]
-        cells.append(f"{s['real_time_factor']:.3g}")
-        lines.append("| " + " | ".join(cells) + " |")
-        print(lines[-1], flush=True)
-    lines += _fmu_rows(Path(args.ssp_dir), not args.quiet)
-    lines += ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""]
-    for name, variants in PAPER_COMPARISONS:
-        lines += [
-            f"### {name} {' '.join(variants)}",
-            "",
-            markdown_table(compare(name, variants, args.error)),
-            "",
+    head = ["", f"## Scenario 3 through the native FMUs (`softfmu run {ssp} --parameter-set SET`)", ""]
+    if ssp.exists():
+        head += [
+            "| set | exchange, step | status | RMS e | RMS e after dist. | mean ‖e‖₂ | mean ‖e‖₂ after "
+            f"| peak e after dist. | max ‖π̂‖ | max abs τ | {times} |",
+            "|---" * 14 + "|",
         ]
-        print(lines[-2], flush=True)
+        sections.append((head, [(_fmu_row, str(ssp), s, progress) for s in FMU_SETS]))
+    else:
+        sections.append((head + [f"not run: {ssp} does not exist (`softfmu build` makes it)"], []))
+    sections.append(
+        (
+            ["", f"## Adaptive vs fixed-gain baselines, every parameter of their model × {args.error}", ""],
+            [(_compare_block, name, variants, args.error) for name, variants in PAPER_COMPARISONS],
+        )
+    )
+    lines: list[str] = []
+    pool = ProcessPoolExecutor(jobs) if jobs > 1 else None
+    try:
+        futures: list[list[Future[str]]] = []
+        if pool is not None:  # the slow rows first, so that the last one to start is short
+            order = sorted(
+                ((i, j) for i, (_, tasks) in enumerate(sections) for j in range(len(tasks))),
+                key=lambda ij: -_cost(sections[ij[0]][1][ij[1]]),
+            )
+            submitted = {ij: pool.submit(*sections[ij[0]][1][ij[1]]) for ij in order}
+            futures = [[submitted[i, j] for j in range(len(tasks))] for i, (_, tasks) in enumerate(sections)]
+        for i, (head, tasks) in enumerate(sections):
+            lines += head
+            print("\n".join(head), flush=True)
+            for j, task in enumerate(tasks):
+                row = futures[i][j].result() if pool is not None else task[0](*task[1:])
+                lines.append(row)
+                print(row, flush=True)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {out / 'summary.md'} and the plots next to it")
@@ -329,6 +391,12 @@ def add_commands(sub: Any) -> None:
     )
     pp.add_argument("--out", default="out/paper")
     pp.add_argument("--error", type=float, default=1.5)
+    pp.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="rows run at a time in worker processes (default 1; no progress bars)",
+    )
     quiet_option(pp)
     pp.add_argument(
         "--ssp-dir",

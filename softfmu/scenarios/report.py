@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,9 +31,10 @@ def run_scenario(
     tag = "_".join([sc.name, *variants, *(["continuous"] if loop != sc.loop else [])])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
     res = sc.run(progress=fraction_bar(tag) if progress else None, loop=loop)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     m = sc.metrics(res)
     summary: dict[str, Any] = {
         "scenario": sc.name,
@@ -44,6 +46,8 @@ def run_scenario(
         "loop": loop,
         "integrator": {k: res.info[k] for k in ("substeps", "rejected") if k in res.info},
         "wall_s": wall,
+        "cpu_s": cpu,
+        "load_average": [load0, os.getloadavg()[0]],  # 1-minute load average at start and end
         "real_time_factor": float(res.t[-1]) / wall,
         "metrics": m.as_dict(),
     }
