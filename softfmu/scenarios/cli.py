@@ -205,11 +205,14 @@ def _run_row(out: str, name: str, variants: tuple[str, ...], progress: bool) -> 
     return "| " + " | ".join(cells) + " |"
 
 
-def _fmu_row(ssp: str, set_name: str, progress: bool, stop_time: float | None = None) -> str:
+def _fmu_row(ssp: str, set_name: str, out: str, progress: bool, stop_time: float | None = None) -> str:
     """One row of scenario 3 through the native FMUs and softfmu's master (the set's step and
-    exchange), with the library's metrics."""
+    exchange), with the library's metrics; writes ``native_<set>.npz`` (t, q_true, q_d, τ, π̂ at
+    the library run's rows) and ``native_<set>_metrics.json`` into ``out``."""
     import os
     import time
+
+    import numpy as np
 
     from ..cosim.master import run_ssp
     from ..progress import fraction_bar
@@ -223,7 +226,15 @@ def _fmu_row(ssp: str, set_name: str, progress: bool, stop_time: float | None = 
         ssp, set_name, stop_time=stop_time, algorithm=None, record=record, progress=bar, max_steps=10**6
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    m = load(res.info["scenario"], res.info["scenario_variants"]).metrics(res).as_dict()
+    sc = load(res.info["scenario"], res.info["scenario_variants"])
+    m = sc.metrics(res).as_dict()
+    every = sc.record_every  # the rows of the library's run
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    arrays = {k.split(".")[1]: res[k][::every] for k in record}
+    np.savez_compressed(folder / f"native_{set_name}.npz", t=res.t[::every], **arrays)
+    info = {"status": res.status, "wall_s": wall, "cpu_s": cpu, "metrics": m, "h": res.info["h"]}
+    (folder / f"native_{set_name}_metrics.json").write_text(json.dumps(info, indent=1, default=float))
     cells = [set_name, f"{res.info['algorithm']}, {res.info['h']:g} s", res.status]
     cells += [f"{m[k]:.4g}" for k in _METRIC_KEYS]
     cells += [f"{res.info['real_time_factor']:.3g}", *_conditions(wall, cpu, (load0, os.getloadavg()[0]))]
@@ -284,7 +295,7 @@ def _paper(args: argparse.Namespace) -> int:
             f"| peak e after dist. | max ‖π̂‖ | max abs τ | {times} |",
             "|---" * 14 + "|",
         ]
-        sections.append((head, [(_fmu_row, str(ssp), s, progress) for s in FMU_SETS]))
+        sections.append((head, [(_fmu_row, str(ssp), s, str(out), progress) for s in FMU_SETS]))
     else:
         sections.append((head + [f"not run: {ssp} does not exist (`softfmu build` makes it)"], []))
     sections.append(
