@@ -92,6 +92,12 @@ def test_scenario3_tracks_bounded_and_recovers() -> None:
     assert m.rms_e < 0.06 and m.rms_e_dist < 0.06  # measured 0.048, 0.042
     assert m.pi_hat_max < 100  # bounded (measured 54)
     assert _tail(res, 80, 100) < _tail(res, 50, 55)  # recovers after the 5 N payload
+    # the paper's Fig. 5 metric from the arrays: ‖e(t)‖₂ over the 12 coordinates, averaged over
+    # [20, 50) and [70, 100] s (measured 0.160 and 0.147)
+    e = np.linalg.norm(res["reference.q_d"] - res["plant.q_true"], axis=1)
+    assert m.e_norm == pytest.approx(e[(res.t >= 20) & (res.t < 50)].mean(), rel=1e-12)
+    assert m.e_norm_dist == pytest.approx(e[res.t >= 70].mean(), rel=1e-12)
+    assert m.e_norm_end == e[-1] and 0.1 < m.e_norm < 0.2
 
 
 def test_scenario1_higher_gains_converge_faster() -> None:

@@ -97,7 +97,8 @@ def _stability(args: argparse.Namespace) -> int:
     print(
         f"{sc.name} {' '.join(args.variant)} ({scheme}, at q = 0"
         f"{', π̂ = π(p)' if z is not None else ''}): spectral radius {st.rho:.6f} at h = {sc.h:g} s "
-        f"({'stable' if st.stable else 'UNSTABLE'}, {st.n_neutral} neutral); largest stable h ≈ {h_max:.3g} s"
+        f"({'stable' if st.stable else 'UNSTABLE'}, {st.n_neutral} neutral); "
+        + (f"largest stable h ≈ {h_max:.3g} s" if h_max > 0 else "no stable h in [1e-05, 1] s")
     )
     return 0
 
