@@ -134,23 +134,35 @@ def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> N
 
 
 def test_scenario_paper_runs_scenario3_and_its_paper_set_through_the_native_fmus(
-    systems: Path, tmp_path: Path
+    systems: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``softfmu scenario paper``'s FMU rows: the default and ``paper`` sets through the native
     FMUs with each set's step and exchange (``paper``: Gauss–Seidel, 0.25 ms), equal to the
-    library's ``paper`` run; without a build the command says what is missing."""
-    from softfmu.scenarios.cli import _fmu_rows
+    library's ``paper`` run, the trace kept at the library run's rows; without a build the
+    command says what is missing."""
+    import argparse
+    import json
 
-    lines = _fmu_rows(systems, False, stop_time=0.05)
-    rows = [ln for ln in lines if ln.startswith(("| nominal |", "| paper |"))]
+    from softfmu.scenarios import cli
+
+    ssp = str(systems / "native" / "robot3d.ssp")
+    rows = [cli._fmu_row(ssp, s, str(tmp_path), False, stop_time=0.05) for s in cli.FMU_SETS]
     assert rows[0].startswith("| nominal | jacobi, 0.005 s | ok |")
     assert rows[1].startswith("| paper | gauss-seidel, 0.00025 s | ok |") and len(rows) == 2
     lib = load("robot3d", ["paper"], {"experiment.stop": 0.05, "experiment.record_every": 1}).run()
-    res = run_ssp(systems / "native" / "robot3d.ssp", "paper", stop_time=0.05, algorithm=None)
+    res = run_ssp(ssp, "paper", stop_time=0.05, algorithm=None)
     assert res.status == "ok" and res.info["h"] == 0.00025 and res.info["algorithm"] == "gauss-seidel"
     np.testing.assert_array_equal(res.t, lib.t)
     assert _rel(res, lib.signals) < 1e-12
-    assert _fmu_rows(tmp_path, False)[-1].startswith(f"not run: {tmp_path / 'native' / 'robot3d.ssp'}")
+    kept = np.load(tmp_path / "native_paper.npz")  # every 20th step: the rows of the library run
+    np.testing.assert_array_equal(kept["t"], lib.t[::20])
+    np.testing.assert_allclose(kept["q_true"], lib["plant.q_true"][::20], rtol=0, atol=1e-12)
+    assert json.loads((tmp_path / "native_paper_metrics.json").read_text())["status"] == "ok"
+    monkeypatch.setattr(cli, "PAPER_RUNS", ())
+    monkeypatch.setattr(cli, "PAPER_COMPARISONS", ())
+    args = argparse.Namespace(out=str(tmp_path / "p"), jobs=1, quiet=True, ssp_dir=str(tmp_path), error=1.5)
+    assert cli._paper(args) == 0
+    assert f"not run: {tmp_path / 'native' / 'robot3d.ssp'} does not exist" in capsys.readouterr().out
 
 
 def test_breakdown_c_loop_reproduces_the_master(systems: Path) -> None:
