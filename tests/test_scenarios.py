@@ -21,6 +21,13 @@ def test_every_scenario_and_variant_builds() -> None:
             plant, ctrl, ref = s.plant(), s.controller(), s.reference()
             assert ref.n == ctrl.nq <= plant.nq
             assert s.h > 0 and s.t_end > s.h
+    # every run of softfmu scenario paper has its own file names (paper + continuous is not
+    # the variant paper_continuous)
+    from softfmu.scenarios.cli import PAPER_RUNS
+    from softfmu.scenarios.report import run_tag
+
+    tags = [run_tag(load(n), v) for n, v in PAPER_RUNS]
+    assert len(set(tags)) == len(tags) and "robot3d_paper+continuous" in tags
 
 
 def test_scenario_errors_name_the_problem(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -15,6 +15,17 @@ from ..progress import fraction_bar
 from .scenario import Scenario, load
 
 
+def run_tag(sc: Scenario, variants: Sequence[str]) -> str:
+    """The run's file names: the scenario and its variants joined by ``_``, or by ``+`` where
+    ``_`` would name another variant (``paper`` + ``continuous`` against ``paper_continuous``)."""
+    own = set(sc.data.get("variants", {}))
+    if len(variants) > 1 and any(
+        "_".join(variants[i:j]) in own for i in range(len(variants)) for j in range(i + 2, len(variants) + 1)
+    ):
+        return "_".join([sc.name, "+".join(variants)])
+    return "_".join([sc.name, *variants])
+
+
 def run_scenario(
     name: str | Path,
     variants: Sequence[str] = (),
@@ -28,7 +39,7 @@ def run_scenario(
     return the summary (metrics, wall time, real-time factor, paths)."""
     sc: Scenario = load(name, variants, overrides)
     loop = loop or sc.loop
-    tag = "_".join([sc.name, *variants, *(["continuous"] if loop != sc.loop else [])])
+    tag = run_tag(sc, [*variants, *(["continuous"] if loop != sc.loop else [])])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     load0 = os.getloadavg()[0]
