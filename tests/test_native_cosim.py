@@ -158,6 +158,11 @@ def test_scenario_paper_runs_scenario3_and_its_paper_set_through_the_native_fmus
     np.testing.assert_array_equal(kept["t"], lib.t[::20])
     np.testing.assert_allclose(kept["q_true"], lib["plant.q_true"][::20], rtol=0, atol=1e-12)
     assert json.loads((tmp_path / "native_paper_metrics.json").read_text())["status"] == "ok"
+    # the row's metrics are taken over the library run's rows (every 20th step): its max ‖π̂‖
+    # and max |τ| are the library run's (τ over every step: 15.4 against 9.93 at the rows)
+    own = load("robot3d", ["paper"], {"experiment.stop": 0.05})
+    m = own.metrics(own.run())
+    assert rows[1].split(" | ")[8:10] == [f"{m.pi_hat_max:.4g}", f"{m.tau_peak:.4g}"]
     monkeypatch.setattr(cli, "PAPER_RUNS", ())
     monkeypatch.setattr(cli, "PAPER_COMPARISONS", ())
     args = argparse.Namespace(out=str(tmp_path / "p"), jobs=1, quiet=True, ssp_dir=str(tmp_path), error=1.5)

@@ -101,3 +101,20 @@ def test_scenario_paper_rows_are_the_same_in_worker_processes(
     assert rows[1][0][5] == f"{m.rms_e:.4g}" and rows[1][0][6] == f"{m.rms_e_dist:.4g}"
     with pytest.raises(Exception, match="--jobs must be at least 1, got 0"):
         cli._paper(argparse.Namespace(out=str(tmp_path), jobs=0, quiet=True, ssp_dir=".", error=1.5))
+
+
+@pytest.mark.slow
+def test_scenario3_rod_inertia_default_gains_in_the_continuous_loop() -> None:
+    # the default gains on the rod-inertia plant, sampled (5 ms, Jacobi) against the continuous
+    # loop (rows every 5 ms): measured RMS e 0.0478 / 0.0427 sampled, 0.0482 / 0.0434
+    # continuous; 46 301 substeps (2.3 per interval)
+    sc = load("robot3d", ["continuous"])
+    res = sc.run()
+    m = sc.metrics(res)
+    assert res.status == "ok" and res.info["loop"] == "continuous" and res.t[-1] == 100.0
+    base = load("robot3d")
+    m_s = base.metrics(base.run())
+    assert m.rms_e < 0.06 and m.rms_e_dist < 0.06 and m.pi_hat_max < 100
+    assert m.rms_e == pytest.approx(m_s.rms_e, rel=0.05) and m.rms_e_dist == pytest.approx(
+        m_s.rms_e_dist, rel=0.05
+    )

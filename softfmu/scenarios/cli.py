@@ -208,7 +208,8 @@ def _run_row(out: str, name: str, variants: tuple[str, ...], progress: bool) -> 
 
 def _fmu_row(ssp: str, set_name: str, out: str, progress: bool, stop_time: float | None = None) -> str:
     """One row of scenario 3 through the native FMUs and softfmu's master (the set's step and
-    exchange), with the library's metrics; writes ``native_<set>.npz`` (t, q_true, q_d, τ, π̂ at
+    exchange), with the library's metrics over the library run's rows (``paper``: every 20th
+    step); writes ``native_<set>.npz`` (t, q_true, q_d, τ, π̂ at
     the library run's rows) and ``native_<set>_metrics.json`` into ``out``."""
     import os
     import time
@@ -216,6 +217,7 @@ def _fmu_row(ssp: str, set_name: str, out: str, progress: bool, stop_time: float
     import numpy as np
 
     from ..cosim.master import run_ssp
+    from ..cosim.result import CosimResult
     from ..progress import fraction_bar
     from .scenario import load
 
@@ -228,8 +230,9 @@ def _fmu_row(ssp: str, set_name: str, out: str, progress: bool, stop_time: float
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sc = load(res.info["scenario"], res.info["scenario_variants"])
-    m = sc.metrics(res).as_dict()
-    every = sc.record_every  # the rows of the library's run
+    every = sc.record_every  # the rows of the library's run: the metrics are taken over them
+    rows = CosimResult(res.t[::every], res.names, res.data[::every], res.status, res.message, res.info)
+    m = sc.metrics(rows).as_dict()  # type: ignore[arg-type]  # read as a closed-loop result
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     arrays = {k.split(".")[1]: res[k][::every] for k in record}
