@@ -118,3 +118,15 @@ def test_scenario3_rod_inertia_default_gains_in_the_continuous_loop() -> None:
     assert m.rms_e == pytest.approx(m_s.rms_e, rel=0.05) and m.rms_e_dist == pytest.approx(
         m_s.rms_e_dist, rel=0.05
     )
+
+
+@pytest.mark.slow
+def test_scenario3_rod_inertia_paper_gains_in_the_continuous_loop() -> None:
+    # -v paper -v continuous: the paper's gains on the rod-inertia plant, rows every 5 ms;
+    # measured RMS e 0.0120 / 0.0118 (sampled at 0.25 ms: 0.0120 / 0.0112), mean ‖e‖₂ 0.040 /
+    # 0.040, max ‖π̂‖ 60.5; 336 310 substeps (16.8 per interval)
+    sc = load("robot3d", ["paper", "continuous"])
+    res = sc.run()
+    m = sc.metrics(res)
+    assert res.status == "ok" and res.info["loop"] == "continuous" and res.t[-1] == 100.0
+    assert m.rms_e < 0.016 and m.rms_e_dist < 0.016 and m.e_norm < 0.055 and m.pi_hat_max < 120
