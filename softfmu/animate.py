@@ -10,6 +10,7 @@ run``; the model comes from the summary file written beside the CSV, or is given
 from __future__ import annotations
 
 import json
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from .errors import ParameterError, one_of  # noqa: E402
+from .progress import bar  # noqa: E402
 
 
 def frame_indices(t: np.ndarray, max_frames: int) -> np.ndarray:
@@ -33,10 +36,47 @@ def frame_indices(t: np.ndarray, max_frames: int) -> np.ndarray:
     return np.unique(np.searchsorted(t, np.linspace(t[0], t[-1], max_frames)).clip(0, n - 1))
 
 
+def _static_background(fig: Any, ax: Any, moving: tuple[Any, ...]) -> None:
+    """Draw everything but the ``moving`` artists once, then show that picture behind them: the
+    axes, ticks, legend and gravity arrow are drawn once, not once a frame (each frame then
+    draws a few lines and the time label, about a tenth of the work)."""
+    for a in moving:
+        a.set_visible(False)
+    fig.canvas.draw()
+    background = np.asarray(fig.canvas.buffer_rgba()).copy()
+    for a in moving:
+        a.set_visible(True)
+    for a in [*ax.get_children(), *fig.texts, *fig.legends]:
+        if a not in moving and a is not ax.patch:
+            a.set_visible(False)
+    ax.set_axis_off()  # spines, ticks, labels, grid, 3D panes: in the background
+    ax.patch.set_visible(False)
+    fig.figimage(background, zorder=-1)  # pixel for pixel at the figure's dpi, the frames' dpi
+
+
+class _GifWriter(animation.PillowWriter):
+    """matplotlib's Pillow writer, each frame cut to 256 colours as it is grabbed by Pillow's fast
+    octree (the writer's own cut at the end, median cut, took most of an animation's time)."""
+
+    def setup(self, fig: Any, outfile: Any, dpi: float | None = None) -> None:
+        super().setup(fig, outfile, dpi=dpi)
+        self._paletted: list[Image.Image] = []
+
+    def grab_frame(self, **savefig_kwargs: Any) -> None:
+        buf = BytesIO()
+        self.fig.savefig(buf, **{**savefig_kwargs, "format": "rgba", "dpi": self.dpi})
+        im = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0, 1).convert("RGB")
+        self._paletted.append(im.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE))
+
+    def finish(self) -> None:
+        first, *rest = self._paletted
+        first.save(self.outfile, save_all=True, append_images=rest, duration=int(1000 / self.fps), loop=0)
+
+
 def _writer(path: Path, fps: int) -> animation.AbstractMovieWriter:
     suffix = path.suffix.lower()
     if suffix == ".gif":
-        return animation.PillowWriter(fps=fps)
+        return _GifWriter(fps=fps)
     if suffix == ".mp4":
         if not animation.writers.is_available("ffmpeg"):
             raise ParameterError(f"{path}: An MP4 needs ffmpeg on PATH; write a .gif instead.")
@@ -53,11 +93,12 @@ def animate(
     fps: int = 20,
     max_frames: int = 200,
     title: str = "",
+    quiet: bool = True,
 ) -> Path:
     """Write the animation of the backbone of ``model`` over the samples (t (N,), q (N, nq)).
 
     Playback: the frames span the run evenly, at ``fps`` frames per second (the time-lapse
-    factor is shown in the title); returns the path written."""
+    factor is shown in the title); a progress bar unless ``quiet``; returns the path written."""
     path = Path(path)
     writer = _writer(path, fps)
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
@@ -114,6 +155,7 @@ def animate(
     head = title + "\n" if title else ""
     txt = fig.suptitle("")
     tips = np.array([s[-1] for s in shapes])
+    moving = (line, trail, joint, tip, txt)
 
     def draw(f: int) -> None:
         s = shapes[f]
@@ -123,11 +165,15 @@ def animate(
                 artist.set_3d_properties(a[:, 2])
         txt.set_text(f"{head}t = {t[idx[f]]:.2f} s  (played at {speed:.3g}x)")
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(shapes), interval=1000 / fps)
+    _static_background(fig, ax, moving)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     try:
-        anim.save(str(tmp), writer=writer)
+        with writer.saving(fig, str(tmp), dpi=fig.dpi), bar(len(shapes), f"writing {path.name}", "frame", quiet=quiet) as b:
+            for f in range(len(shapes)):
+                draw(f)
+                writer.grab_frame()
+                b.update()
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)

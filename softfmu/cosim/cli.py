@@ -288,14 +288,10 @@ def _run(args: argparse.Namespace) -> int:
         if model is None or "plant.q_true" not in res:
             print("no animation: it needs a softfmu plant named 'plant' with plant.q_true recorded")
         else:
-            if not args.quiet:
-                print(f"writing {tag}.gif ({args.frames} frames at most) ...", flush=True)
             gif = Path(args.out) / f"{tag}.gif"
-            files.append(
-                animate(
-                    model, res.t, res["plant.q_true"], gif, fps=args.fps, max_frames=args.frames, title=title
-                )
-            )
+            q = res["plant.q_true"]
+            kw = {"fps": args.fps, "max_frames": args.frames, "title": title, "quiet": args.quiet}
+            files.append(animate(model, res.t, q, gif, **kw))
     for f in files:
         print(f"wrote {f}")
     if res.status == "interrupted":  # the rows so far are written; the exit status says why
@@ -327,7 +323,7 @@ def _animate(args: argparse.Namespace) -> int:
     from ..animate import animate_csv, model_for
 
     model = model_for(args.model, args.segments) if args.model else None
-    path = animate_csv(args.result, args.out, model, fps=args.fps, max_frames=args.frames)
+    path = animate_csv(args.result, args.out, model, fps=args.fps, max_frames=args.frames, quiet=args.quiet)
     print(f"wrote {path}")
     return 0
 
@@ -577,6 +573,7 @@ def add_commands(sub: Any) -> None:
     a.add_argument("--model", help="the plant model (robot3d, planar, pendulum_pcc, pendulum_affine)")
     a.add_argument("--segments", type=int, default=1, help="segments of --model (default 1)")
     animation_options(a)
+    quiet_option(a)
     a.set_defaults(func=_guard(_animate))
 
     r = sub.add_parser("run", help="run an SSP through the softfmu master; writes the CSV and the figures")
@@ -605,7 +602,7 @@ def add_commands(sub: Any) -> None:
         help="outputs to keep (plant.q_true, 'controller.*'; repeatable; default all; the figures need "
         "plant.q_true, reference.q_d, controller.tau and controller.pi_hat)",
     )
-    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--no-plots", action="store_true", help="no figures (<tag>.png, <tag>_shape.png)")
     r.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
     animation_options(r)
     r.add_argument("--allow-unconnected", action="store_true", help="run with unconnected inputs")

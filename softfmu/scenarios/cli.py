@@ -62,9 +62,7 @@ def _run(args: argparse.Namespace) -> int:
         from ..animate import animate_csv
 
         csv = next(f for f in s["files"] if f.endswith(".csv"))
-        if not args.quiet:
-            print(f"  writing the animation ({args.frames} frames at most) ...", flush=True)
-        s["files"].append(str(animate_csv(csv, fps=args.fps, max_frames=args.frames)))
+        s["files"].append(str(animate_csv(csv, fps=args.fps, max_frames=args.frames, quiet=args.quiet)))
     for f in s["files"]:
         print(f"  wrote {f}")
     return 0 if s["status"] == "ok" else 2
