@@ -65,7 +65,7 @@ class _GifWriter(animation.PillowWriter):
     def grab_frame(self, **savefig_kwargs: Any) -> None:
         buf = BytesIO()
         self.fig.savefig(buf, **{**savefig_kwargs, "format": "rgba", "dpi": self.dpi})
-        im = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0, 1).convert("RGB")
+        im = Image.frombuffer("RGBA", self.frame_size, buf.getvalue(), "raw", "RGBA", 0, 1).convert("RGB")
         self._paletted.append(im.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE))
 
     def finish(self) -> None:
@@ -169,7 +169,8 @@ def animate(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     try:
-        with writer.saving(fig, str(tmp), dpi=fig.dpi), bar(len(shapes), f"writing {path.name}", "frame", quiet=quiet) as b:
+        frames = bar(len(shapes), f"writing {path.name}", "frame", quiet=quiet)
+        with writer.saving(fig, str(tmp), dpi=fig.dpi), frames as b:
             for f in range(len(shapes)):
                 draw(f)
                 writer.grab_frame()
