@@ -58,6 +58,11 @@ def test_the_run_commands_spell_the_same_ideas_the_same_way() -> None:
         assert opts["stop_time"] == {"--stop-time"} and opts["step_size"] == {"--step-size"}, name
         assert opts["quiet"] == {"-q", "--quiet"}, name
         assert opts["out"] == {"--out"} and opts["set"] == {"--set"}, name
+    for name in ("run", "scenario run"):  # the outputs' options
+        opts = options(runs[name])
+        assert opts["no_plots"] == {"--no-plots"} and opts["animate"] == {"--animate"}, name
+        assert opts["fps"] == {"--fps"} and opts["frames"] == {"--frames"}, name
+    assert options(top["animate"])["quiet"] == {"-q", "--quiet"}
     for sub in ("compare", "accuracy"):
         opts = options(subparsers(top["scenario"])[sub])
         assert opts["variant"] == {"-v", "--variant"} and opts["stop_time"] == {"--stop-time"}, sub
@@ -162,9 +167,12 @@ def test_unknown_scenario_names_the_scenarios(capsys: pytest.CaptureFixture[str]
 def test_scenario_run_stop_time_and_summary_name(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     rc, out, _ = cli(
         capsys, "scenario", "run", "pendulum", "-v", "k4", "--stop-time", "0.2", "--step-size", "0.01", "-q",
-        "--out", str(tmp_path),
+        "--out", str(tmp_path), "--no-plots",
     )  # fmt: skip
     assert rc == 0
+    assert not list(tmp_path.glob("*.png"))  # --no-plots, as on softfmu run
+    # 0.2 s ends before the metric windows: a dash and why, not "nan"
+    assert "nan" not in out and "RMS error – " in out and "the run stops before its window" in out
     js = tmp_path / "pendulum_k4_summary.json"  # the name softfmu run writes
     assert f"wrote {js}" in out and not list(tmp_path.glob("*_metrics.json"))
     s = json.loads(js.read_text(encoding="utf-8"))

@@ -48,14 +48,22 @@ def _run(args: argparse.Namespace) -> int:
     from .report import run_scenario
 
     s = run_scenario(
-        args.name, args.variant, args.out, _overrides(args), progress=not args.quiet, loop=args.loop
+        args.name,
+        args.variant,
+        args.out,
+        _overrides(args),
+        progress=not args.quiet,
+        loop=args.loop,
+        plots=not args.no_plots,
     )
-    m = s["metrics"]
+    m = {k: (f"{v:.4g}" if v == v else "–") for k, v in s["metrics"].items() if isinstance(v, float)}
+    short = " (–: the run stops before its window)" if "–" in m.values() else ""
+    what = " ".join([s["scenario"], *s["variants"]])
     print(
-        f"{s['scenario']} {' '.join(s['variants'])}: {s['status']} {s['message']}\n"
-        f"  RMS error {m['rms_e']:.4g} (after the disturbance {m['rms_e_dist']:.4g}), "
-        f"mean ‖e‖₂ {m['e_norm']:.4g} ({m['e_norm_dist']:.4g}), "
-        f"max ‖π̂‖ {m['pi_hat_max']:.4g}, max |τ| {m['tau_peak']:.4g}\n"
+        f"{what}: {' '.join(filter(None, (s['status'], s['message'])))}\n"
+        f"  RMS error {m['rms_e']} (after the disturbance {m['rms_e_dist']}), "
+        f"mean ‖e‖₂ {m['e_norm']} ({m['e_norm_dist']}){short}, "
+        f"max ‖π̂‖ {m['pi_hat_max']}, max |τ| {m['tau_peak']}\n"
         f"  {s['t_end']:g} s simulated in {s['wall_s']:.2f} s: {s['real_time_factor']:.1f}x real time"
     )
     if args.animate:
@@ -381,6 +389,7 @@ def add_commands(sub: Any) -> None:
             from ..cosim.cli import animation_options
 
             quiet_option(c)
+            c.add_argument("--no-plots", action="store_true", help="no figures (<tag>.png, <tag>_shape.png)")
             c.add_argument("--animate", action="store_true", help="also write <tag>.gif: the backbone moving")
             animation_options(c)
             c.add_argument(

@@ -21,9 +21,10 @@ def run_scenario(
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
     loop: str | None = None,
+    plots: bool = True,
 ) -> dict[str, Any]:
     """Run, write ``<tag>.csv``, ``<tag>_summary.json``, ``<tag>.png`` and ``<tag>_shape.png``
-    (the names ``softfmu run`` writes);
+    (the names ``softfmu run`` writes; no figures with ``plots`` false);
     return the summary (metrics, wall time, real-time factor, paths)."""
     sc: Scenario = load(name, variants, overrides)
     loop = loop or sc.loop
@@ -48,11 +49,14 @@ def run_scenario(
         "metrics": m.as_dict(),
     }
     csv = res.to_csv(out / f"{tag}.csv")
-    model = sc.plant_model()
-    title = f"{sc.title} {' '.join(variants)}" + (" (continuous loop)" if loop == "continuous" else "")
-    fig = plot_closed_loop(res, out / f"{tag}.png", title=title, model=model, windows=sc.windows())
-    shape = plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title)
+    files = [csv]
+    if plots:
+        model = sc.plant_model()
+        title = f"{sc.title} {' '.join(variants)}" + (" (continuous loop)" if loop == "continuous" else "")
+        windows = sc.windows()
+        files.append(plot_closed_loop(res, out / f"{tag}.png", title=title, model=model, windows=windows))
+        files.append(plot_shape_trace(model, res, out / f"{tag}_shape.png", title=title))
     js = out / f"{tag}_summary.json"
-    summary["files"] = [str(csv), str(fig), str(shape), str(js)]
+    summary["files"] = [*map(str, files), str(js)]
     write_atomic(js, json.dumps(summary, indent=2, default=float))
     return summary
