@@ -26,9 +26,11 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import uuid
 import zipfile
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,8 @@ RUNTIME = HERE.parent / "runtime"
 ROLE_SOURCES = {"plant": ("plant.c",), "controller": ("controller.c",), "reference": ("reference.c",)}
 #: flags of the hand-written C (-ffp-contract=off: no fused multiply-add, rounding as the library)
 CFLAGS = ("-O2", "-fPIC", "-std=gnu11", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
+#: one FMU's sources staged at a time: staging may generate and compile kernels into the cache
+_STAGING = threading.Lock()
 #: the kernels: the cache's optimization level, symbols hidden
 KERNEL_CFLAGS = (*[f for f in kcache.CFLAGS if f != "-shared"], "-ffp-contract=off", "-fvisibility=hidden")
 GENERATION_TOOL = "softfmu native (hand-written FMI 2.0 C layer, CasADi-generated kernels)"
@@ -367,7 +371,8 @@ def build_native(spec: FmuSpec, twin: str | Path, out_dir: str | Path) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"softfmu_native_{spec.identifier}_") as tmp:
         root = Path(tmp)
         sources = root / "sources"
-        c_files, objects, guid = stage_sources(spec, twin_xml, sources)
+        with _STAGING:  # the kernel cache is locked between processes, not between threads
+            c_files, objects, guid = stage_sources(spec, twin_xml, sources)
         binary = root / "binaries" / "linux64" / f"{spec.identifier}.so"
         binary.parent.mkdir(parents=True)
         compile_binary(sources, c_files, objects, binary)
@@ -394,10 +399,14 @@ def build_native(spec: FmuSpec, twin: str | Path, out_dir: str | Path) -> Path:
 def build_all_native(
     twins: dict[str, Path], out_dir: str | Path, specs: Iterable[FmuSpec], log: bool = True
 ) -> list[Path]:
-    """The native twin of each spec's pythonfmu FMU (``twins``: identifier -> path)."""
-    paths = []
-    for s in specs:
-        paths.append(build_native(s, twins[s.identifier], out_dir))
-        if log:
-            print(f"built {paths[-1]} ({paths[-1].stat().st_size / 1e6:.1f} MB, native)", flush=True)
+    """The native twin of each spec's pythonfmu FMU (``twins``: identifier -> path), compiled
+    side by side on every core (gcc runs outside the GIL); listed in the order of ``specs``."""
+    specs = list(specs)
+    with ThreadPoolExecutor(max_workers=max(1, min(len(specs), os.cpu_count() or 1))) as pool:
+        futures = [pool.submit(build_native, s, twins[s.identifier], out_dir) for s in specs]
+        paths = []
+        for f in futures:
+            paths.append(f.result())
+            if log:
+                print(f"built {paths[-1]} ({paths[-1].stat().st_size / 1e6:.1f} MB, native)", flush=True)
     return paths
