@@ -171,3 +171,25 @@ def test_python_code_blocks_compile(path: Path) -> None:
     for lang, block in FENCE.findall(text(path)):
         if lang == "python":
             compile(block, f"{path.relative_to(ROOT)} code block", "exec")
+
+
+@pytest.mark.parametrize("path", DOCS, ids=IDS)
+def test_commands_in_code_blocks_parse(path: Path) -> None:
+    """Every ``softfmu ...`` line of a code block is a valid command line: softfmu's own argparse
+    parser accepts it (its positional arguments, choices and value types, not only its option
+    names)."""
+    from softfmu.cli import build_parser
+
+    parser, bad = build_parser(), []
+    for words in commands(path):
+        if any(w.endswith("tasks.py") for w in words):
+            continue
+        args = words[next(k for k, w in enumerate(words) if w.endswith("softfmu")) + 1 :]
+        err = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                parser.parse_args(args)
+        except SystemExit as exc:
+            if exc.code:
+                bad.append(f"{' '.join(words)}: {err.getvalue().strip().splitlines()[-1]}")
+    assert not bad, f"{path.relative_to(ROOT)}:\n  " + "\n  ".join(bad)
