@@ -106,9 +106,10 @@ def _radau_free_response(inertia: float) -> Any:
 @pytest.mark.parametrize(
     "inertia, H, rtol, bound",
     [
-        (0.0, 1e-3, 1e-6, 1e-4),
-        (0.0, 1e-2, 1e-6, 1e-4),
-        (0.0, 1e-3, 1e-8, 5e-6),
+        # the point-mass robot: its Radau reference alone took a fifth of the default tier's CPU
+        pytest.param(0.0, 1e-3, 1e-6, 1e-4, marks=pytest.mark.integration),
+        pytest.param(0.0, 1e-2, 1e-6, 1e-4, marks=pytest.mark.integration),
+        pytest.param(0.0, 1e-3, 1e-8, 5e-6, marks=pytest.mark.integration),
         (1 / 12, 1e-3, 1e-6, 1e-6),
         (1 / 12, 1e-2, 1e-6, 1e-6),
         (1 / 12, 1e-2, 1e-8, 1e-8),

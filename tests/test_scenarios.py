@@ -133,10 +133,10 @@ def test_adaptive_beats_the_baselines_with_50_percent_error_planar() -> None:
 @pytest.mark.parametrize(
     "name, variants, bound",
     [
-        ("planar", (), 1e-3),
-        ("planar", ("high",), 1e-3),
-        ("pendulum", (), 1e-3),
-        ("pendulum", ("k4",), 1e-3),
+        ("planar", (), 1e-3),  # the default tier: one scenario's whole run twice (~10 s of CPU)
+        pytest.param("planar", ("high",), 1e-3, marks=pytest.mark.integration),
+        pytest.param("pendulum", (), 1e-3, marks=pytest.mark.integration),
+        pytest.param("pendulum", ("k4",), 1e-3, marks=pytest.mark.integration),
         pytest.param("robot3d", (), 1e-4, marks=pytest.mark.slow),
     ],
 )
