@@ -186,7 +186,12 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
         assert f"{done} of {summary['n_steps']} steps" in out
         assert leftovers(tmp) == []
 
-    # kill -9 of the whole campaign: what it left is swept by the next softfmu command
+
+@pytest.mark.integration  # a whole campaign and its resume (~20 s of CPU); the default tier: the above
+def test_a_killed_campaign_leaves_what_the_next_command_sweeps(tmp_path: Path) -> None:
+    """kill -9 of the whole campaign: what it left in TMPDIR is swept by the next softfmu command."""
+    tmp, env = private_tmp(tmp_path)
+    spec = short_spec(tmp_path)
     folder = tmp_path / "killed"
     proc = subprocess.Popen(
         [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", str(folder), "--quiet"],

@@ -46,6 +46,7 @@ from softfmu.runtime.bundle import BundledKernelSet, write_bundle
 from softfmu.runtime.cache import KernelSet
 from softfmu.runtime.noise import NormalGenerator
 
+from . import importers as imp
 from .conftest import run_ecos_cli, run_host
 
 HOST = Path(__file__).with_name("fmu_host.py")
@@ -74,13 +75,15 @@ def model_of(spec: FmuSpec) -> Model:
 
 
 # -- structure --------------------------------------------------------------------------------
-def test_every_fmu_validates(fmus: dict[str, Path]) -> None:
+@pytest.mark.parametrize("which", imp.TIERS)  # one FMU of each role here, the others in the integration tier
+def test_every_fmu_validates(fmus: dict[str, Path], which: str) -> None:
     import fmpy
     from fmpy import validation
 
     xsd = Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
     schema = etree.XMLSchema(etree.parse(str(xsd)))
-    for name, path in fmus.items():
+    for path in imp.tier(list(fmus.values()), which):
+        name = path.stem
         assert validation.validate_fmu(str(path)) == [], name
         with zipfile.ZipFile(path) as z:
             doc = etree.fromstring(z.read("modelDescription.xml"))
@@ -630,12 +633,14 @@ def test_closed_loop_in_fmpy_libcosim_ecos_equals_library(
     assert np.abs(lib[-1, 12:24]).max() > 1e-3 and np.abs(lib[-1, 24:]).max() > 0
 
 
+@pytest.mark.parametrize("which", imp.TIERS)  # one FMU of each role here, the others in the integration tier
 def test_every_fmu_runs_alike_in_fmpy_libcosim_ecos(
-    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path
+    fmus: dict[str, Path], specs: dict[str, FmuSpec], tmp_path: Path, which: str
 ) -> None:
     h, steps = 1e-3, 10
     runs = []
-    for name, path in fmus.items():
+    for path in imp.tier(list(fmus.values()), which):
+        name = path.stem
         s = specs[name]
         inputs = {
             n: 0.05 * (k % 3 + 1) for g in s.groups if g.causality == "input" for k, n in enumerate(g.names())
