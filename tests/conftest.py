@@ -192,7 +192,7 @@ def run_host(
 
 
 # -- the short campaign (tests/test_campaign.py, tests/test_faults.py, tests/test_native_cosim.py) --
-# a short planar campaign: 6 runs of 10 s through the FMUs (about 1 s each)
+# a short planar campaign: 6 runs of 5 s through the FMUs (about half a second each)
 SHORT = """
 name = "short"
 seed = 5
@@ -200,9 +200,9 @@ runs = 6
 [target]
 scenario = "planar"
 backend = "{backend}"
-stop_time = 10.0
+stop_time = 5.0
 [metrics]
-t_transient = 5.0
+t_transient = 2.5
 [parameters]
 "plant.params.m" = {{ dist = "uniform", rel = 0.3 }}
 "plant.params.k" = {{ dist = "loguniform", factor = [0.5, 2.0] }}

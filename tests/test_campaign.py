@@ -2,7 +2,7 @@
 criteria, nothing lost when interrupted, Dask = local pool, failures recorded.
 
 Campaign runs go through the FMUs (one process per run) unless a test says otherwise; the
-campaigns are short (planar 10 s runs) except the three scenario campaigns, which run the
+campaigns are short (planar 5 s runs) except the three scenario campaigns, which run the
 scenarios' full experiments.
 """
 
@@ -229,7 +229,7 @@ def test_a_folder_of_runs_of_other_scenario_data_is_not_continued(tmp_path: Path
         SHORT.replace('scenario = "planar"', f'scenario = "{scenario}"')
         .replace("runs = 6", "runs = 1")
         .replace('backend = "{backend}"', 'backend = "monolithic"')
-        .replace("stop_time = 10.0", "stop_time = 1.0")
+        .replace("stop_time = 5.0", "stop_time = 1.0")
         .replace("{{", "{")
         .replace("}}", "}"),
         encoding="utf-8",
@@ -329,7 +329,7 @@ equals = false
 
     slow = tmp_path / "timeout.toml"
     slow.write_text(
-        SHORT.format(backend="fmu").replace("stop_time = 10.0", "stop_time = 10.0\ntimeout = 0.05"),
+        SHORT.format(backend="fmu").replace("stop_time = 5.0", "stop_time = 5.0\ntimeout = 0.05"),
         encoding="utf-8",
     )
     out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None)
@@ -423,9 +423,9 @@ seed = 1
 runs = 2
 [target]
 ssp = "{ssp}"
-stop_time = 10.0
+stop_time = 5.0
 [metrics]
-t_transient = 5.0
+t_transient = 2.5
 [parameters]
 "plant.m[*]" = {{ dist = "uniform", rel = 0.3 }}
 "plant.noise_seed" = {{ dist = "index", offset = 40 }}
