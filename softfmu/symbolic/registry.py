@@ -17,9 +17,11 @@ Builder = Callable[[int], Built]
 
 #: the paper's augmented formulation (a cross-check) is built up to this many segments
 PAPER_MAX_SEGMENTS = 8
-#: the regressor (and with it the Slotine–Li law kernel) and the Christoffel matrix C are built
-#: up to this many segments: the regressor's columns grow like n³ (264 at n = 8, 1232 at n = 16,
-#: where Y alone is 1e6 instructions), C by AD of B is 1.3e6 instructions at n = 16
+#: the dense regressor Y and the Christoffel matrix C by AD of B are built up to this many
+#: segments: Y's columns grow like n³ (264 at n = 8, 1232 at n = 16, where Y alone is 1e6
+#: instructions), C by AD of B is 1.3e6 instructions at n = 16.  Beyond, the Slotine–Li law
+#: kernel takes Y π̂ and Yᵀσ from the regressor's structure without forming Y (``Yprod``,
+#: O(n³)), and C = ½ ∂(C q̇)/∂q̇ from the recursive C q̇ (O(n²))
 DENSE_MAX_SEGMENTS = 8
 #: from this many segments on, dyn and step are MX graphs over per-segment functions
 #: (:class:`.recursive3d.SplitRecursion`): their code and compile time no longer grow with n
@@ -37,9 +39,16 @@ def _robot3d(n: int) -> Built:
     fns.update(robot3d.kinematic_functions(mech, kin, n, f"robot3d_n{n}"))
     if n <= PAPER_MAX_SEGMENTS:
         fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
-    if n > DENSE_MAX_SEGMENTS:
-        return fns, {"regressor_columns": []}
-    reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}")
+    dense = n <= DENSE_MAX_SEGMENTS
+    if not dense:
+        fns["C"] = ca.Function(
+            f"robot3d_n{n}_C",
+            [mech.q, mech.qd, mech.p],
+            [0.5 * ca.jacobian(terms.Cqd, mech.qd)],
+            ["q", "qd", "p"],
+            ["C"],
+        )
+    reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}", dense=dense)
     fns.update(reg)
     return fns, {"regressor_columns": columns}
 

@@ -35,13 +35,6 @@ from .params import views
 SX = ca.SX
 
 
-@dataclass
-class RegressorParts:
-    columns: list[SX]
-    pi: list[SX]
-    names: list[str]
-
-
 class _Vectors:
     """Distinct position-like vectors a(q) with their Jacobian J = ∂a/∂q and the
     "reference acceleration" α = J q̈_r + ∂²a[q̇, q̇_r] (the mixed second directional derivative).
@@ -49,14 +42,15 @@ class _Vectors:
     For M = J_aᵀ J_b + J_bᵀ J_a the Christoffel column is J_aᵀ α_b + J_bᵀ α_a, and for
     M = J_aᵀ J_a it is J_aᵀ α_a: the whole kinetic part of Y needs only these per-vector terms.
     Vectors equal as functions (checked at random q; e.g. ∂p_i/∂L0_j is the same for every mass
-    i > j) are computed once.
+    i > j) are computed once.  J and α are formed on first use (:meth:`RegressorParts.products`
+    needs neither).
     """
 
     def __init__(self, q: SX, qd: SX, qdr: SX, qddr: SX) -> None:
         self.q, self.qd, self.qdr, self.qddr = q, qd, qdr, qddr
         self.exprs: list[SX] = []
-        self.J: list[SX] = []
-        self.alpha: list[SX] = []
+        self._J: list[SX] = []
+        self._alpha: list[SX] = []
         self._samples: list[np.ndarray] = []
         rng = np.random.default_rng(12345)
         self._q_samples = [rng.uniform(-1.2, 1.2, q.numel()) for _ in range(3)]
@@ -69,17 +63,125 @@ class _Vectors:
                 1 + np.abs(sample).max()
             ):
                 return k
-        J = ca.jacobian(a, self.q)
         self.exprs.append(a)
-        self.J.append(J)
-        self.alpha.append(J @ self.qddr + ca.jtimes(ca.jtimes(a, self.q, self.qd), self.q, self.qdr))
         self._samples.append(sample)
         return len(self.exprs) - 1
+
+    def _derive(self) -> None:
+        for a in self.exprs[len(self._J) :]:
+            J = ca.jacobian(a, self.q)
+            self._J.append(J)
+            self._alpha.append(J @ self.qddr + ca.jtimes(ca.jtimes(a, self.q, self.qd), self.q, self.qdr))
+
+    @property
+    def J(self) -> list[SX]:
+        self._derive()
+        return self._J
+
+    @property
+    def alpha(self) -> list[SX]:
+        self._derive()
+        return self._alpha
 
     def column(self, a: int, b: int) -> SX:
         if a == b:
             return self.J[a].T @ self.alpha[a]
         return self.J[a].T @ self.alpha[b] + self.J[b].T @ self.alpha[a]
+
+
+@dataclass(frozen=True)
+class Pair:
+    """The kinetic column of M = J_aᵀ J_b + J_bᵀ J_a (M = J_aᵀ J_a when a = b) times coef:
+    coef (J_aᵀ α_b + J_bᵀ α_a), or coef J_aᵀ α_a (a, b: indices into :class:`_Vectors`)."""
+
+    a: int
+    b: int
+    coef: float = 1.0
+
+
+@dataclass(frozen=True)
+class Weight:
+    """The potential column −J_aᵀ ĝ of a vector a (ĝ the known gravity direction)."""
+
+    a: int
+
+
+@dataclass(frozen=True)
+class Linear:
+    """Any other column, given whole (stiffness, damping, a general rotational inertia)."""
+
+    col: SX
+
+
+Term = Pair | Weight | Linear
+
+
+@dataclass
+class RegressorParts:
+    """Y's columns as terms over the distinct vectors ``vecs`` (:class:`Pair`, :class:`Weight`,
+    :class:`Linear`), the matching entries of π(p) and their names.
+
+    :attr:`columns` forms Y (nq × n_π entries, each a sum over the chain: O(n⁴) for the 3D
+    robot); :meth:`products` gives Y π̂ and Yᵀσ without forming Y (O(n³))."""
+
+    terms: list[Term]
+    pi: list[SX]
+    names: list[str]
+    vecs: _Vectors
+    gdir: SX
+
+    @property
+    def columns(self) -> list[SX]:
+        v = self.vecs
+        out = []
+        for t in self.terms:
+            if isinstance(t, Pair):
+                out.append(t.coef * v.column(t.a, t.b))
+            elif isinstance(t, Weight):
+                out.append(-v.J[t.a].T @ self.gdir)
+            else:
+                out.append(t.col)
+        return out
+
+    def products(self, pi_hat: SX, sigma: SX) -> tuple[SX, SX]:
+        """(Y π̂, Yᵀ σ) from the vectors' directional derivatives alone.
+
+        With a(q) every distinct vector stacked, α = ∂a q̈_r + ∂²a[q̇, q̇_r] and s = ∂a σ (forward
+        mode), a Pair's entry of Yᵀσ is coef (s_a·α_b + s_b·α_a) and a Weight's −s_a·ĝ; Y π̂ is
+        ∂aᵀ β (one reverse sweep) with β_a the sum of π̂_k coef α_b over the Pairs (a, b) and of
+        −π̂_k ĝ over the Weights of a."""
+        v = self.vecs
+        a = ca.vertcat(*v.exprs)
+        q = v.q
+        alpha = ca.jtimes(a, q, v.qddr) + ca.jtimes(ca.jtimes(a, q, v.qd), q, v.qdr)
+        s = ca.jtimes(a, q, sigma)
+        offs = [0]
+        for e in v.exprs:
+            offs.append(offs[-1] + e.numel())
+        blk = [slice(offs[k], offs[k + 1]) for k in range(len(v.exprs))]
+        beta: list[SX] = [SX.zeros(e.numel()) for e in v.exprs]
+        ysig: list[SX] = []
+        lin = SX.zeros(q.numel())
+        for k, t in enumerate(self.terms):
+            w = pi_hat[k]
+            if isinstance(t, Pair):
+                aa, ab = alpha[blk[t.a]], alpha[blk[t.b]]
+                sa, sb = s[blk[t.a]], s[blk[t.b]]
+                if t.a == t.b:
+                    beta[t.a] = beta[t.a] + (t.coef * w) * aa
+                    ysig.append(t.coef * ca.dot(sa, aa))
+                else:
+                    beta[t.a] = beta[t.a] + (t.coef * w) * ab
+                    beta[t.b] = beta[t.b] + (t.coef * w) * aa
+                    ysig.append(t.coef * (ca.dot(sa, ab) + ca.dot(sb, aa)))
+            elif isinstance(t, Weight):
+                beta[t.a] = beta[t.a] - w * self.gdir
+                ysig.append(-ca.dot(s[blk[t.a]], self.gdir))
+            else:
+                lin = lin + w * t.col
+                ysig.append(ca.dot(t.col, sigma))
+        ypi = ca.jtimes(a, q, ca.vertcat(*beta), True) + lin
+        return ypi, ca.vertcat(*ysig)
 
 
 def _index_of(expr: SX, p: SX) -> int | None:
@@ -95,14 +197,14 @@ def _index_of(expr: SX, p: SX) -> int | None:
 def regressor_parts(
     mech: Mechanics, L0: SX, g: SX, gdir: SX, qdr: SX, qddr: SX, param_names: list[str]
 ) -> RegressorParts:
-    """Columns of Y and the matching entries of π(p), with readable names.
+    """The terms of Y's columns and the matching entries of π(p), with readable names.
 
     L0 : (n,) the rest-length symbols (entries of mech.p); g : gravity vector symbols;
     gdir : symbol of the known gravity direction ĝ; param_names : a name per entry of mech.p.
     """
     q, qd, p = mech.q, mech.qd, mech.p
     vecs = _Vectors(q, qd, qdr, qddr)
-    cols: list[SX] = []
+    terms: list[Term] = []
     pis: list[SX] = []
     names: list[str] = []
     g_norm = ca.norm_2(g)
@@ -113,8 +215,8 @@ def regressor_parts(
         k = _index_of(expr, p)
         return param_names[k] if k is not None else str(expr)
 
-    def add(col: SX, pi: SX, name: str) -> None:
-        cols.append(col)
+    def add(term: Term, pi: SX, name: str) -> None:
+        terms.append(term)
         pis.append(pi)
         names.append(name)
 
@@ -139,15 +241,15 @@ def regressor_parts(
         Ln = [pname(L0[j]) for j in range(n_L)]
         for x, j in enumerate(live):
             for k in live[x:]:
-                add(vecs.column(ia[j], ia[k]), pm.m * L0[j] * L0[k], f"{mname}*{Ln[j]}*{Ln[k]}")
+                add(Pair(ia[j], ia[k]), pm.m * L0[j] * L0[k], f"{mname}*{Ln[j]}*{Ln[k]}")
         if ic is not None:
             for j in live:
-                add(vecs.column(ia[j], ic), pm.m * L0[j], f"{mname}*{Ln[j]}")
-            add(vecs.column(ic, ic), pm.m, mname)
+                add(Pair(ia[j], ic), pm.m * L0[j], f"{mname}*{Ln[j]}")
+            add(Pair(ic, ic), pm.m, mname)
         for j in live:
-            add(-vecs.J[ia[j]].T @ gdir, pm.m * g_norm * L0[j], f"{mname}*|g|*{Ln[j]}")
+            add(Weight(ia[j]), pm.m * g_norm * L0[j], f"{mname}*|g|*{Ln[j]}")
         if ic is not None:
-            add(-vecs.J[ic].T @ gdir, pm.m * g_norm, f"{mname}*|g|")
+            add(Weight(ic), pm.m * g_norm, f"{mname}*|g|")
 
     for b, body in enumerate(mech.bodies):
         I, R = body.inertia, body.orientation
@@ -158,12 +260,18 @@ def regressor_parts(
         if R.shape == (3, 3):
             if np.abs(shape - np.diag([1.0, 1.0, 0.0])).max() == 0:
                 # ½ I (ω_x² + ω_y²) = ½ I |ż|² with z the body's third axis: a vector term
-                add(coef * vecs.column(*[vecs.index(R[:, 2])] * 2), prod, label)
+                z = vecs.index(R[:, 2])
+                add(Pair(z, z, coef), prod, label)
             else:
                 Jw = body.J if body.J is not None else body_angular_jacobian(R, q)
-                add(coef * _kinetic_column(Jw.T @ SX(ca.DM(shape)) @ Jw, q, qd, qdr, qddr), prod, label)
+                add(
+                    Linear(coef * _kinetic_column(Jw.T @ SX(ca.DM(shape)) @ Jw, q, qd, qdr, qddr)),
+                    prod,
+                    label,
+                )
         else:  # planar: ½ I φ̇², φ the body angle
-            add(coef * float(shape[0, 0]) * vecs.column(*[vecs.index(R)] * 2), prod, label)
+            phi = vecs.index(R)
+            add(Pair(phi, phi, coef * float(shape[0, 0])), prod, label)
 
     for mat, vec, label in ((mech.K, q, "K"), (mech.D, qdr, "D")):
         lin = ca.jacobian(mat @ vec, p)
@@ -172,8 +280,8 @@ def regressor_parts(
         for k in range(p.numel()):
             col = lin[:, k]
             if not col.is_zero():
-                add(col, p[k], param_names[k])
-    return RegressorParts(cols, pis, names)
+                add(Linear(col), p[k], param_names[k])
+    return RegressorParts(terms, pis, names, vecs, gdir)
 
 
 def _kinetic_column(M: SX, q: SX, qd: SX, qdr: SX, qddr: SX) -> SX:
@@ -227,25 +335,33 @@ def _constant_shape(I: SX, scale: SX, p: SX) -> np.ndarray:
 
 
 def build(
-    mech: Mechanics, L0: SX, g: SX, param_names: list[str], name: str
+    mech: Mechanics, L0: SX, g: SX, param_names: list[str], name: str, dense: bool = True
 ) -> tuple[dict[str, ca.Function], list[str]]:
-    """``Y(q, qd, qdr, qddr, gdir) -> Y`` (nq × n_π), ``pi(p) -> π`` and the column names."""
+    """``pi(p) -> π``, the column names and, with ``dense``, ``Y(q, qd, qdr, qddr, gdir) -> Y``
+    (nq × n_π); without, ``Yprod(q, qd, qdr, qddr, gdir, pi_hat, sigma) -> (Ypi, Ysig)``, the
+    products Y π̂ and Yᵀσ without Y (:meth:`RegressorParts.products`)."""
     n = mech.nq
     qdr, qddr = SX.sym("qdr", n), SX.sym("qddr", n)
     gdir = SX.sym("gdir", mech.dim)
     parts = regressor_parts(mech, L0, g, gdir, qdr, qddr, param_names)
-    Y = ca.horzcat(*parts.columns)
-    fns = {
-        "Y": ca.Function(
-            f"{name}_Y", [mech.q, mech.qd, qdr, qddr, gdir], [Y], ["q", "qd", "qdr", "qddr", "gdir"], ["Y"]
-        ),
-        "pi": ca.Function(f"{name}_pi", [mech.p], [ca.vertcat(*parts.pi)], ["p"], ["pi"]),
-    }
+    ins, in_names = [mech.q, mech.qd, qdr, qddr, gdir], ["q", "qd", "qdr", "qddr", "gdir"]
+    fns = {"pi": ca.Function(f"{name}_pi", [mech.p], [ca.vertcat(*parts.pi)], ["p"], ["pi"])}
+    if dense:
+        fns["Y"] = ca.Function(f"{name}_Y", ins, [ca.horzcat(*parts.columns)], in_names, ["Y"])
+    else:
+        pi_hat, sigma = SX.sym("pi_hat", len(parts.terms)), SX.sym("sigma", n)
+        fns["Yprod"] = ca.Function(
+            f"{name}_Yprod",
+            [*ins, pi_hat, sigma],
+            list(parts.products(pi_hat, sigma)),
+            [*in_names, "pi_hat", "sigma"],
+            ["Ypi", "Ysig"],
+        )
     return fns, parts.names
 
 
 def for_model(
-    mech: Mechanics, params_cls: type[ModelParams], n: int, name: str
+    mech: Mechanics, params_cls: type[ModelParams], n: int, name: str, dense: bool = True
 ) -> tuple[dict[str, ca.Function], list[str]]:
     """:func:`build` for a model whose parameter class has fields ``L0`` and ``g``."""
     P = views(params_cls, mech.p, n)
@@ -254,4 +370,4 @@ def for_model(
         for f, s in params_cls.layout(n)
         for i in range(s.stop - s.start)
     ]
-    return build(mech, P["L0"], P["g"], names, name)
+    return build(mech, P["L0"], P["g"], names, name, dense)
