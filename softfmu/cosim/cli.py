@@ -78,22 +78,36 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _build_segments(args: argparse.Namespace) -> int:
-    """``softfmu build --segments N ...``: the 3D robot's plant FMU for each N (and its native
-    twin), nothing else."""
+    """``softfmu build --segments N ...``: for each N the FMUs of scenario 3 on N segments
+    (plant, Slotine–Li controller, reference; their native twins too with ``--kind both``) and
+    the SSP system ``<ssp-dir>/robot3d_nN.ssp`` (native: ``<ssp-dir>/native/robot3d_nN.ssp``)."""
+    import time
+
     from ..errors import ParameterError
     from ..fmu.build import build_all
-    from ..fmu.spec import plant_spec
+    from .generate import build_segment_ssps, component_specs, scenario_of, segment_system
 
     bad = [n for n in args.segments if not 1 <= n <= MAX_SEGMENTS]
     if bad:
         raise ParameterError(f"--segments must be in 1..{MAX_SEGMENTS}, got {bad[0]}.")
-    specs = [plant_spec("robot3d", n) for n in dict.fromkeys(args.segments)]
-    paths = build_all(args.out, specs)
-    if args.kind == "both":
-        from ..native.build import build_all_native
+    for n in dict.fromkeys(args.segments):
+        t0, c0 = time.perf_counter(), time.process_time()
+        specs = list(component_specs(scenario_of(segment_system(n), ())).values())
+        paths = build_all(args.out, specs)
+        t1, c1 = time.perf_counter(), time.process_time()
+        gens = build_segment_ssps([n], args.ssp_dir, args.out)
+        print(f"n = {n}: pythonfmu FMUs in {t1 - t0:.0f} s ({c1 - c0:.0f} s CPU of this process)", flush=True)
+        if args.kind == "both":
+            from ..native.build import build_all_native
+            from ..native.ssp import build_native_ssps
 
-        twins = {p.stem: p for p in paths}
-        build_all_native(twins, Path(args.out) / "native", specs)
+            twins = {p.stem: p for p in paths}
+            build_all_native(twins, Path(args.out) / "native", specs)
+            build_native_ssps(args.ssp_dir, Path(args.out) / "native", gens=gens)
+            t2, c2 = time.perf_counter(), time.process_time()
+            print(
+                f"n = {n}: native FMUs in {t2 - t1:.0f} s ({c2 - c1:.0f} s CPU of this process)", flush=True
+            )
     return 0
 
 
@@ -179,10 +193,10 @@ def write_outputs(
     }
     windows = None
     if res.info.get("scenario"):
-        from ..scenarios import load
+        from ..scenarios.segments import of_run
 
         try:
-            sc = load(res.info["scenario"], res.info.get("scenario_variants", []))
+            sc = of_run(res.info)
             summary["metrics"] = sc.metrics(res).as_dict()
             windows = sc.windows()
         except (SoftFMUError, KeyError) as exc:
@@ -266,9 +280,9 @@ def _run(args: argparse.Namespace) -> int:
     tag = _tag(args, name, variant)
     title = name
     if res.info.get("scenario"):
-        from ..scenarios import load
+        from ..scenarios.segments import of_run
 
-        title = load(res.info["scenario"], res.info.get("scenario_variants", [])).title
+        title = of_run(res.info).title
     algorithm = res.info.get("algorithm", args.algorithm)
     title += f"\n{name}.ssp through the FMUs: variant {res.info['parameter_set'] or '-'}, {algorithm}"
     files = write_outputs(res, Path(args.out), tag, title, plots=not args.no_plots, quiet=args.quiet)
@@ -556,8 +570,9 @@ def add_commands(sub: Any) -> None:
         type=int,
         nargs="+",
         metavar="N",
-        help="only the 3D robot's plant FMU of N segments (1..16; repeatable values: 4 8 16), "
-        "both kinds unless --kind pythonfmu; no SSP systems",
+        help="only scenario 3 on N segments (1..16; several values: 4 12 16): its plant, "
+        "Slotine-Li controller and reference FMUs and the SSP system <ssp-dir>/robot3d_nN.ssp, "
+        "both kinds unless --kind pythonfmu",
     )
     b.add_argument(
         "--sources-only",

@@ -76,6 +76,9 @@ class SystemSpec:
     name: str
     scenario: str
     variants: tuple[str, ...] = ()
+    #: > 0: scenario 3 on this many segments (:func:`softfmu.scenarios.segments.robot3d_segments`),
+    #: one parameter set (``nominal``); built by ``softfmu build --segments N``, not committed
+    segments: int = 0
 
 
 SYSTEMS = (
@@ -93,8 +96,24 @@ def system(name: str) -> SystemSpec:
     raise GenerationError(unknown_name("system", name, (s.name for s in SYSTEMS)))
 
 
+def segment_system(n: int) -> SystemSpec:
+    """The system ``robot3d_n<n>``: scenario 3 on a robot of n segments."""
+    return SystemSpec(f"robot3d_n{n}", "robot3d", (), n)
+
+
+def scenario_of(spec: SystemSpec, variants: tuple[str, ...]) -> Scenario:
+    """The scenario a system's parameter set loads."""
+    if spec.segments:
+        from ..scenarios.segments import robot3d_segments
+
+        return robot3d_segments(spec.segments)
+    return load(spec.scenario, variants)
+
+
 def parameter_sets(spec: SystemSpec) -> dict[str, tuple[str, ...]]:
     """Set name → the scenario variants it loads (``nominal`` first)."""
+    if spec.segments:
+        return {"nominal": ()}
     variants = load(spec.scenario).data.get("variants", {})
     out = {"nominal": spec.variants}
     for v, keys in variants.items():
@@ -330,7 +349,7 @@ class Generated:
 
 def generate(spec: SystemSpec) -> Generated:
     sets = parameter_sets(spec)
-    scenarios = {name: load(spec.scenario, variants) for name, variants in sets.items()}
+    scenarios = {name: scenario_of(spec, variants) for name, variants in sets.items()}
     nominal = scenarios["nominal"]
     specs = component_specs(nominal)
     files: dict[str, bytes] = {}
@@ -422,6 +441,8 @@ def ssd(
         name=nominal.name,
         variants=" ".join(spec.variants),
     )
+    if spec.segments:
+        sf.set("segments", str(spec.segments))
     for set_name, sc in scenarios.items():
         attrs = {"name": set_name, "variants": " ".join(sets[set_name])}
         if sc.h != nominal.h:
@@ -490,11 +511,18 @@ def generate_all(systems: tuple[SystemSpec, ...] = SYSTEMS) -> tuple[list[Genera
     return gens, tree
 
 
+#: the folders of :func:`build_segment_ssps` (build output, not committed sources)
+SEGMENT_SYSTEM = re.compile(r"robot3d_n\d+")
+
+
 def _sources_on_disk(ssp_dir: Path) -> set[str]:
     out = set()
     for p in ssp_dir.rglob("*"):
-        if p.is_file() and (p.suffix in (".ssd", ".ssv") or p.relative_to(ssp_dir).as_posix() == "README.md"):
-            out.add(p.relative_to(ssp_dir).as_posix())
+        rel = p.relative_to(ssp_dir)
+        if SEGMENT_SYSTEM.fullmatch(rel.parts[0]):
+            continue
+        if p.is_file() and (p.suffix in (".ssd", ".ssv") or rel.as_posix() == "README.md"):
+            out.add(rel.as_posix())
     return out
 
 
@@ -535,27 +563,49 @@ def build_ssps(
 ) -> list[Path]:
     """Write the sources, put each system's FMUs into ``<ssp_dir>/<system>/resources/`` (from
     ``fmu_dir``, built there first if missing) and write ``<ssp_dir>/<system>.ssp``."""
+    ssp_dir, fmu_dir = Path(ssp_dir), Path(fmu_dir)
+    return [pack(g, ssp_dir, fmu_dir, log) for g in write_sources(ssp_dir)]
+
+
+def pack(g: Generated, ssp_dir: Path, fmu_dir: Path, log: Callable[[str], None] | None = print) -> Path:
+    """Put a generated system's FMUs into ``<ssp_dir>/<system>/resources/`` (from ``fmu_dir``,
+    built there first if missing) and write ``<ssp_dir>/<system>.ssp``; its sources must be in
+    the folder."""
     from ..fmu.build import build_fmu
 
+    folder = ssp_dir / g.spec.name
+    for s in g.fmus.values():
+        fmu = fmu_dir / f"{s.identifier}.fmu"
+        if not fmu.is_file():
+            build_fmu(s, fmu_dir)
+        shutil.copyfile(fmu, folder / source(s))
+    for old in (folder / "resources").glob("*.fmu"):
+        if old.name not in {Path(source(s)).name for s in g.fmus.values()}:
+            old.unlink()
+    target = ssp_dir / f"{g.spec.name}.ssp"
+    with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.write(folder / SSD_NAME, SSD_NAME)
+        for f in sorted((folder / "resources").iterdir()):
+            z.write(f, f"resources/{f.name}")
+    if log:
+        log(f"wrote {target} ({', '.join(g.sets)}) and {folder}/")
+    return target
+
+
+def build_segment_ssps(
+    segments: list[int],
+    ssp_dir: str | Path = "ssp",
+    fmu_dir: str | Path = "fmus",
+    log: Callable[[str], None] | None = print,
+) -> list[Generated]:
+    """The systems ``robot3d_n<N>`` (:func:`segment_system`) under ``ssp_dir`` with their
+    sources (not part of the committed ``ssp/`` tree: :func:`stale_sources` ignores them)."""
     ssp_dir, fmu_dir = Path(ssp_dir), Path(fmu_dir)
-    gens = write_sources(ssp_dir)
-    out = []
+    gens = [generate(segment_system(n)) for n in segments]
     for g in gens:
-        folder = ssp_dir / g.spec.name
-        for s in g.fmus.values():
-            fmu = fmu_dir / f"{s.identifier}.fmu"
-            if not fmu.is_file():
-                build_fmu(s, fmu_dir)
-            shutil.copyfile(fmu, folder / source(s))
-        for old in (folder / "resources").glob("*.fmu"):
-            if old.name not in {Path(source(s)).name for s in g.fmus.values()}:
-                old.unlink()
-        target = ssp_dir / f"{g.spec.name}.ssp"
-        with atomic_path(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.write(folder / SSD_NAME, SSD_NAME)
-            for f in sorted((folder / "resources").iterdir()):
-                z.write(f, f"resources/{f.name}")
-        out.append(target)
-        if log:
-            log(f"wrote {target} ({', '.join(g.sets)}) and {folder}/")
-    return out
+        for rel, data in g.files.items():
+            p = ssp_dir / g.spec.name / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(data)
+        pack(g, ssp_dir, fmu_dir, log)
+    return gens

@@ -365,6 +365,7 @@ def _run(
             "scenario_variants": list(system.set_experiments[set_name].variants)
             if set_name in system.set_experiments
             else list(system.scenario_variants),
+            "scenario_segments": system.scenario_segments,
             "parameter_set": set_name if parameter_set != "*" else "*",
             "algorithm": loop.algorithm,
             "order": list(loop.order),

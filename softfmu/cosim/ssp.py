@@ -190,6 +190,8 @@ class SystemStructure:
     step_size: float | None = None
     scenario: str = ""
     scenario_variants: tuple[str, ...] = ()
+    #: > 0: the scenario on this many segments (softfmu.scenarios.segments)
+    scenario_segments: int = 0
     set_experiments: dict[str, SetExperiment] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
@@ -446,6 +448,8 @@ def read_ssd(ssd: str | Path, shown: str | None = None, allow_external: bool = F
     if sf is not None:
         out.scenario = sf.get("name", "")
         out.scenario_variants = tuple(sf.get("variants", "").split())
+        segments = sf.get("segments", "0")
+        out.scenario_segments = int(segments) if segments.isdigit() else 0
         for ps in sf.iterfind("sf:ParameterSet", NS):
             nm = ps.get("name", "")
             out.set_experiments[nm] = SetExperiment(

@@ -13,7 +13,7 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-from ..cosim.generate import generate_all, source
+from ..cosim.generate import Generated, generate_all, source
 from ..cosim.ssp import SSD_NAME
 from ..errors import BuildError
 
@@ -24,12 +24,15 @@ def build_native_ssps(
     ssp_dir: str | Path = "ssp",
     native_dir: str | Path = "fmus/native",
     log: Callable[[str], None] | None = print,
+    gens: list[Generated] | None = None,
 ) -> list[Path]:
-    """Write ``<ssp_dir>/native/<system>.ssp`` for every system, its FMUs from ``native_dir``."""
+    """Write ``<ssp_dir>/native/<system>.ssp`` for every system (or those of ``gens``), its FMUs
+    from ``native_dir``."""
     ssp_dir, native_dir = Path(ssp_dir), Path(native_dir)
     out_dir = ssp_dir / SUBDIR
     out_dir.mkdir(parents=True, exist_ok=True)
-    gens, _ = generate_all()
+    if gens is None:
+        gens, _ = generate_all()
     out = []
     for g in gens:
         target = out_dir / f"{g.spec.name}.ssp"

@@ -33,7 +33,7 @@ def law_functions(fns: dict[str, ca.Function], name: str) -> dict[str, ca.Functi
         def dense(
             q: SX, qd: SX, qdr: SX, qddr: SX, gdir: SX, pi_hat: SX, sigma: SX, Yf: ca.Function = Yf
         ) -> tuple[SX, SX]:
-            Y = ca.reshape(Yf(q, qd, qdr, qddr, gdir), nq, -1)
+            Y = ca.reshape(Yf(q, qd, qdr, qddr, gdir), Yf.size1_in(0), -1)
             return Y @ pi_hat, Y.T @ sigma
 
         n_pi = Yf.numel_out(0) // nq
