@@ -12,6 +12,7 @@ extended from its pattern, everything else is the file's.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -54,7 +55,7 @@ def robot3d_segments(n: int) -> Scenario:
     return load(BASE, overrides={**overrides(n, Kd)})
 
 
-def of_run(info: dict[str, object]) -> Scenario:
+def of_run(info: dict[str, Any]) -> Scenario:
     """The scenario a co-simulation ran (its result's info: ``scenario``, ``scenario_variants``
     and, for the systems of :func:`robot3d_segments`, ``scenario_segments``)."""
     n = info.get("scenario_segments")
