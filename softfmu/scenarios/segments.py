@@ -4,7 +4,12 @@ extended from its pattern, everything else is the file's.
 
 * the initial error e0: +0.05 on the coordinates of the first ⌊n/2⌋ segments, −0.05 on the
   rest (the paper: segments 1–2 and 3–4);
-* K_d = ½ diag B(0) of the controller's model (the file's values are this, rounded);
+* K_d = ½ diag B(0) of the controller's model (the file's values are this, rounded), capped at
+  c / diag(B(0)⁻¹) with the largest c that keeps the spectral radius of B(0)⁻¹ K_d at the
+  4-segment scenario's (85 /s): beyond 4 segments B(0) is so badly conditioned (cond 9e6 at
+  n = 16) that ½ diag B(0) would put it at 3.2e4 /s and the loop sampled at 5 ms diverges
+  within five steps, even without adaptation; the cap lowers the gains of the light outer
+  segments (where B(0)⁻¹ is large) and changes nothing at n ≤ 4;
 * the reference of segment i: Δx = 0.2 sin(0.5 t + φ_i), Δy = 0.2 cos(0.5 t + φ_i),
   δL = 0.05 sin(0.25 t), φ_i = (i − 1) π/4.
 """
@@ -49,10 +54,34 @@ def robot3d_segments(n: int) -> Scenario:
     only in K_d's rounding)."""
     if not (isinstance(n, int) and 1 <= n <= ROBOT3D_MAX_SEGMENTS):
         raise ParameterError(f"The number of segments must be in 1..{ROBOT3D_MAX_SEGMENTS}, got {n!r}.")
-    probe = load(BASE, overrides={**overrides(n, np.ones(3 * n))})
+    probe = load(BASE, overrides=overrides(n, np.ones(3 * n)))
     model = probe.model_class("controller")(probe.controller_params())
-    Kd = 0.5 * np.diag(model.B(np.zeros(model.nq)))
-    return load(BASE, overrides={**overrides(n, Kd)})
+    return load(BASE, overrides=overrides(n, damping_gains(model.B(np.zeros(model.nq)), _radius_at_4())))
+
+
+def _radius(B: np.ndarray, Kd: np.ndarray) -> float:
+    return float(np.abs(np.linalg.eigvals(np.linalg.solve(B, np.diag(Kd)))).max())
+
+
+def _radius_at_4() -> float:
+    """ρ(B(0)⁻¹ K_d) of the 4-segment rule ½ diag B(0)."""
+    sc = load(BASE)
+    model = sc.model_class("controller")(sc.controller_params())
+    B = model.B(np.zeros(model.nq))
+    return _radius(B, 0.5 * np.diag(B))
+
+
+def damping_gains(B: np.ndarray, radius: float) -> np.ndarray:
+    """K_d = min(½ diag B, c / diag B⁻¹) with the largest c (bisection, 60 halvings of a log
+    interval) for which ρ(B⁻¹ K_d) ≤ radius."""
+    half, d = 0.5 * np.diag(B), 1.0 / np.diag(np.linalg.inv(B))
+    if _radius(B, half) <= radius * (1 + 1e-12):
+        return half
+    lo, hi = 1e-9, float(half.max() / d.min())
+    for _ in range(60):
+        c = math.sqrt(lo * hi)
+        lo, hi = (c, hi) if _radius(B, np.minimum(half, c * d)) <= radius else (lo, c)
+    return np.minimum(half, lo * d)
 
 
 def of_run(info: dict[str, Any]) -> Scenario:
