@@ -10,8 +10,11 @@ extended from its pattern, everything else is the file's.
   n = 16) that ½ diag B(0) would put it at 3.2e4 /s and the loop sampled at 5 ms diverges
   within five steps, even without adaptation; the cap lowers the gains of the light outer
   segments (where B(0)⁻¹ is large) and changes nothing at n ≤ 4;
-* the reference of segment i: Δx = 0.2 sin(0.5 t + φ_i), Δy = 0.2 cos(0.5 t + φ_i),
-  δL = 0.05 sin(0.25 t), φ_i = (i − 1) π/4.
+* the reference of segment i: Δx = a sin(0.5 t + φ_i), Δy = a cos(0.5 t + φ_i),
+  δL = 0.05 sin(0.25 t), φ_i = (i − 1) π/4, with a = 0.2 · min(1, 4/n): beyond 4 segments the
+  robot as a whole bends as far as the 4-segment one (0.8 rad in all).  With a = 0.2 at n = 16
+  (3.2 rad, the tip curling over the base) the loop diverged after 7.8 s at 5 ms (after 15.6 s
+  with K_π relative); with a = 0.05 it tracks, RMS error 0.03 over its first 25 s.
 """
 
 from __future__ import annotations
@@ -32,12 +35,13 @@ BASE = "robot3d"
 def overrides(n: int, Kd: np.ndarray) -> dict[str, object]:
     """The dotted overrides of scenario 3 for n segments, K_d given (3n,)."""
     half = 3 * (n // 2)
+    amp = 0.2 * min(1.0, 4 / n)
     channels = []
     for i in range(n):
         phi = i * math.pi / 4
         channels += [
-            {"kind": "sine", "amplitude": 0.2, "omega": 0.5, "phase": phi},
-            {"kind": "sine", "amplitude": 0.2, "omega": 0.5, "phase": phi + math.pi / 2},
+            {"kind": "sine", "amplitude": amp, "omega": 0.5, "phase": phi},
+            {"kind": "sine", "amplitude": amp, "omega": 0.5, "phase": phi + math.pi / 2},
             {"kind": "sine", "amplitude": 0.05, "omega": 0.25, "phase": 0.0},
         ]
     return {
