@@ -57,3 +57,22 @@ def test_sixteen_segments_through_fmus_equal_the_library(tmp_path: Path) -> None
         assert out["info"]["scenario_segments"] == 16
         np.testing.assert_array_equal(res.t, lib.t)
         assert max_rel_error(res, lib) < 1e-9
+
+
+def test_segment_system_sources() -> None:
+    """robot3d_n1: one parameter set, the scenario's size in its annotation, FMUs of 1 segment;
+    its folder is not a committed source."""
+    from lxml import etree
+
+    from softfmu.cosim.generate import SEGMENT_SYSTEM, generate, segment_system
+    from softfmu.cosim.ssp import NS, SSD_NAME
+
+    g = generate(segment_system(1))
+    assert g.sets == {"nominal": ()} and SEGMENT_SYSTEM.fullmatch(g.spec.name)
+    assert {r: s.identifier for r, s in g.fmus.items()} == {
+        "controller": "SlotineLi_robot3d_n1",
+        "plant": "Plant_robot3d_n1",
+        "reference": "Reference_robot3d_n1",
+    }
+    sf = etree.fromstring(g.files[SSD_NAME]).find(".//sf:Scenario", NS)
+    assert sf is not None and sf.get("segments") == "1" and sf.get("name") == "robot3d"
