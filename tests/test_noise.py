@@ -111,6 +111,20 @@ def test_state_save_restore_and_json() -> None:
     assert np.array_equal(py.normals(6), a)
 
 
+@needs_c
+def test_block_drawn_ahead_does_not_show() -> None:
+    """The C generator draws a block of normals ahead: whatever the split into calls (across
+    the block's end, longer than a block), the numbers and the state after every call are the
+    Python mirror's, which draws one at a time; a state set mid-block continues from it."""
+    c, py = NormalGenerator(11), NormalGenerator(11, native=False)
+    for n in (24, 24, noise._BLOCK - 50, 49, 1, 2, 0, 3 * noise._BLOCK + 5, 24, noise._BLOCK):
+        assert c.normals(n).view(np.uint64).tolist() == py.normals(n).view(np.uint64).tolist()
+        assert c.state == py.state
+    c.normals(5)
+    c.state = py.state
+    assert np.array_equal(c.normals(30), py.normals(30))
+
+
 def test_bad_seed_and_state_refused() -> None:
     for bad in (-1, 2**64, 1.5):
         with pytest.raises(ParameterError, match="seed must be an integer"):

@@ -13,6 +13,7 @@ gravity; every other physical parameter is learnt in π̂.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -140,7 +141,7 @@ class Controller:
         """Integrate the internal state over h with the last output's signals held."""
 
     def step(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, h: float) -> ControllerOutput:
-        if not (np.isfinite(h) and h > 0):
+        if not (math.isfinite(h) and h > 0):
             raise ParameterError(f"Controller step h must be > 0 s, got {h!r}.")
         out = self.output(q, qd, q_d, qd_d, qdd_d)
         self.advance(h)
@@ -187,6 +188,11 @@ class SlotineLi(Controller):
         ins = self._law.inputs  # q, qd, q_d, qd_d, qdd_d, pi_hat, Lambda, Kd, gdir, p
         ins[6][:], ins[7][:], ins[8][:], ins[9][:] = self.Lambda, self.Kd, self._g_dir, model.p
         self._signals = self._law.input_block[: 5 * n]
+        self._q_in, self._q_d_in = self._signals[:n], self._signals[2 * n : 3 * n]
+        self._pi_in = ins[5]
+        out = self._law.outputs  # v, Yᵀσ, A (column-major nq × nu), σ
+        self._v, self._Ysig, self._A_t, self._sigma = out[0], out[1], out[2].reshape(self.nu, n).T, out[3]
+        self._h_K_pi: tuple[float, np.ndarray] = (0.0, np.zeros(p))
 
     def _columns(self) -> list[str]:
         return self.model.regressor_names(self.variant)
@@ -211,15 +217,23 @@ class SlotineLi(Controller):
 
     def output(self, q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any) -> ControllerOutput:
         """τ from the compiled law kernel (v = Y π̂ + K_d σ, Yᵀσ, A, σ), then A τ = v."""
-        law = self._law
-        X = self._inputs(q, qd, q_d, qd_d, qdd_d)
-        self._signals[:] = X.reshape(-1)  # q, qd, q_d, qd_d, qdd_d: the law's first inputs
-        law.inputs[5][:] = self._pi_hat
-        law.eval()
-        v, Ysig, A, sigma = law.outputs
-        self._Y_sigma = Ysig.copy()
-        tau, singular = self.actuation.solve(A.reshape(self.nu, self.nq).T, v)
-        return ControllerOutput(tau, X[2] - X[0], sigma.copy(), singular)
+        sig = self._signals  # q, qd, q_d, qd_d, qdd_d: the law's first inputs
+        try:  # the fast path: five vectors of nq entries straight into the kernel's inputs
+            np.concatenate((q, qd, q_d, qd_d, qdd_d), out=sig)
+            ok = math.isfinite(sig @ sig)  # false for any non-finite entry (or an overflow)
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:  # sizes and finiteness checked with the library's messages
+            sig[:] = self._inputs(q, qd, q_d, qd_d, qdd_d).reshape(-1)
+        self._pi_in[:] = self._pi_hat
+        self._law.eval()
+        self._Y_sigma = self._Ysig.copy()
+        tau, singular = self.actuation.solve(self._A_t, self._v)
+        return ControllerOutput(tau, self._q_d_in - self._q_in, self._sigma.copy(), singular)
 
     def advance(self, h: float) -> None:
-        self._pi_hat = self._pi_hat + h * self.K_pi * self._Y_sigma
+        hk, h_K_pi = self._h_K_pi
+        if hk != h:  # h K_π once per step size (the same rounding as h * K_pi each time)
+            self._h_K_pi = (h, h * self.K_pi)
+            h_K_pi = self._h_K_pi[1]
+        self._pi_hat = self._pi_hat + h_K_pi * self._Y_sigma

@@ -140,7 +140,12 @@ class Model:
         return np.concatenate([self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd")])
 
     def _u(self, tau: Any, f_ext: Any) -> np.ndarray:
-        return np.concatenate([self._vec(tau, self.nu, "tau"), self._vec(f_ext, self.n_ext, "f_ext")])
+        u = np.zeros(self.nu_total)
+        if tau is not None:
+            u[: self.nu] = self._vec(tau, self.nu, "tau")
+        if f_ext is not None:
+            u[self.nu :] = self._vec(f_ext, self.n_ext, "f_ext")
+        return u
 
     # -- the terms of eq. (6) ----------------------------------------------------------
     def terms(self, q: Any, qd: Any = None) -> dict[str, np.ndarray]:

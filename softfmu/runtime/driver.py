@@ -6,7 +6,9 @@ also compiled by the native FMUs from their ``sources/``:
 * ``advance.c``: the substep loop of the integrator (below);
 * ``noise.c``: the measurement-noise generator (:mod:`.noise`);
 * ``actuation.c``: the damped inverse of A (:mod:`softfmu.control.actuation`);
-* ``lqr.c``: the LQR gain (ZOH + DARE, :mod:`softfmu.control.baselines`).
+* ``lqr.c``: the LQR gain (ZOH + DARE, :mod:`softfmu.control.baselines`);
+* ``loop.c``: the sampled closed loop's exchange steps (:mod:`softfmu.sim.native_loop`; the
+  library only).
 
 :func:`shared` is the process's copy for the library's own users (noise, actuation, LQR): the
 library bundled next to this module inside an FMU, else the cached build (compiled on first use
@@ -36,7 +38,7 @@ from .cachedir import cache_root, compiler, locked
 
 _HERE = Path(__file__).resolve().parent
 #: the C sources compiled into the library, and the headers they include
-SOURCES = tuple(_HERE / f for f in ("advance.c", "noise.c", "actuation.c", "lqr.c"))
+SOURCES = tuple(_HERE / f for f in ("advance.c", "noise.c", "actuation.c", "lqr.c", "loop.c"))
 HEADERS = tuple(_HERE / f for f in ("noise.h", "actuation.h", "lqr.h"))
 SOURCE = SOURCES[0]
 LIBRARY = "advance.so"

@@ -30,6 +30,7 @@ MASK = (1 << 64) - 1
 GOLDEN = 0x9E3779B97F4A7C15
 TWO_PI = 6.283185307179586
 _ULP = 2.0**-53
+_BLOCK = 512  # normals the C generator draws at a time
 
 
 def splitmix64(x: int) -> tuple[int, int]:
@@ -98,6 +99,13 @@ class NormalGenerator:
         self._lib = lib
         self._c = _Rng()
         self._s: list[int] = []
+        # the C generator draws _BLOCK normals at a time into _buf (one call instead of one
+        # per sample); _buf[_pos:_fill] are drawn but not yet handed out, _start is the
+        # generator's state before _buf was drawn (the logical state is _start advanced by _pos)
+        self._buf = np.empty(_BLOCK)
+        self._pos = self._fill = 0
+        self._start = _Rng()
+        self._ptr = (ctypes.addressof(self._c), self._buf.ctypes.data)
         self.state = seed_state(_check_seed(seed))
 
     @property
@@ -107,8 +115,18 @@ class NormalGenerator:
 
     @property
     def state(self) -> list[int]:
-        """The four state words (Python ints, JSON-serialisable)."""
-        return list(self._c.s) if self._lib is not None else list(self._s)
+        """The four state words (Python ints, JSON-serialisable): the state after the normals
+        handed out so far (the block drawn ahead does not show)."""
+        if self._lib is None:
+            return list(self._s)
+        if self._pos == self._fill:
+            return list(self._c.s)
+        r = _Rng()
+        r.s[:] = list(self._start.s)
+        if self._pos:
+            scratch = np.empty(self._pos)  # held: the call writes into it
+            self._lib.sf_rng_normals(ctypes.byref(r), scratch.ctypes.data, self._pos)
+        return list(r.s)
 
     @state.setter
     def state(self, words: Sequence[int]) -> None:
@@ -119,17 +137,33 @@ class NormalGenerator:
             )
         if self._lib is not None:
             self._c.s[:] = w
+            self._pos = self._fill = 0
         else:
             self._s = w
 
     def normals(self, n: int) -> np.ndarray:
-        """The next ``n`` standard normals, (n,)."""
-        out = np.empty(n)
-        if self._lib is not None:
-            if n > 0:
-                self._lib.sf_rng_normals(ctypes.byref(self._c), out.ctypes.data, n)
-        else:
+        """The next ``n`` standard normals, (n,): the same numbers however the draws are
+        split into calls (the C generator serves them from a block drawn ahead)."""
+        if self._lib is None:
+            out = np.empty(n)
             s = self._s
             for i in range(n):
                 out[i] = normal(s)
+            return out
+        pos = self._pos
+        if pos + n <= self._fill:
+            self._pos = pos + n
+            return self._buf[pos : pos + n].copy()
+        out = np.empty(n)
+        have = self._fill - pos
+        out[:have] = self._buf[pos : self._fill]
+        rest = n - have
+        if rest >= _BLOCK:  # more than a block: straight into the result
+            self._lib.sf_rng_normals(self._ptr[0], out[have:].ctypes.data, rest)
+            self._pos = self._fill = 0
+            return out
+        ctypes.memmove(ctypes.addressof(self._start), self._ptr[0], ctypes.sizeof(_Rng))
+        self._lib.sf_rng_normals(*self._ptr, _BLOCK)
+        self._fill, self._pos = _BLOCK, rest
+        out[have:] = self._buf[:rest]
         return out

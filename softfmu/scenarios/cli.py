@@ -303,15 +303,19 @@ def _bench(args: argparse.Namespace) -> int:
         (n, tuple(v.split("+")) if v else ()) for n, v in (x.partition(":")[::2] for x in args.runs)
     ):
         sc = load(name, variants)
-        best = float("inf")
+        best = best_cpu = float("inf")
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = sc.run()
             best = min(best, time.perf_counter() - t0)
-        steps = len(res.t) - 1
+            best_cpu = min(best_cpu, time.process_time() - c0)
+        # exchange steps, not recorded rows (a run may record every k-th step only)
+        span = float(res.t[-1] - res.t[0])
+        steps = max(1, round(span / sc.h))
         print(
-            f"{name:9s} {'+'.join(variants) or '-':18s} {res.t[-1]:6.0f} s in {best:6.2f} s: "
-            f"{res.t[-1] / best:6.1f}x real time, {best / steps * 1e6:6.1f} µs per {sc.h * 1e3:g} ms step",
+            f"{name:9s} {'+'.join(variants) or '-':18s} {span:6.0f} s in {best:6.2f} s "
+            f"(CPU {best_cpu:.2f} s): {span / best:6.1f}x real time, "
+            f"{best / steps * 1e6:6.1f} µs per {sc.h * 1e3:g} ms step",
             flush=True,
         )
     return 0

@@ -36,10 +36,11 @@ from ..control.slotine_li import Controller
 from ..errors import ParameterError, StateError
 from ..fileio import atomic_path
 from ..recording import BLOCK_ROWS, RowFile, RowWriter, thin_index
+from .native_loop import BLOCK, NativeLoop, applies
 from .plant import Plant
 
 SCHEMES = ("jacobi", "gauss-seidel")
-_BLOCK = 256  # reference samples computed together
+_BLOCK = BLOCK  # reference samples computed together (and the C loop's steps per call)
 
 
 @dataclass
@@ -201,11 +202,16 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     record_every: int = 1,
     csv: str | Path | None = None,
+    native: bool | None = None,
 ) -> ClosedLoopResult:
     """Run the loop from the plant's current time for round(t_end/h) steps of h, recording the
     outputs at every ``record_every``-th communication point (and the last).  The rows go to
     disk as the run goes (the memory it needs does not grow with its length); ``csv``: the
-    result's CSV (:meth:`ClosedLoopResult.to_csv`), also written as the run goes."""
+    result's CSV (:meth:`ClosedLoopResult.to_csv`), also written as the run goes.
+
+    ``native``: None (default) takes the steps in C (:mod:`.native_loop`, the same numbers bit
+    for bit) when the plant and a Slotine–Li or PD+ controller run compiled kernels, else in
+    Python; False always in Python; True requires C (ParameterError when it does not apply)."""
     if scheme not in SCHEMES:
         raise ParameterError(f"Scheme must be one of {SCHEMES}, got {scheme!r}.")
     if not (math.isfinite(h) and h > 0):
@@ -238,12 +244,34 @@ def simulate(
     step_c, step_p = controller.step, plant.step
     block = np.empty((0, 0))
     R: tuple[np.ndarray, ...] = (block, block, block)
+    fast: NativeLoop | None = None
+    if native is not False:
+        if applies(plant, controller):
+            fast = NativeLoop(plant, controller, h, gs, every, rec.writer.width)  # type: ignore[arg-type]
+        elif native:
+            raise ParameterError(
+                "native=True: the C loop needs a Slotine-Li or PD+ controller and a plant, "
+                "all on compiled kernels."
+            )
+    python_at = -1  # a step the C loop left to the Python loop
+    k = 0
     try:
-        for k in range(n_steps + 1):
+        while True:
             t = t0 + k * h
             i = k % _BLOCK
             if i == 0:  # the reference at the next _BLOCK points in one call (bit-identical to sample)
                 R = reference.sample_block(t0 + np.arange(k, min(k + _BLOCK, n_steps + 1)) * h)
+            if fast is not None and k < n_steps and k != python_at:
+                k1 = min(k - i + _BLOCK, n_steps)  # to the end of this reference block
+                kk, tau_out, e_out = fast.run(
+                    t0, k, k1, n_steps, (R[0][i:], R[1][i:], R[2][i:]), tau_out, e_out, rec.writer
+                )
+                if kk < k1:
+                    python_at = kk  # not taken in C: the Python step words the failure
+                if progress is not None and kk > k:
+                    progress(kk / n_steps)
+                k = kk
+                continue
             r = (R[0][i], R[1][i], R[2][i])
             if k % every == 0 or k == n_steps:  # a recorded step
                 row = rec.writer.row()
@@ -264,6 +292,7 @@ def simulate(
             plant.t = t0 + (k + 1) * h  # integer step counter: no accumulated rounding
             if progress is not None:
                 progress((k + 1) / n_steps)
+            k += 1
     except BaseException:
         rec.abandon()
         raise

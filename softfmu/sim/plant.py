@@ -173,16 +173,20 @@ class Plant:
     def step(self, h: float, tau: Any = None, f_ext: Any = None) -> None:
         """Advance over [t, t + h] with τ and f_ext held; raises StateError on divergence."""
         u = self.model._u(tau, f_ext)
-        if not np.isfinite(u).all():
-            bad = int(np.flatnonzero(~np.isfinite(u))[0])
-            what = "tau" if bad < self.model.nu else "f_ext"
-            idx = bad + 1 if bad < self.model.nu else bad - self.model.nu + 1
-            raise StateError(f"Input {what}[{idx}] is not finite ({u[bad]}).")
+        if not math.isfinite(u @ u):  # some entry is not finite (or u·u overflows: checked below)
+            self._check_inputs(u)
         if self.disturbance.active(self.t, h):
             u[self.model.nu :] += self._f_dist
         self.x = self.integrator.advance(self.x, u, h)
         self.t += h
         self.y = self._measure()
+
+    def _check_inputs(self, u: np.ndarray) -> None:
+        if not np.isfinite(u).all():
+            bad = int(np.flatnonzero(~np.isfinite(u))[0])
+            what = "tau" if bad < self.model.nu else "f_ext"
+            idx = bad + 1 if bad < self.model.nu else bad - self.model.nu + 1
+            raise StateError(f"Input {what}[{idx}] is not finite ({u[bad]}).")
 
     # -- state save / restore (getFMUstate) -----------------------------------------------
     def get_state(self) -> PlantState:
