@@ -84,7 +84,8 @@ def test_divergence_is_worded_and_recorded_as_in_python(planar: PlanarPCC) -> No
     """A loop that blows up: the C loop leaves the failing step to the Python loop, so the
     message, the rows and the states are the Python loop's."""
     kw = {"settings": IntegratorSettings(max_substeps=2000), "h": 0.01, "t_end": 2.0}
-    a, b = _run(planar, False, "jacobi", "pd_plus", **dict(kw)), _run(planar, True, "jacobi", "pd_plus", **dict(kw))
+    a = _run(planar, False, "jacobi", "pd_plus", **dict(kw))
+    b = _run(planar, True, "jacobi", "pd_plus", **dict(kw))
     plant = Plant(planar, [0.3, -0.2], settings=IntegratorSettings(max_substeps=2000))
     ra = simulate(plant, PDPlus(planar, 5.0, 50.0), Reference.constant([0.0, 0.0]), 0.01, 2.0, native=False)
     plant2 = Plant(planar, [0.3, -0.2], settings=IntegratorSettings(max_substeps=2000))

@@ -85,19 +85,18 @@ static int all_finite(const double *a, sf_int n)
  * rows: where recorded rows go (width columns each), *n_rows in: 0, out: rows written.
  * Returns k1 when every step was taken, else the index of the step not taken. */
 sf_int softfmu_loop(sf_loop_plant *p, sf_loop_controller *c, double t0, double h, sf_int k0, sf_int k1,
-                    sf_int n_steps, sf_int every, int gauss_seidel, const double *ref_q, const double *ref_qd,
+                    sf_int every, int gauss_seidel, const double *ref_q, const double *ref_qd,
                     const double *ref_qdd, double *tau_out, double *e_out, double *rows, sf_int width,
                     sf_int *n_rows)
 {
     const sf_int n = p->n, nc = c->nc, nu = p->nu, nut = p->nu + p->n_ext, nx = 2 * n;
     double *xk = p->work, *w = xk + nx, *tau = w + nx, *e = tau + nu, *u = e + nc;
     double *Arow = c->act_work, *act = Arow + nc * nu;
-    double *x_in = (double *)p->step.arg[0], *u_in = (double *)p->step.arg[1];
-    (void)x_in;
+    double *u_in = (double *)p->step.arg[1];
     for (sf_int k = k0; k < k1; ++k) {
         const sf_int j = k - k0;
         const double *q_d = ref_q + j * nc, *qd_d = ref_qd + j * nc, *qdd_d = ref_qdd + j * nc;
-        if (k % every == 0) { /* the outputs at t_k (k < n_steps here) */
+        if (k % every == 0) { /* the outputs at t_k (the last row, k = n_steps, is Python's) */
             double *r = rows + (*n_rows)++ * width;
             *r++ = t0 + h * (double)k;
             memcpy(r, p->y, nx * sizeof(double)), r += nx;
@@ -161,6 +160,5 @@ sf_int softfmu_loop(sf_loop_plant *p, sf_loop_controller *c, double t0, double h
         if (k % every == 0) --*n_rows; /* the Python loop records it again */
         return k;
     }
-    (void)n_steps;
     return k1;
 }

@@ -264,7 +264,7 @@ def simulate(
             if fast is not None and k < n_steps and k != python_at:
                 k1 = min(k - i + _BLOCK, n_steps)  # to the end of this reference block
                 kk, tau_out, e_out = fast.run(
-                    t0, k, k1, n_steps, (R[0][i:], R[1][i:], R[2][i:]), tau_out, e_out, rec.writer
+                    t0, k, k1, (R[0][i:], R[1][i:], R[2][i:]), tau_out, e_out, rec.writer
                 )
                 if kk < k1:
                     python_at = kk  # not taken in C: the Python step words the failure

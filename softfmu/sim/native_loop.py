@@ -83,9 +83,9 @@ def _library() -> Any:
     fn = None if lib is None else getattr(lib, "softfmu_loop", None)
     if fn is not None and fn.argtypes is None:
         fn.restype = _int
-        # plant, controller, t0, h, k0, k1, n_steps, every, gs, ref_q, ref_qd, ref_qdd, tau_out,
-        # e_out, rows, width, n_rows
-        fn.argtypes = [_ptr, _ptr, _dbl, _dbl, _int, _int, _int, _int, ctypes.c_int,
+        # plant, controller, t0, h, k0, k1, every, gs, ref_q, ref_qd, ref_qdd, tau_out, e_out,
+        # rows, width, n_rows
+        fn.argtypes = [_ptr, _ptr, _dbl, _dbl, _int, _int, _int, ctypes.c_int,
                        _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _int, _ptr]  # fmt: skip
     return fn
 
@@ -164,7 +164,6 @@ class NativeLoop:
         t0: float,
         k0: int,
         k1: int,
-        n_steps: int,
         ref: tuple[np.ndarray, ...],
         tau_out: np.ndarray,
         e_out: np.ndarray,
@@ -195,7 +194,6 @@ class NativeLoop:
                 self.h,
                 k0,
                 k1,
-                n_steps,
                 self.every,
                 int(self.gs),
                 rq.ctypes.data,
