@@ -94,8 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--kernels",
         action="store_true",
-        help="only the 3D robot's f and step kernels, recursive against Lagrangian, per --segments "
-        "(interleaved rounds: --repeat)",
+        help="only a model's f and step kernels, recursive against Lagrangian, per --segments "
+        "(interleaved rounds: --repeat; the model: --model)",
+    )
+    b.add_argument(
+        "--model",
+        choices=("robot3d", "planar"),
+        default="robot3d",
+        help="--kernels: the 3D robot (default) or the planar one",
     )
     b.add_argument(
         "--lagrangian-max",

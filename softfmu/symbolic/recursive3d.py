@@ -113,6 +113,20 @@ def _segment(
     t_loc = pcc3d.translation(qj[0], qj[1], L)
     c_loc = pcc3d.arc_com(qj[0], qj[1], L)
     wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
+    return compose_segment(R, o, w, v, qj, qdj, R_loc, Rm_loc, t_loc, c_loc, wt, wm, m, inertia)
+
+
+def compose_segment(
+    R: SX, o: SX, w: SX, v: SX, qj: SX, qdj: SX,
+    R_loc: SX, Rm_loc: SX, t_loc: SX, c_loc: SX, wt: SX, wm: SX, m: SX, inertia: SX,
+) -> tuple[Segment, SX, SX]:
+    """A segment of k joint variables qj on a parent frame of world pose (R, o), angular
+    velocity w and origin velocity v, from its local maps in the parent frame: tip rotation
+    R_loc and origin t_loc, mid (body) rotation Rm_loc and mass point c_loc, their angular
+    velocity Jacobians wt, wm (3×k, [wt q̇_j]× = Ṙ_loc R_locᵀ); the body's rotational inertia is
+    diag(inertia, inertia, 0) in the mid frame.  Returns the :class:`Segment` and the tip
+    frame's (w, v).  Any model whose segments are such bodies (the 3D robot, the planar robot
+    embedded in the xy plane) runs the recursions below."""
     dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
     # relative rates in the parent frame and their derivatives at q̈_j = 0
     Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
@@ -157,6 +171,16 @@ def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]
     return out
 
 
+def dof(segs: list[Segment]) -> int:
+    """Joint variables per segment (3 for the 3D robot, 1 for the planar one)."""
+    return int(segs[0].Sb.shape[1])
+
+
+def factor_size(k: int) -> int:
+    """Numbers per segment in a :class:`MassSolver` factorisation: S_t, U (6k each), chol D."""
+    return 12 * k + k * (k + 1) // 2
+
+
 def _ext_wrenches(segs: list[Segment], f_ext: SX | None) -> list[SX]:
     """The spatial forces at the origin of the world tip forces f_ext (3n,), per tip."""
     if f_ext is None:
@@ -168,16 +192,16 @@ def inverse_dynamics(segs: list[Segment], qdd: SX, gravity: SX, f_ext: SX | None
     """τ = B q̈ + C q̇ + G − J_tipᵀ f_ext (3n,) by recursive Newton–Euler.
 
     The velocities are those the segments were built with (q̇ = 0 segments give B q̈ + G)."""
-    n = len(segs)
+    n, k = len(segs), dof(segs)
     A = ca.vertcat(SX.zeros(3), -gravity)
     fb = []
     for i, s in enumerate(segs):
-        qi = qdd[3 * i : 3 * i + 3]
+        qi = qdd[k * i : k * i + k]
         Ab = A + s.Sb @ qi + s.cb
         fb.append(s.Ib @ Ab + s.pb)
         A = A + s.St @ qi + s.ct
     ext = _ext_wrenches(segs, f_ext)
-    tau: list[SX] = [SX.zeros(3)] * n
+    tau: list[SX] = [SX.zeros(k)] * n
     W = SX.zeros(6)  # the wrench the part beyond tip i needs (tip forces included)
     for i in range(n - 1, -1, -1):
         T = W - ext[i]
@@ -228,7 +252,7 @@ def forward_dynamics(
 ) -> SX:
     """q̈ with (B + diag(armature)) q̈ + C q̇ + G − J_tipᵀ f_ext = τ, by the articulated-body
     algorithm (three passes, O(n))."""
-    n = len(segs)
+    n, k = len(segs), dof(segs)
     ext = _ext_wrenches(segs, f_ext)
     IA, pA = SX.zeros(6, 6), -ext[n - 1]
     Us: list[SX] = [SX()] * n
@@ -236,8 +260,8 @@ def forward_dynamics(
     us: list[SX] = [SX()] * n
     for i in range(n - 1, -1, -1):
         s = segs[i]
-        arm = None if armature is None else armature[3 * i : 3 * i + 3]
-        tau_i = tau[3 * i : 3 * i + 3]
+        arm = None if armature is None else armature[k * i : k * i + k]
+        tau_i = tau[k * i : k * i + k]
         Us[i], Ls[i], us[i], IA, pA = _aba_back(s.Sb, s.St, s.cb, s.ct, s.Ib, s.pb, IA, pA, tau_i, arm)
         if i > 0:
             pA = pA - ext[i - 1]
@@ -253,7 +277,7 @@ def mass_matrix(segs: list[Segment]) -> SX:
     """B (3n × 3n) by the composite rigid body algorithm: B_jj = S_bᵀ I_b S_b + S_tᵀ I^C S_t,
     B_ij = S_t,iᵀ (I_b,j S_b,j + I^C_{j+1} S_t,j) for i < j (I^C: the bodies beyond tip j)."""
     n = len(segs)
-    blocks: list[list[SX]] = [[SX.zeros(3, 3)] * n for _ in range(n)]
+    blocks: list[list[SX]] = [[SX()] * n for _ in range(n)]
     IC = SX.zeros(6, 6)
     for j in range(n - 1, -1, -1):
         s = segs[j]
@@ -267,13 +291,13 @@ def mass_matrix(segs: list[Segment]) -> SX:
 
 
 def tip_jacobian(segs: list[Segment]) -> SX:
-    """J_tip (3n × 3n): the linear Jacobian of each tip origin, tips stacked."""
-    n = len(segs)
+    """J_tip (3n × kn): the linear Jacobian of each tip origin, tips stacked."""
+    n, dk = len(segs), dof(segs)
     rows = []
     for k in range(n):
         P = segs[k].tip
         cols = [segs[j].St[3:, :] - pcc3d.skew(P) @ segs[j].St[:3, :] for j in range(k + 1)]
-        cols += [SX.zeros(3, 3)] * (n - k - 1)
+        cols += [SX.zeros(3, dk)] * (n - k - 1)
         rows.append(ca.horzcat(*cols))
     return ca.vertcat(*rows)
 
@@ -286,7 +310,7 @@ def gravity_potential(segs: list[Segment], gravity: SX) -> SX:
     return sum((-s.m * ca.dot(gravity, s.com) for s in segs), SX(0))
 
 
-#: numbers stored per segment by :class:`MassSolver`: S_t (18), U (18), chol(D) (6)
+#: numbers stored per segment by :class:`MassSolver` for the 3D robot: S_t (18), U (18), chol(D) (6)
 FACTOR_PER_SEGMENT = 42
 
 
@@ -299,35 +323,45 @@ class MassSolver:
         self.q, self.n = q, n
         self.segs = segments(q, SX.zeros(3 * n), L0, m, inertia, n)
 
+    @classmethod
+    def of_segments(cls, segs: list[Segment]) -> MassSolver:
+        """The solver of any chain of :class:`Segment` (built at q̇ = 0), k joint variables each."""
+        solver = cls.__new__(cls)
+        solver.n, solver.segs = len(segs), segs
+        return solver
+
     def factor(self, armature: SX) -> SX:
         """The factorisation (FACTOR_PER_SEGMENT · n,) of B + diag(armature)."""
         parts: list[SX] = [SX.zeros(0)] * self.n
         IA = SX.zeros(6, 6)
+        k = dof(self.segs)
         for i in range(self.n - 1, -1, -1):
             s = self.segs[i]
             U = s.Ib @ s.Sb + IA @ s.St
-            D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[3 * i : 3 * i + 3])
+            D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[k * i : k * i + k])
             L = _chol3(D)
             Y = _solve_cols(L, U.T)
             IA = s.Ib + IA - Y.T @ Y
-            lower = [L[r][c] for r in range(3) for c in range(r + 1)]
+            lower = [L[r][c] for r in range(k) for c in range(r + 1)]
             parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
         return ca.vertcat(*parts)
 
     def solve(self, F: SX, b: SX) -> SX:
         """x = (B + diag a)⁻¹ b from a factorisation F of :meth:`factor`."""
-        n, k = self.n, FACTOR_PER_SEGMENT
+        n, d = self.n, dof(self.segs)
+        k = factor_size(d)
         St, U, L = [], [], []
         for i in range(n):
             blk = F[k * i : k * (i + 1)]
-            St.append(ca.reshape(blk[:18], 6, 3))
-            U.append(ca.reshape(blk[18:36], 6, 3))
-            lo = blk[36:42]
-            L.append([[lo[0], SX(0), SX(0)], [lo[1], lo[2], SX(0)], [lo[3], lo[4], lo[5]]])
-        z: list[SX] = [SX.zeros(3)] * n
+            St.append(ca.reshape(blk[: 6 * d], 6, d))
+            U.append(ca.reshape(blk[6 * d : 12 * d], 6, d))
+            lo = iter(blk[12 * d + j] for j in range(d * (d + 1) // 2))
+            rows = [[next(lo) for _ in range(r + 1)] for r in range(d)]
+            L.append([row + [SX(0)] * (d - len(row)) for row in rows])
+        z: list[SX] = [SX.zeros(d)] * n
         pA = SX.zeros(6)
         for i in range(n - 1, -1, -1):
-            u = b[3 * i : 3 * i + 3] - St[i].T @ pA
+            u = b[d * i : d * i + d] - St[i].T @ pA
             z[i] = u
             pA = pA + U[i] @ chol_solve_factored(L[i], u)
         A = SX.zeros(6)

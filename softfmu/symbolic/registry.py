@@ -56,12 +56,40 @@ def _robot3d_lagrangian(n: int) -> Built:
 BUILDERS: dict[str, Builder] = {"robot3d": _robot3d, "robot3d_lagrangian": _robot3d_lagrangian}
 
 
-def _planar(n: int) -> Built:
-    from ..params import PlanarParams
-    from . import kernels, planar, regressor
+#: the planar robot's production kernels come from the O(n) recursions
+#: (:mod:`.recursive_planar`) for these n, from the expanded Lagrangian otherwise: the faster
+#: of the two, measured with ``softfmu bench --kernels --model planar`` (docs/performance.md)
+PLANAR_RECURSIVE_SEGMENTS = frozenset(range(1, 17))
+
+
+def _planar_kernels(n: int, recursive: bool, name: str) -> tuple[dict[str, ca.Function], Any, Any]:
+    from . import kernels, planar, recursive_planar
 
     mech, kin = planar.mechanics(n)
-    fns = kernels.build(mech, f"planar_n{n}")
+    if not recursive:
+        return kernels.build(mech, name), mech, kin
+    terms, forward, solver = recursive_planar.model_terms(mech, n)
+    return kernels.build(mech, name, terms, forward, solver), mech, kin
+
+
+def _planar_lagrangian(n: int) -> Built:
+    """The planar robot from its expanded Lagrangian: the oracle of the recursive form and its
+    benchmark rival (dyn, terms, C, energy, step)."""
+    return _planar_kernels(n, False, f"planar_lagrangian_n{n}")[0]
+
+
+def _planar_recursive(n: int) -> Built:
+    """The planar robot by the O(n) recursions at every n (the benchmark's contender)."""
+    return _planar_kernels(n, True, f"planar_recursive_n{n}")[0]
+
+
+def _planar(n: int) -> Built:
+    """The production planar robot: the faster formulation at this n, its kinematics, the
+    augmented-chain cross-check and the regressor (from the Lagrangian mechanics)."""
+    from ..params import PlanarParams
+    from . import planar, regressor
+
+    fns, mech, kin = _planar_kernels(n, n in PLANAR_RECURSIVE_SEGMENTS, f"planar_n{n}")
     fns.update(planar.kinematic_functions(mech, kin, n, f"planar_n{n}"))
     fns.update(planar.chain_functions(mech, n, f"planar_n{n}"))
     reg, columns = regressor.for_model(mech, PlanarParams, n, f"planar_n{n}")
@@ -92,7 +120,7 @@ def _pendulum(kind: str) -> Builder:
     return build_pendulum
 
 
-BUILDERS.update({"planar": _planar})
+BUILDERS.update({"planar": _planar, "planar_lagrangian": _planar_lagrangian, "planar_recursive": _planar_recursive})
 BUILDERS.update({kind: _pendulum(kind) for kind in ("pendulum_affine", "pendulum_pcc")})
 
 
