@@ -322,12 +322,16 @@ class MassSolver:
         """q (3n,) and the parameter symbols: rest lengths L0, masses m, inertias (n,)."""
         self.q, self.n = q, n
         self.segs = segments(q, SX.zeros(3 * n), L0, m, inertia, n)
+        self.compact = False
 
     @classmethod
     def of_segments(cls, segs: list[Segment]) -> MassSolver:
-        """The solver of any chain of :class:`Segment` (built at q̇ = 0), k joint variables each."""
+        """The solver of any chain of :class:`Segment` (built at q̇ = 0), k joint variables each.
+
+        Its factorisation is compact: entries that are constants (such as a planar chain's
+        out-of-plane zeros) are left out of the vector and enter :meth:`solve` as constants."""
         solver = cls.__new__(cls)
-        solver.n, solver.segs = len(segs), segs
+        solver.n, solver.segs, solver.compact = len(segs), segs, True
         return solver
 
     def factor(self, armature: SX) -> SX:
@@ -344,12 +348,21 @@ class MassSolver:
             IA = s.Ib + IA - Y.T @ Y
             lower = [L[r][c] for r in range(k) for c in range(r + 1)]
             parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
-        return ca.vertcat(*parts)
+        F = ca.vertcat(*parts)
+        if not self.compact:
+            return F
+        entries = [F[j] for j in range(F.numel())]
+        self._constants = {j: float(e) for j, e in enumerate(entries) if e.is_constant()}
+        return ca.vertcat(*[e for j, e in enumerate(entries) if j not in self._constants])
 
     def solve(self, F: SX, b: SX) -> SX:
         """x = (B + diag a)⁻¹ b from a factorisation F of :meth:`factor`."""
         n, d = self.n, dof(self.segs)
         k = factor_size(d)
+        if self.compact:  # the full layout again, the constants of :meth:`factor` in place
+            stored = iter(F[j] for j in range(F.numel()))
+            full = [SX(self._constants[j]) if j in self._constants else next(stored) for j in range(k * n)]
+            F = ca.vertcat(*full)
         St, U, L = [], [], []
         for i in range(n):
             blk = F[k * i : k * (i + 1)]

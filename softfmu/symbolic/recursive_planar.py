@@ -32,13 +32,9 @@ from .recursive3d import MassSolver, Segment
 SX = ca.SX
 
 
-def _rz(phi: SX) -> SX:
-    c, s = ca.cos(phi), ca.sin(phi)
+def _rz(c: SX, s: SX) -> SX:
+    """R_z(φ) from c = cos φ, s = sin φ."""
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
-def _axis(phi: SX) -> SX:
-    return ca.vertcat(ca.sin(phi), -ca.cos(phi), 0)
 
 
 def segments(q: SX, qd: SX, L0: SX, m: SX, n: int) -> list[Segment]:
@@ -50,9 +46,11 @@ def segments(q: SX, qd: SX, L0: SX, m: SX, n: int) -> list[Segment]:
     for i in range(n):
         th, thd = q[i], qd[i]
         b = half_chord(th, L0[i])
-        chord = _axis(th / 2)
+        c, s = ca.cos(th / 2), ca.sin(th / 2)  # θ from θ/2 by the double-angle formulas
+        chord = ca.vertcat(s, -c, 0)  # d(θ/2)
+        R_loc = _rz(c * c - s * s, 2 * s * c)
         seg, w, v = recursive3d.compose_segment(
-            R, o, w, v, th, thd, _rz(th), _rz(th / 2), 2 * b * chord, b * chord, ez, ez / 2, m[i], SX(0)
+            R, o, w, v, th, thd, R_loc, _rz(c, s), 2 * b * chord, b * chord, ez, ez / 2, m[i], SX(0)
         )
         out.append(seg)
         R, o = seg.R_tip, seg.tip
