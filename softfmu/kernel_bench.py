@@ -99,14 +99,18 @@ def run(
             if np.abs(a - b).max() > 1e-9 * max(1.0, np.abs(b).max()):
                 raise BuildError(f"The {kind} n={n} {key} kernel disagrees with {new_kind}'s.")
     times: dict[tuple[int, str, str], list[float]] = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, fn in fns.items():
-            n, _, key = k
-            number = max(20, (20000 if key == "dyn" else 4000) // n)
-            t0 = time.thread_time()
-            for _ in range(number):
-                fn.eval()
-            times[k].append((time.thread_time() - t0) / number * 1e6)
+    # the two formulations of one (n, kernel) back to back, their order swapped every round
+    pairs = [[k for k in ((n, new_kind, key), (n, old_kind, key)) if k in fns] for n in segments for key in KEYS]
+    for r in range(rounds):
+        for pair in pairs:
+            for k in pair if r % 2 == 0 else pair[::-1]:
+                n, _, key = k
+                number = max(20, (20000 if key == "dyn" else 4000) // n)
+                fn = fns[k]
+                t0 = time.thread_time()
+                for _ in range(number):
+                    fn.eval()
+                times[k].append((time.thread_time() - t0) / number * 1e6)
     return times
 
 
@@ -116,7 +120,9 @@ def main_kernels(args: argparse.Namespace) -> None:
     new, old = MODELS[model][:2]
     print(
         f"{model} kernels, recursive ({new}) against expanded Lagrangian ({old}):"
-        f" CPU µs per call (thread time), {args.repeat} interleaved rounds, min / median"
+        f" CPU µs per call (thread time), {args.repeat} interleaved rounds, min / median;"
+        " ratio = Lagrangian / recursive, of the minima and (in brackets) the median of the"
+        " per-round ratios"
     )
     times = run(segments, args.repeat, args.lagrangian_max, model)
 
@@ -126,17 +132,20 @@ def main_kernels(args: argparse.Namespace) -> None:
 
     def ratio(n: int, key: str) -> str:
         a, b = times.get((n, old, key)), times.get((n, new, key))
-        return "–" if a is None or b is None else f"{min(a) / min(b):.2f}"
+        if a is None or b is None:
+            return "–"
+        per_round = statistics.median(x / y for x, y in zip(a, b, strict=True))
+        return f"{min(a) / min(b):.2f} ({per_round:.2f})"
 
     print(
-        f"{'n':>3} {'f recursive':>16} {'f Lagrangian':>16} {'ratio':>6}"
-        f" {'step recursive':>16} {'step Lagrangian':>16} {'ratio':>6}"
+        f"{'n':>3} {'f recursive':>16} {'f Lagrangian':>16} {'ratio':>11}"
+        f" {'step recursive':>16} {'step Lagrangian':>16} {'ratio':>11}"
     )
     for n in segments:
         f_new, f_old = cell(n, new, "dyn"), cell(n, old, "dyn")
         s_new, s_old = cell(n, new, "step"), cell(n, old, "step")
         r_f, r_s = ratio(n, "dyn"), ratio(n, "step")
-        print(f"{n:>3} {f_new:>16} {f_old:>16} {r_f:>6} {s_new:>16} {s_old:>16} {r_s:>6}")
+        print(f"{n:>3} {f_new:>16} {f_old:>16} {r_f:>11} {s_new:>16} {s_old:>16} {r_s:>11}")
     if 4 in segments:
         base = {key: min(times[(4, new, key)]) for key in KEYS}
         scaled = ", ".join(

@@ -177,7 +177,8 @@ def dof(segs: list[Segment]) -> int:
 
 
 def factor_size(k: int) -> int:
-    """Numbers per segment in a :class:`MassSolver` factorisation: S_t, U (6k each), chol D."""
+    """Numbers per segment in a :class:`MassSolver` factorisation: S_t, U (6k each), chol D
+    (for k = 1: 1/D)."""
     return 12 * k + k * (k + 1) // 2
 
 
@@ -214,6 +215,23 @@ def _chol3(D: SX) -> list[list[SX]]:
     return chol_factor(D)
 
 
+def _articulate(U: SX, D: SX) -> tuple[list[list[SX]], SX]:
+    """The joint factor of D and U D⁻¹ Uᵀ: the Cholesky factor L (U D⁻¹ Uᵀ = Yᵀ Y, Y = L⁻¹ Uᵀ),
+    or for one joint variable the reciprocal 1/D, so that its solves are products
+    (:func:`_joint_solve`)."""
+    if D.shape[0] == 1:
+        dinv = 1 / D[0, 0]
+        return [[dinv]], (dinv * U) @ U.T
+    L = _chol3(D)
+    Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (k×6)
+    return L, Y.T @ Y
+
+
+def _joint_solve(L: list[list[SX]], u: SX) -> SX:
+    """D⁻¹ u from a factor of :func:`_articulate`."""
+    return L[0][0] * u if len(L) == 1 else chol_solve_factored(L, u)
+
+
 def _solve_cols(L: list[list[SX]], M: SX) -> SX:
     """L⁻¹ M for a lower-triangular L (forward substitution, column by column)."""
     k = len(L)
@@ -235,15 +253,14 @@ def _aba_back(
     D = Sb.T @ (Ib @ Sb) + St.T @ (IA @ St)
     if armature is not None:
         D = D + ca.diag(armature)
-    L = _chol3(D)
+    L, UDU = _articulate(U, D)
     u = tau - Sb.T @ (Ib @ cb + pb) - St.T @ (IA @ ct + pA)
-    Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
-    return U, L, u, Ib + IA - Y.T @ Y, Ib @ cb + pb + IA @ ct + pA + U @ chol_solve_factored(L, u)
+    return U, L, u, Ib + IA - UDU, Ib @ cb + pb + IA @ ct + pA + U @ _joint_solve(L, u)
 
 
 def _aba_forward(U: SX, L: list[list[SX]], u: SX, St: SX, ct: SX, A: SX) -> tuple[SX, SX]:
     """One segment of the forward pass: q̈_i and the tip frame's spatial acceleration."""
-    qi = chol_solve_factored(L, u - U.T @ A)
+    qi = _joint_solve(L, u - U.T @ A)
     return qi, A + St @ qi + ct
 
 
@@ -343,9 +360,8 @@ class MassSolver:
             s = self.segs[i]
             U = s.Ib @ s.Sb + IA @ s.St
             D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[k * i : k * i + k])
-            L = _chol3(D)
-            Y = _solve_cols(L, U.T)
-            IA = s.Ib + IA - Y.T @ Y
+            L, UDU = _articulate(U, D)
+            IA = s.Ib + IA - UDU
             lower = [L[r][c] for r in range(k) for c in range(r + 1)]
             parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
         F = ca.vertcat(*parts)
@@ -376,11 +392,11 @@ class MassSolver:
         for i in range(n - 1, -1, -1):
             u = b[d * i : d * i + d] - St[i].T @ pA
             z[i] = u
-            pA = pA + U[i] @ chol_solve_factored(L[i], u)
+            pA = pA + U[i] @ _joint_solve(L[i], u)
         A = SX.zeros(6)
         x = []
         for i in range(n):
-            xi = chol_solve_factored(L[i], z[i] - U[i].T @ A)
+            xi = _joint_solve(L[i], z[i] - U[i].T @ A)
             x.append(xi)
             A = A + St[i] @ xi
         return ca.vertcat(*x)
