@@ -89,7 +89,9 @@ def run(
                 print(f"  {kind} n={n}: symbolic build {time.perf_counter() - t0:.1f} s", flush=True)
             for key in KEYS:
                 fns[(n, kind, key)], built = _prepared(ks, key, n, model)
-                note = "cached" if built is None else f"compiled in {built[0]:.1f} s (gcc CPU {built[1]:.1f} s)"
+                note = (
+                    "cached" if built is None else f"compiled in {built[0]:.1f} s (gcc CPU {built[1]:.1f} s)"
+                )
                 print(f"  {kind} n={n} {key}: {note}", flush=True)
     # reference outputs agree (same model): a cheap guard against benchmarking a broken kernel
     for (n, kind, key), fn in fns.items():
@@ -100,7 +102,9 @@ def run(
                 raise BuildError(f"The {kind} n={n} {key} kernel disagrees with {new_kind}'s.")
     times: dict[tuple[int, str, str], list[float]] = {k: [] for k in fns}
     # the two formulations of one (n, kernel) back to back, their order swapped every round
-    pairs = [[k for k in ((n, new_kind, key), (n, old_kind, key)) if k in fns] for n in segments for key in KEYS]
+    pairs = [
+        [k for k in ((n, new_kind, key), (n, old_kind, key)) if k in fns] for n in segments for key in KEYS
+    ]
     for r in range(rounds):
         for pair in pairs:
             for k in pair if r % 2 == 0 else pair[::-1]:

@@ -71,7 +71,9 @@ def _check(n: int) -> None:
         solve_tol = max(TOL, 10 * np.finfo(float).eps * np.linalg.cond(B))
         qdd_o = np.asarray(oracle["dyn"](x, u, p)).ravel()
         qdd_n = np.asarray(new["dyn"](x, u, p)).ravel()
-        assert np.abs(B @ (qdd_n - qdd_o)).max() <= TOL * np.abs(B).max() * np.abs(qdd_o).max(), f"dyn: {where}"
+        assert np.abs(B @ (qdd_n - qdd_o)).max() <= TOL * np.abs(B).max() * np.abs(qdd_o).max(), (
+            f"dyn: {where}"
+        )
         assert _rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {_rel(qdd_n, qdd_o):.2e}"
         for h in (1e-5, 1e-3):  # the planar robot takes substeps of 25–100 µs (docs/numerics.md)
             xo, eo, fo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
@@ -112,7 +114,9 @@ def test_compact_factorisation_solves_shifted_mass_matrix() -> None:
     oracle, _ = formulations(n)
     q, qd, p = (ca.SX.sym(s, k) for s, k in (("q", n), ("qd", n), ("p", oracle["terms"].size1_in(2))))
     P = {f.name: p[s] for f, s in PlanarParams.layout(n)}
-    solver = recursive3d.MassSolver.of_segments(recursive_planar.segments(q, ca.SX.zeros(n), P["L0"], P["m"], n))
+    solver = recursive3d.MassSolver.of_segments(
+        recursive_planar.segments(q, ca.SX.zeros(n), P["L0"], P["m"], n)
+    )
     a, b = ca.SX.sym("a", n), ca.SX.sym("b", n)
     F = solver.factor(a)
     assert F.numel() < recursive3d.factor_size(1) * n  # the constants are left out

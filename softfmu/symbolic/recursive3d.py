@@ -117,8 +117,20 @@ def _segment(
 
 
 def compose_segment(
-    R: SX, o: SX, w: SX, v: SX, qj: SX, qdj: SX,
-    R_loc: SX, Rm_loc: SX, t_loc: SX, c_loc: SX, wt: SX, wm: SX, m: SX, inertia: SX,
+    R: SX,
+    o: SX,
+    w: SX,
+    v: SX,
+    qj: SX,
+    qdj: SX,
+    R_loc: SX,
+    Rm_loc: SX,
+    t_loc: SX,
+    c_loc: SX,
+    wt: SX,
+    wm: SX,
+    m: SX,
+    inertia: SX,
 ) -> tuple[Segment, SX, SX]:
     """A segment of k joint variables qj on a parent frame of world pose (R, o), angular
     velocity w and origin velocity v, from its local maps in the parent frame: tip rotation

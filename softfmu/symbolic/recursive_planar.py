@@ -41,7 +41,7 @@ def segments(q: SX, qd: SX, L0: SX, m: SX, n: int) -> list[Segment]:
     """The forward kinematic pass of the planar chain (world frame, z the plane's normal)."""
     R, o = SX.eye(3), SX.zeros(3)
     w, v = SX.zeros(3), SX.zeros(3)
-    ez = ca.vertcat(0, 0, 1)
+    ez = SX([0, 0, 1])  # the plane's normal: every joint turns about it
     out: list[Segment] = []
     for i in range(n):
         th, thd = q[i], qd[i]

@@ -57,9 +57,10 @@ BUILDERS: dict[str, Builder] = {"robot3d": _robot3d, "robot3d_lagrangian": _robo
 
 
 #: the planar robot's production kernels come from the O(n) recursions
-#: (:mod:`.recursive_planar`) for these n, from the expanded Lagrangian otherwise: the faster
-#: of the two, measured with ``softfmu bench --kernels --model planar`` (docs/performance.md)
-PLANAR_RECURSIVE_SEGMENTS = frozenset(range(1, 17))
+#: (:mod:`.recursive_planar`) from this many segments on, from the expanded Lagrangian below:
+#: the faster of the two, measured with ``softfmu bench --kernels --model planar``
+#: (docs/performance.md: at n ≤ 4 the recursion costs 0–7 % more per call, from n = 5 on less)
+PLANAR_RECURSIVE_FROM = 5
 
 
 def _planar_kernels(n: int, recursive: bool, name: str) -> tuple[dict[str, ca.Function], Any, Any]:
@@ -89,7 +90,7 @@ def _planar(n: int) -> Built:
     from ..params import PlanarParams
     from . import planar, regressor
 
-    fns, mech, kin = _planar_kernels(n, n in PLANAR_RECURSIVE_SEGMENTS, f"planar_n{n}")
+    fns, mech, kin = _planar_kernels(n, n >= PLANAR_RECURSIVE_FROM, f"planar_n{n}")
     fns.update(planar.kinematic_functions(mech, kin, n, f"planar_n{n}"))
     fns.update(planar.chain_functions(mech, n, f"planar_n{n}"))
     reg, columns = regressor.for_model(mech, PlanarParams, n, f"planar_n{n}")
@@ -120,7 +121,9 @@ def _pendulum(kind: str) -> Builder:
     return build_pendulum
 
 
-BUILDERS.update({"planar": _planar, "planar_lagrangian": _planar_lagrangian, "planar_recursive": _planar_recursive})
+BUILDERS.update(
+    {"planar": _planar, "planar_lagrangian": _planar_lagrangian, "planar_recursive": _planar_recursive}
+)
 BUILDERS.update({kind: _pendulum(kind) for kind in ("pendulum_affine", "pendulum_pcc")})
 
 
