@@ -72,6 +72,20 @@ static sf_int below_lower(const sf_settings *s, const double *lower, const doubl
     return -1;
 }
 
+/* After an accepted substep h_try (h: the step size proposed before it): whether x left the
+ * domain; if so the failure is recorded in io (io[0] = h, io[2] = h_try, io[4] = the entry). */
+static int out_of_domain(const sf_settings *s, const double *lower, const double *x, double h,
+                         double h_try, double *io)
+{
+    const sf_int i_low = below_lower(s, lower, x);
+    if (i_low < 0)
+        return 0;
+    io[0] = h;
+    io[2] = h_try;
+    io[4] = (double)i_low;
+    return 1;
+}
+
 /* The standard controller after an accepted substep h_try of error norm e (the interval's last
  * substep, shortened to land on its end, keeps the larger of h and the proposal). */
 static double next_after_accepted(double e, double exponent, double h, double h_try, int last)
@@ -128,13 +142,8 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
                 first = h_try;
                 io[1] = first;
             }
-            const sf_int i_low = below_lower(s, lower, x);
-            if (i_low >= 0) {
-                io[0] = h;
-                io[2] = h_try;
-                io[4] = (double)i_low;
+            if (out_of_domain(s, lower, x, h, h_try, io))
                 return SF_DOMAIN;
-            }
             h = next_after_accepted(e, exponent, h, h_try, last);
         } else {
             stats[1] += 1;
@@ -280,13 +289,8 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
                 while (passed < n_out && t_out[passed] <= t) ++passed;
                 n_since = 0;
             }
-            const sf_int i_low = below_lower(s, lower, x);
-            if (i_low >= 0) {
-                io[0] = h;
-                io[2] = h_try;
-                io[4] = (double)i_low;
+            if (out_of_domain(s, lower, x, h, h_try, io))
                 return SF_DOMAIN;
-            }
             h = next_after_accepted(e, exponent, h, h_try, last);
         } else {
             stats[1] += 1;

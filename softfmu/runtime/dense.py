@@ -54,6 +54,22 @@ class DenseResult:
     switched: float | None
 
 
+@dataclass
+class _Inputs:
+    """What one run starts from: the kernels, the settings, the method, the output times, the
+    state x (advanced in place), the first substep h, the domain check and lower bounds."""
+
+    ros: Function
+    dp: Function | None
+    s: IntegratorSettings
+    method: str
+    t_out: np.ndarray
+    x: np.ndarray
+    h: float
+    check: Callable[[np.ndarray], None] | None
+    lower: np.ndarray | None
+
+
 def check_method(method: str) -> None:
     if method not in METHODS:
         raise ParameterError(f"Simulate: method must be one of {METHODS}, got {method!r}.")
@@ -97,9 +113,11 @@ def run(
         and isinstance(ros, CFunction)
         and (dp is None or isinstance(dp, CFunction))
     )
+    inputs = _Inputs(ros, dp, s, method, t_out, x, h0, check, lower)
     if use_c:
-        return _run_c(driver, ros, dp, s, lower, method, t_out, x, h0, check)  # type: ignore[arg-type]
-    return _run_python(ros, dp, s, method, t_out, x, h0, check)
+        assert driver is not None
+        return _run_c(driver, inputs)
+    return _run_python(inputs)
 
 
 def _hermite(
@@ -120,17 +138,19 @@ def _error_norm(s: IntegratorSettings, x: np.ndarray, x_new: np.ndarray, err: np
     return e if math.isfinite(e) else math.inf
 
 
-def _run_python(
-    ros: Function,
-    dp: Function | None,
-    s: IntegratorSettings,
-    method: str,
-    t_out: np.ndarray,
-    x: np.ndarray,
-    h: float,
-    check: Callable[[np.ndarray], None] | None,
-) -> DenseResult:
-    """The loop of ``softfmu_dense`` in Python (see advance.c for the algorithm)."""
+def _run_python(run: _Inputs) -> DenseResult:
+    """The loop of ``softfmu_dense`` in Python (see advance.c for the algorithm; the bounds
+    are left to ``run.check``)."""
+    ros, dp, s, method, t_out, x, h, check = (
+        run.ros,
+        run.dp,
+        run.s,
+        run.method,
+        run.t_out,
+        run.x,
+        run.h,
+        run.check,
+    )
     nx, n_out, T = x.size, t_out.size, float(t_out[-1])
     rows = np.empty((n_out + 1, nx))
     rows[0] = x
@@ -224,18 +244,10 @@ def _run_python(
     return DenseResult(rows, stats, switched)
 
 
-def _run_c(
-    lib: ctypes.CDLL,
-    ros: CFunction,
-    dp: CFunction | None,
-    s: IntegratorSettings,
-    lower: np.ndarray | None,
-    method: str,
-    t_out: np.ndarray,
-    x: np.ndarray,
-    h: float,
-    check: Callable[[np.ndarray], None] | None,
-) -> DenseResult:
+def _run_c(lib: ctypes.CDLL, run: _Inputs) -> DenseResult:
+    """The same run by ``softfmu_dense`` (both kernels generated C)."""
+    ros, dp, s, lower, t_out, x = run.ros, run.dp, run.s, run.lower, run.t_out, run.x
+    assert isinstance(ros, CFunction) and (dp is None or isinstance(dp, CFunction))
     nx = x.size
     settings = c_settings(s, nx, lower is not None)
     low = np.full(nx, -math.inf) if lower is None else np.array(lower, dtype=float)
@@ -243,14 +255,14 @@ def _run_c(
     rows = np.zeros((t_out.size + 1, nx))
     rows[0] = x
     io = np.zeros(6)
-    io[0] = h
+    io[0] = run.h
     st = np.zeros(3, dtype=np.int64)
     status = lib.softfmu_dense(
         ctypes.addressof(refs[0]),
         ctypes.addressof(refs[1]),
         ctypes.addressof(settings),
         low.ctypes.data,
-        _CODE[method],
+        _CODE[run.method],
         t_out.ctypes.data,
         t_out.size,
         x.ctypes.data,
@@ -267,8 +279,8 @@ def _run_c(
     if status == native.H_MIN:
         raise _below_h_min(s, float(io[3]))
     if status == native.DOMAIN:
-        if check is not None:
-            check(x.copy())
+        if run.check is not None:
+            run.check(x.copy())
         i = int(io[4])
         raise StateError(f"State entry {i + 1} left the domain (x = {x[i]:g} <= {low[i]:g}).")
     raise StateError("A compiled step kernel failed.")
