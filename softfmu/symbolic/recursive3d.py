@@ -36,25 +36,29 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..params import Robot3DParams
-from . import pcc3d
+from . import pcc3d, stumpff
 from .lagrangian import Dynamics, Mechanics
 from .linalg import chol_factor, chol_solve_factored
 from .params import views
-from .smooth import g_w, sinc_w
 
 SX = ca.SX
 
 
-def _spatial_w(dx: SX, dy: SX, scale: float) -> SX:
+def _rotation(r: SX, c1: SX, c2: SX) -> SX:
+    """exp([r]×) = I + c_1 [r]× + c_2 [r]×² (c_k at w = |r|², :mod:`.stumpff`)."""
+    rx = pcc3d.skew(r)
+    return SX.eye(3) + c1 * rx + c2 * (rx @ rx)
+
+
+def _spatial_w(dx: SX, dy: SX, scale: float, c2: SX, c3: SX) -> SX:
     """w (3×3) with [w q̇_j]× = Ṙ Rᵀ for R = pcc3d.rotation(scale Δx, scale Δy), in closed form.
 
     R = exp([r]×) with r = scale (Δy, −Δx, 0), so Ṙ Rᵀ = [J_l(r) ṙ]× with the left Jacobian
-    J_l(r) = I + (1 − cos Δ)/Δ² [r]× + (Δ − sin Δ)/Δ³ [r]×², i.e. ½ sinc²(Δ/2) and g(Δ)
-    (smooth at Δ = 0); ∂r/∂q_j has the columns scale (0, −1, 0), scale (1, 0, 0), 0."""
+    J_l(r) = I + (1 − cos Δ)/Δ² [r]× + (Δ − sin Δ)/Δ³ [r]×², i.e. c_2 and c_3 at |r|² (smooth
+    at Δ = 0); ∂r/∂q_j has the columns scale (0, −1, 0), scale (1, 0, 0), 0."""
     r = scale * ca.vertcat(dy, -dx, 0)
-    w = scale**2 * (dx**2 + dy**2)
     rx = pcc3d.skew(r)
-    Jl = SX.eye(3) + (sinc_w(w / 4) ** 2 / 2) * rx + g_w(w) * (rx @ rx)
+    Jl = SX.eye(3) + c2 * rx + c3 * (rx @ rx)
     dr = SX.zeros(3, 3)
     dr[1, 0], dr[0, 1] = -scale, scale
     return Jl @ dr
@@ -100,6 +104,11 @@ class Segment:
     R_tip: SX
     R_mid: SX
     m: SX
+    # the body's own share of the articulated-body pass (structure of I_b exploited here):
+    IbSb: SX  # I_b S_b (6×3)
+    Db: SX  # S_bᵀ I_b S_b (3×3)
+    bb: SX  # I_b c_b + p_b (6,)
+    ub: SX  # S_bᵀ bb (3,)
 
 
 def _segment(
@@ -108,16 +117,27 @@ def _segment(
     """One segment on a parent frame of world pose (R, o), angular velocity w and origin
     velocity v: its :class:`Segment` and the tip frame's (w, v)."""
     L = L0 + qj[2]
-    R_loc = pcc3d.rotation(qj[0], qj[1])
-    Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
-    t_loc = pcc3d.translation(qj[0], qj[1], L)
-    c_loc = pcc3d.arc_com(qj[0], qj[1], L)
-    wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
-    dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
+    dx, dy = qj[0], qj[1]
+    # c_k at w = Δ² (tip and centre of mass: second derivatives, so up to c_7) and at Δ²/4
+    # (the mid-arc frame: first derivatives), differentiated through the family's identities
+    bend = dx**2 + dy**2
+    cw = stumpff.Family("cw", bend, ca.vertcat(2 * dx, 2 * dy, 0), 7)
+    ch = stumpff.Family("ch", bend / 4, ca.vertcat(dx / 2, dy / 2, 0), 5)
+    fams = [cw, ch]
+    R_loc = _rotation(ca.vertcat(dy, -dx, 0), cw[1], cw[2])
+    Rm_loc = _rotation(ca.vertcat(dy, -dx, 0) / 2, ch[1], ch[2])
+    t_loc = L * ca.vertcat(-dx * cw[2], -dy * cw[2], cw[1])
+    c_loc = L * ca.vertcat(-dx * cw[3], -dy * cw[3], cw[2])
+    wt, wm = _spatial_w(dx, dy, 1.0, cw[2], cw[3]), _spatial_w(dx, dy, 0.5, ch[2], ch[3])
+    dt, dc = stumpff.jacobian(t_loc, qj, fams), stumpff.jacobian(c_loc, qj, fams)
     # relative rates in the parent frame and their derivatives at q̈_j = 0
     Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
-    dWt, dWm = ca.jtimes(Wt, qj, qdj), ca.jtimes(Wm, qj, qdj)
-    dVt, dVc = ca.jtimes(Vt, qj, qdj), ca.jtimes(Vc, qj, qdj)
+    dWt, dWm = stumpff.jtimes(Wt, qj, qdj, fams), stumpff.jtimes(Wm, qj, qdj, fams)
+    dVt, dVc = stumpff.jtimes(Vt, qj, qdj, fams), stumpff.jtimes(Vc, qj, qdj, fams)
+    R_loc, Rm_loc, t_loc, c_loc, wt, wm, dt, dc, dWt, dWm, dVt, dVc = stumpff.substitute(
+        [R_loc, Rm_loc, t_loc, c_loc, wt, wm, dt, dc, dWt, dWm, dVt, dVc], fams
+    )
+    Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
 
     r_t, r_c = R @ t_loc, R @ c_loc
     o_t, p_c = o + r_t, o + r_c
@@ -142,7 +162,27 @@ def _segment(
     w_m = w + Om_m
     Vb = ca.vertcat(w_m, v_c - ca.cross(w_m, p_c))
     pb = _crf(Vb, Ib @ Vb)
-    return Segment(Sb, St, cb, ct, Ib, pb, Vb, o_t, p_c, R @ R_loc, R_mid, m), w + Om_t, v_t
+    IbSb = Ib @ Sb
+    bb = Ib @ cb + pb
+    seg = Segment(
+        Sb,
+        St,
+        cb,
+        ct,
+        Ib,
+        pb,
+        Vb,
+        o_t,
+        p_c,
+        R @ R_loc,
+        R_mid,
+        m,
+        IbSb,
+        _symmetric(Sb.T @ IbSb),
+        bb,
+        Sb.T @ bb,
+    )
+    return seg, w + Om_t, v_t
 
 
 def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]:
@@ -202,19 +242,36 @@ def _solve_cols(L: list[list[SX]], M: SX) -> SX:
     return ca.horzcat(*cols)
 
 
+def _symmetric(M: SX) -> SX:
+    """M's lower triangle mirrored (the upper one is then not computed)."""
+    k = M.shape[0]
+    out = SX.zeros(k, k)
+    for i in range(k):
+        for j in range(i + 1):
+            out[i, j] = out[j, i] = M[i, j]
+    return out
+
+
 def _aba_back(
-    Sb: SX, St: SX, cb: SX, ct: SX, Ib: SX, pb: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
+    body: tuple[SX, SX, SX, SX], St: SX, ct: SX, Ib: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
 ) -> tuple[SX, list[list[SX]], SX, SX, SX]:
     """One segment of the articulated-body backward pass: from the tip subtree's articulated
-    inertia IA and bias pA to (U, chol D, u) of the joint and the parent's (IA, pA)."""
-    U = Ib @ Sb + IA @ St
-    D = Sb.T @ (Ib @ Sb) + St.T @ (IA @ St)
+    inertia IA and bias pA to (U, chol D, u) of the joint and the parent's (IA, pA).
+    ``body``: the segment's (IbSb, Db, bb, ub) (:class:`Segment`)."""
+    IbSb, Db, bb, ub = body
+    U = IbSb + IA @ St
+    D = Db + St.T @ (IA @ St)
     if armature is not None:
         D = D + ca.diag(armature)
     L = _chol3(D)
-    u = tau - Sb.T @ (Ib @ cb + pb) - St.T @ (IA @ ct + pA)
+    u = tau - ub - St.T @ (IA @ ct + pA)
     Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
-    return U, L, u, Ib + IA - Y.T @ Y, Ib @ cb + pb + IA @ ct + pA + U @ chol_solve_factored(L, u)
+    IA_new = _symmetric(Ib + IA - Y.T @ Y)
+    return U, L, u, IA_new, bb + IA @ ct + pA + U @ chol_solve_factored(L, u)
+
+
+def _body(s: Segment) -> tuple[SX, SX, SX, SX]:
+    return s.IbSb, s.Db, s.bb, s.ub
 
 
 def _aba_forward(U: SX, L: list[list[SX]], u: SX, St: SX, ct: SX, A: SX) -> tuple[SX, SX]:
@@ -238,7 +295,7 @@ def forward_dynamics(
         s = segs[i]
         arm = None if armature is None else armature[3 * i : 3 * i + 3]
         tau_i = tau[3 * i : 3 * i + 3]
-        Us[i], Ls[i], us[i], IA, pA = _aba_back(s.Sb, s.St, s.cb, s.ct, s.Ib, s.pb, IA, pA, tau_i, arm)
+        Us[i], Ls[i], us[i], IA, pA = _aba_back(_body(s), s.St, s.ct, s.Ib, IA, pA, tau_i, arm)
         if i > 0:
             pA = pA - ext[i - 1]
     A = ca.vertcat(SX.zeros(3), -gravity)
@@ -305,11 +362,11 @@ class MassSolver:
         IA = SX.zeros(6, 6)
         for i in range(self.n - 1, -1, -1):
             s = self.segs[i]
-            U = s.Ib @ s.Sb + IA @ s.St
-            D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[3 * i : 3 * i + 3])
+            U = s.IbSb + IA @ s.St
+            D = s.Db + s.St.T @ (IA @ s.St) + ca.diag(armature[3 * i : 3 * i + 3])
             L = _chol3(D)
             Y = _solve_cols(L, U.T)
-            IA = s.Ib + IA - Y.T @ Y
+            IA = _symmetric(s.Ib + IA - Y.T @ Y)
             lower = [L[r][c] for r in range(3) for c in range(r + 1)]
             parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
         return ca.vertcat(*parts)
@@ -392,23 +449,25 @@ def _segment_functions() -> dict[str, ca.Function]:
         "segment": ca.Function(
             "sf_segment",
             [R, o, w, v, qj, qdj, L0, m, inertia],
-            [seg.Sb, seg.St, seg.cb, seg.ct, seg.Ib, seg.pb, seg.tip, seg.R_tip, w_new, v_new],
+            [seg.IbSb, seg.Db, seg.bb, seg.ub, seg.St, seg.ct, seg.Ib, seg.tip, seg.R_tip, w_new, v_new],
             cse,
         ),
     }
-    Sb, St, cb, ct = sym("Sb", 6, 3), sym("St", 6, 3), sym("cb", 6), sym("ct", 6)
-    Ib, pb = sym("Ib", 6, 6), sym("pb", 6)
+    IbSb, Db, bb, ub = sym("IbSb", 6, 3), sym("Db", 3, 3), sym("bb", 6), sym("ub", 3)
+    St, ct, Ib = sym("St", 6, 3), sym("ct", 6), sym("Ib", 6, 6)
     IA, pA, tau, arm, A = sym("IA", 6, 6), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
-    U, L, u, IA_new, pA_new = _aba_back(Sb, St, cb, ct, Ib, pb, IA, pA, tau)
+    body = (IbSb, Db, bb, ub)
+    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, IA, pA, tau)
     fns["aba_back"] = ca.Function(
-        "sf_aba_back", [Sb, St, cb, ct, Ib, pb, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
+        "sf_aba_back", [*body, St, ct, Ib, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
     )
     Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
     qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
     fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
     zero6 = SX.zeros(6)
-    U, L, _, IA_new, _ = _aba_back(Sb, St, zero6, zero6, Ib, zero6, IA, zero6, SX.zeros(3), arm)
-    fns["factor"] = ca.Function("sf_factor", [Sb, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
+    zbody = (IbSb, Db, zero6, SX.zeros(3))
+    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, IA, zero6, SX.zeros(3), arm)
+    fns["factor"] = ca.Function("sf_factor", [IbSb, Db, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
     b = sym("b", 3)
     z = b - St.T @ pA
     fns["solve_back"] = ca.Function(
@@ -456,25 +515,24 @@ class SplitRecursion:
                 [R, o, w, v, q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
             )
             out.append(res)
-            o, R, w, v = res[6], res[7], res[8], res[9]
+            o, R, w, v = res[7], res[8], res[9], res[10]
         return out
 
     def _forward(self, segs: list[list[ca.MX]], gen: ca.MX, f_ext: ca.MX, g: ca.MX) -> ca.MX:
         n = self.n
         forces = [f_ext[3 * i : 3 * i + 3] for i in range(n)]
-        ext = [ca.vertcat(ca.cross(s[6], f), f) for s, f in zip(segs, forces, strict=True)]
+        ext = [ca.vertcat(ca.cross(s[7], f), f) for s, f in zip(segs, forces, strict=True)]
         IA, pA = ca.MX.zeros(6, 6), -ext[n - 1]
         back: list[list[ca.MX]] = [[]] * n
         for i in range(n - 1, -1, -1):
-            Sb, St, cb, ct, Ib, pb = segs[i][:6]
-            U, Lv, u, IA, pA = self.fns["aba_back"](Sb, St, cb, ct, Ib, pb, IA, pA, gen[3 * i : 3 * i + 3])
+            U, Lv, u, IA, pA = self.fns["aba_back"](*segs[i][:7], IA, pA, gen[3 * i : 3 * i + 3])
             back[i] = [U, Lv, u]
             if i > 0:
                 pA = pA - ext[i - 1]
         A = ca.vertcat(ca.MX.zeros(3), -g)
         qdd = []
         for i in range(n):
-            qi, A = self.fns["aba_forward"](*back[i], segs[i][1], segs[i][3], A)
+            qi, A = self.fns["aba_forward"](*back[i], segs[i][4], segs[i][5], A)
             qdd.append(qi)
         return ca.vertcat(*qdd)
 
@@ -495,8 +553,8 @@ class SplitRecursion:
         IA = ca.MX.zeros(6, 6)
         parts: list[ca.MX] = [ca.MX()] * self.n
         for i in range(self.n - 1, -1, -1):
-            Sb, St, Ib = segs[i][0], segs[i][1], segs[i][4]
-            U, Lv, IA = self.fns["factor"](Sb, St, Ib, IA, armature[3 * i : 3 * i + 3])
+            IbSb, Db, St, Ib = segs[i][0], segs[i][1], segs[i][4], segs[i][6]
+            U, Lv, IA = self.fns["factor"](IbSb, Db, St, Ib, IA, armature[3 * i : 3 * i + 3])
             parts[i] = ca.vertcat(ca.vec(St), ca.vec(U), Lv)
         return qdd, ca.vertcat(*parts)
 
