@@ -439,20 +439,27 @@ def _lmat(v: SX) -> list[list[SX]]:
 
 def _segment_functions() -> dict[str, ca.Function]:
     """The per-segment steps of the recursions as SX functions, the same for every segment
-    and every n: called from an MX graph, the generated code holds each once."""
+    and every n: called from an MX graph, the generated code holds each once.  The chain's
+    ends have their own versions, as the inlined recursion simplifies them: ``segment_base``
+    (the first segment: its parent frame is the fixed base) and ``aba_back_tip``,
+    ``factor_tip`` (the last: nothing beyond it, IA = 0)."""
     sym = SX.sym
     R, o, w, v, qj, qdj = sym("R", 3, 3), sym("o", 3), sym("w", 3), sym("v", 3), sym("qj", 3), sym("qdj", 3)
     L0, m, inertia = sym("L0"), sym("m"), sym("I")
-    seg, w_new, v_new = _segment(R, o, w, v, qj, qdj, L0, m, inertia)
     cse = {"cse": True}
-    fns = {
-        "segment": ca.Function(
-            "sf_segment",
-            [R, o, w, v, qj, qdj, L0, m, inertia],
+    fns: dict[str, ca.Function] = {}
+    zero3 = SX.zeros(3)
+    for key, parent, ins in (
+        ("segment", (R, o, w, v), [R, o, w, v]),
+        ("segment_base", (SX.eye(3), zero3, zero3, zero3), []),
+    ):
+        seg, w_new, v_new = _segment(*parent, qj, qdj, L0, m, inertia)
+        fns[key] = ca.Function(
+            f"sf_{key}",
+            [*ins, qj, qdj, L0, m, inertia],
             [seg.IbSb, seg.Db, seg.bb, seg.ub, seg.St, seg.ct, seg.Ib, seg.tip, seg.R_tip, w_new, v_new],
             cse,
-        ),
-    }
+        )
     IbSb, Db, bb, ub = sym("IbSb", 6, 3), sym("Db", 3, 3), sym("bb", 6), sym("ub", 3)
     St, ct, Ib = sym("St", 6, 3), sym("ct", 6), sym("Ib", 6, 6)
     IA, pA, tau, arm, A = sym("IA", 6, 6), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
@@ -461,6 +468,10 @@ def _segment_functions() -> dict[str, ca.Function]:
     fns["aba_back"] = ca.Function(
         "sf_aba_back", [*body, St, ct, Ib, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
     )
+    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, SX.zeros(6, 6), pA, tau)
+    fns["aba_back_tip"] = ca.Function(
+        "sf_aba_back_tip", [*body, St, ct, Ib, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
+    )
     Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
     qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
     fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
@@ -468,6 +479,8 @@ def _segment_functions() -> dict[str, ca.Function]:
     zbody = (IbSb, Db, zero6, SX.zeros(3))
     U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, IA, zero6, SX.zeros(3), arm)
     fns["factor"] = ca.Function("sf_factor", [IbSb, Db, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
+    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, SX.zeros(6, 6), zero6, SX.zeros(3), arm)
+    fns["factor_tip"] = ca.Function("sf_factor_tip", [IbSb, Db, St, Ib, arm], [U, _lvec(L), IA_new], cse)
     b = sym("b", 3)
     z = b - St.T @ pA
     fns["solve_back"] = ca.Function(
@@ -511,9 +524,11 @@ class SplitRecursion:
         out: list[list[ca.MX]] = []
         for j in range(self.n):
             sl = slice(3 * j, 3 * j + 3)
-            res: list[ca.MX] = self.fns["segment"].call(
-                [R, o, w, v, q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
-            )
+            own = [q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
+            if j == 0:
+                res: list[ca.MX] = self.fns["segment_base"].call(own)
+            else:
+                res = self.fns["segment"].call([R, o, w, v, *own])
             out.append(res)
             o, R, w, v = res[7], res[8], res[9], res[10]
         return out
@@ -525,7 +540,11 @@ class SplitRecursion:
         IA, pA = ca.MX.zeros(6, 6), -ext[n - 1]
         back: list[list[ca.MX]] = [[]] * n
         for i in range(n - 1, -1, -1):
-            U, Lv, u, IA, pA = self.fns["aba_back"](*segs[i][:7], IA, pA, gen[3 * i : 3 * i + 3])
+            tau = gen[3 * i : 3 * i + 3]
+            if i == n - 1:
+                U, Lv, u, IA, pA = self.fns["aba_back_tip"](*segs[i][:7], pA, tau)
+            else:
+                U, Lv, u, IA, pA = self.fns["aba_back"](*segs[i][:7], IA, pA, tau)
             back[i] = [U, Lv, u]
             if i > 0:
                 pA = pA - ext[i - 1]
@@ -554,7 +573,11 @@ class SplitRecursion:
         parts: list[ca.MX] = [ca.MX()] * self.n
         for i in range(self.n - 1, -1, -1):
             IbSb, Db, St, Ib = segs[i][0], segs[i][1], segs[i][4], segs[i][6]
-            U, Lv, IA = self.fns["factor"](IbSb, Db, St, Ib, IA, armature[3 * i : 3 * i + 3])
+            arm = armature[3 * i : 3 * i + 3]
+            if i == self.n - 1:
+                U, Lv, IA = self.fns["factor_tip"](IbSb, Db, St, Ib, arm)
+            else:
+                U, Lv, IA = self.fns["factor"](IbSb, Db, St, Ib, IA, arm)
             parts[i] = ca.vertcat(ca.vec(St), ca.vec(U), Lv)
         return qdd, ca.vertcat(*parts)
 

@@ -72,20 +72,28 @@ class Family:
         return values(self.w, self.kmax)
 
 
+def _check(e: SX, families: list[Family]) -> None:
+    for fam in families:
+        if ca.depends_on(e, fam.c[fam.kmax - 1 : fam.kmax + 1]):
+            raise ValueError(f"Differentiating needs c_{fam.kmax + 1}: raise kmax of {fam.name}.")
+
+
 def jacobian(e: SX, q: SX, families: list[Family]) -> SX:
     """d e / d q with the families' symbols as functions of q (their chain rule)."""
+    _check(e, families)
     out = ca.jacobian(e, q)
     for fam in families:
-        top = fam.c[fam.kmax - 1 : fam.kmax + 1]
-        if ca.depends_on(e, top):
-            raise ValueError(f"Differentiating needs c_{fam.kmax + 1}: raise kmax of {fam.name}.")
         out = out + ca.jacobian(e, fam.c) @ fam.dc_dq
     return out
 
 
 def jtimes(e: SX, q: SX, v: SX, families: list[Family]) -> SX:
-    """(d e / d q) v."""
-    return jacobian(e, q, families) @ v
+    """(d e / d q) v, in forward mode."""
+    _check(e, families)
+    out = ca.jtimes(e, q, v)
+    for fam in families:
+        out = out + ca.jtimes(e, fam.c, fam.dc_dq @ v)
+    return out
 
 
 def substitute(exprs: list[SX], families: list[Family]) -> list[SX]:
