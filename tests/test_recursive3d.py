@@ -54,6 +54,12 @@ def _states(n: int, rng: np.random.Generator) -> list[tuple[str, Robot3DParams, 
     q = rng.uniform(-1.0, 1.0, 3 * n)
     q[0:2] = 0.0
     out.append(("rod, Δ_1 = 0", params, q, rng.normal(size=3 * n)))
+    # bends of up to 2.5 rad: beyond the switch of the recursion's Stumpff functions (|Δ| = 2)
+    params = random_params(n, rng)
+    q = rng.uniform(-1.0, 1.0, 3 * n)
+    q[0::3] = 2.0 * np.sign(q[0::3]) + 0.5 * q[0::3]
+    q[2::3] *= 0.2
+    out.append(("rod, strongly bent", params, q, rng.normal(size=3 * n)))
     return out
 
 
