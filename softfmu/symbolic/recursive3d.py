@@ -30,31 +30,35 @@ Recursions (each O(n)):
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
 
 from ..params import Robot3DParams
-from . import pcc3d
+from . import pcc3d, stumpff
 from .lagrangian import Dynamics, Mechanics
 from .linalg import chol_factor, chol_solve_factored
 from .params import views
-from .smooth import g_w, sinc_w
 
 SX = ca.SX
 
 
-def _spatial_w(dx: SX, dy: SX, scale: float) -> SX:
+def _rotation(r: SX, c1: SX, c2: SX) -> SX:
+    """exp([r]×) = I + c_1 [r]× + c_2 [r]×² (c_k at w = |r|², :mod:`.stumpff`)."""
+    rx = pcc3d.skew(r)
+    return SX.eye(3) + c1 * rx + c2 * (rx @ rx)
+
+
+def _spatial_w(dx: SX, dy: SX, scale: float, c2: SX, c3: SX) -> SX:
     """w (3×3) with [w q̇_j]× = Ṙ Rᵀ for R = pcc3d.rotation(scale Δx, scale Δy), in closed form.
 
     R = exp([r]×) with r = scale (Δy, −Δx, 0), so Ṙ Rᵀ = [J_l(r) ṙ]× with the left Jacobian
-    J_l(r) = I + (1 − cos Δ)/Δ² [r]× + (Δ − sin Δ)/Δ³ [r]×², i.e. ½ sinc²(Δ/2) and g(Δ)
-    (smooth at Δ = 0); ∂r/∂q_j has the columns scale (0, −1, 0), scale (1, 0, 0), 0."""
+    J_l(r) = I + (1 − cos Δ)/Δ² [r]× + (Δ − sin Δ)/Δ³ [r]×², i.e. c_2 and c_3 at |r|² (smooth
+    at Δ = 0); ∂r/∂q_j has the columns scale (0, −1, 0), scale (1, 0, 0), 0."""
     r = scale * ca.vertcat(dy, -dx, 0)
-    w = scale**2 * (dx**2 + dy**2)
     rx = pcc3d.skew(r)
-    Jl = SX.eye(3) + (sinc_w(w / 4) ** 2 / 2) * rx + g_w(w) * (rx @ rx)
+    Jl = SX.eye(3) + c2 * rx + c3 * (rx @ rx)
     dr = SX.zeros(3, 3)
     dr[1, 0], dr[0, 1] = -scale, scale
     return Jl @ dr
@@ -100,6 +104,11 @@ class Segment:
     R_tip: SX
     R_mid: SX
     m: SX
+    # the body's own share of the articulated-body pass (structure of I_b exploited here):
+    IbSb: SX  # I_b S_b (6×k)
+    Db: SX  # S_bᵀ I_b S_b (k×k)
+    bb: SX  # I_b c_b + p_b (6,)
+    ub: SX  # S_bᵀ bb (k,)
 
 
 def _segment(
@@ -108,16 +117,58 @@ def _segment(
     """One segment on a parent frame of world pose (R, o), angular velocity w and origin
     velocity v: its :class:`Segment` and the tip frame's (w, v)."""
     L = L0 + qj[2]
-    R_loc = pcc3d.rotation(qj[0], qj[1])
-    Rm_loc = pcc3d.rotation(qj[0] / 2, qj[1] / 2)
-    t_loc = pcc3d.translation(qj[0], qj[1], L)
-    c_loc = pcc3d.arc_com(qj[0], qj[1], L)
-    wt, wm = _spatial_w(qj[0], qj[1], 1.0), _spatial_w(qj[0], qj[1], 0.5)
-    dt, dc = ca.jacobian(t_loc, qj), ca.jacobian(c_loc, qj)
+    dx, dy = qj[0], qj[1]
+    # c_k at w = Δ² (tip and centre of mass: second derivatives, so up to c_7) and at Δ²/4
+    # (the mid-arc frame: first derivatives), differentiated through the family's identities
+    bend = dx**2 + dy**2
+    cw = stumpff.Family("cw", bend, ca.vertcat(2 * dx, 2 * dy, 0), 7)
+    ch = stumpff.Family("ch", bend / 4, ca.vertcat(dx / 2, dy / 2, 0), 5)
+    R_loc = _rotation(ca.vertcat(dy, -dx, 0), cw[1], cw[2])
+    Rm_loc = _rotation(ca.vertcat(dy, -dx, 0) / 2, ch[1], ch[2])
+    t_loc = L * ca.vertcat(-dx * cw[2], -dy * cw[2], cw[1])
+    c_loc = L * ca.vertcat(-dx * cw[3], -dy * cw[3], cw[2])
+    wt, wm = _spatial_w(dx, dy, 1.0, cw[2], cw[3]), _spatial_w(dx, dy, 0.5, ch[2], ch[3])
+    return compose_segment(R, o, w, v, qj, qdj, R_loc, Rm_loc, t_loc, c_loc, wt, wm, m, inertia, [cw, ch])
+
+
+def compose_segment(
+    R: SX,
+    o: SX,
+    w: SX,
+    v: SX,
+    qj: SX,
+    qdj: SX,
+    R_loc: SX,
+    Rm_loc: SX,
+    t_loc: SX,
+    c_loc: SX,
+    wt: SX,
+    wm: SX,
+    m: SX,
+    inertia: SX,
+    families: Sequence[stumpff.Family] = (),
+) -> tuple[Segment, SX, SX]:
+    """A segment of k joint variables qj on a parent frame of world pose (R, o), angular
+    velocity w and origin velocity v, from its local maps in the parent frame: tip rotation
+    R_loc and origin t_loc, mid (body) rotation Rm_loc and mass point c_loc, their angular
+    velocity Jacobians wt, wm (3×k, [wt q̇_j]× = Ṙ_loc R_locᵀ); the body's rotational inertia is
+    diag(inertia, inertia, 0) in the mid frame.  The maps may be written on the symbols of
+    Stumpff ``families`` (:mod:`.stumpff`): they are differentiated through the families'
+    identities and substituted here.  Returns the :class:`Segment` (the body's share of the
+    articulated-body pass included) and the tip frame's (w, v).  Any model whose segments are
+    such bodies (the 3D robot, the planar robot embedded in the xy plane) runs the recursions
+    below."""
+    fams = list(families)
+    dt, dc = stumpff.jacobian(t_loc, qj, fams), stumpff.jacobian(c_loc, qj, fams)
     # relative rates in the parent frame and their derivatives at q̈_j = 0
     Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
-    dWt, dWm = ca.jtimes(Wt, qj, qdj), ca.jtimes(Wm, qj, qdj)
-    dVt, dVc = ca.jtimes(Vt, qj, qdj), ca.jtimes(Vc, qj, qdj)
+    dWt, dWm = stumpff.jtimes(Wt, qj, qdj, fams), stumpff.jtimes(Wm, qj, qdj, fams)
+    dVt, dVc = stumpff.jtimes(Vt, qj, qdj, fams), stumpff.jtimes(Vc, qj, qdj, fams)
+    if fams:
+        R_loc, Rm_loc, t_loc, c_loc, wt, wm, dt, dc, dWt, dWm, dVt, dVc = stumpff.substitute(
+            [R_loc, Rm_loc, t_loc, c_loc, wt, wm, dt, dc, dWt, dWm, dVt, dVc], fams
+        )
+        Wt, Wm, Vt, Vc = wt @ qdj, wm @ qdj, dt @ qdj, dc @ qdj
 
     r_t, r_c = R @ t_loc, R @ c_loc
     o_t, p_c = o + r_t, o + r_c
@@ -142,7 +193,27 @@ def _segment(
     w_m = w + Om_m
     Vb = ca.vertcat(w_m, v_c - ca.cross(w_m, p_c))
     pb = _crf(Vb, Ib @ Vb)
-    return Segment(Sb, St, cb, ct, Ib, pb, Vb, o_t, p_c, R @ R_loc, R_mid, m), w + Om_t, v_t
+    IbSb = Ib @ Sb
+    bb = Ib @ cb + pb
+    seg = Segment(
+        Sb,
+        St,
+        cb,
+        ct,
+        Ib,
+        pb,
+        Vb,
+        o_t,
+        p_c,
+        R @ R_loc,
+        R_mid,
+        m,
+        IbSb,
+        _symmetric(Sb.T @ IbSb),
+        bb,
+        Sb.T @ bb,
+    )
+    return seg, w + Om_t, v_t
 
 
 def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]:
@@ -157,6 +228,17 @@ def segments(q: SX, qd: SX, L0: SX, m: SX, inertia: SX, n: int) -> list[Segment]
     return out
 
 
+def dof(segs: list[Segment]) -> int:
+    """Joint variables per segment (3 for the 3D robot, 1 for the planar one)."""
+    return int(segs[0].Sb.shape[1])
+
+
+def factor_size(k: int) -> int:
+    """Numbers per segment in a :class:`MassSolver` factorisation: S_t, U (6k each), chol D
+    (for k = 1: 1/D)."""
+    return 12 * k + k * (k + 1) // 2
+
+
 def _ext_wrenches(segs: list[Segment], f_ext: SX | None) -> list[SX]:
     """The spatial forces at the origin of the world tip forces f_ext (3n,), per tip."""
     if f_ext is None:
@@ -168,16 +250,16 @@ def inverse_dynamics(segs: list[Segment], qdd: SX, gravity: SX, f_ext: SX | None
     """τ = B q̈ + C q̇ + G − J_tipᵀ f_ext (3n,) by recursive Newton–Euler.
 
     The velocities are those the segments were built with (q̇ = 0 segments give B q̈ + G)."""
-    n = len(segs)
+    n, k = len(segs), dof(segs)
     A = ca.vertcat(SX.zeros(3), -gravity)
     fb = []
     for i, s in enumerate(segs):
-        qi = qdd[3 * i : 3 * i + 3]
+        qi = qdd[k * i : k * i + k]
         Ab = A + s.Sb @ qi + s.cb
         fb.append(s.Ib @ Ab + s.pb)
         A = A + s.St @ qi + s.ct
     ext = _ext_wrenches(segs, f_ext)
-    tau: list[SX] = [SX.zeros(3)] * n
+    tau: list[SX] = [SX.zeros(k)] * n
     W = SX.zeros(6)  # the wrench the part beyond tip i needs (tip forces included)
     for i in range(n - 1, -1, -1):
         T = W - ext[i]
@@ -188,6 +270,23 @@ def inverse_dynamics(segs: list[Segment], qdd: SX, gravity: SX, f_ext: SX | None
 
 def _chol3(D: SX) -> list[list[SX]]:
     return chol_factor(D)
+
+
+def _articulate(U: SX, D: SX) -> tuple[list[list[SX]], SX]:
+    """The joint factor of D and U D⁻¹ Uᵀ: the Cholesky factor L (U D⁻¹ Uᵀ = Yᵀ Y, Y = L⁻¹ Uᵀ),
+    or for one joint variable the reciprocal 1/D, so that its solves are products
+    (:func:`_joint_solve`)."""
+    if D.shape[0] == 1:
+        dinv = 1 / D[0, 0]
+        return [[dinv]], (dinv * U) @ U.T
+    L = _chol3(D)
+    Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (k×6)
+    return L, Y.T @ Y
+
+
+def _joint_solve(L: list[list[SX]], u: SX) -> SX:
+    """D⁻¹ u from a factor of :func:`_articulate`."""
+    return L[0][0] * u if len(L) == 1 else chol_solve_factored(L, u)
 
 
 def _solve_cols(L: list[list[SX]], M: SX) -> SX:
@@ -202,24 +301,40 @@ def _solve_cols(L: list[list[SX]], M: SX) -> SX:
     return ca.horzcat(*cols)
 
 
+def _symmetric(M: SX) -> SX:
+    """M's lower triangle mirrored (the upper one is then not computed)."""
+    k = M.shape[0]
+    out = SX.zeros(k, k)
+    for i in range(k):
+        for j in range(i + 1):
+            out[i, j] = out[j, i] = M[i, j]
+    return out
+
+
 def _aba_back(
-    Sb: SX, St: SX, cb: SX, ct: SX, Ib: SX, pb: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
+    body: tuple[SX, SX, SX, SX], St: SX, ct: SX, Ib: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
 ) -> tuple[SX, list[list[SX]], SX, SX, SX]:
     """One segment of the articulated-body backward pass: from the tip subtree's articulated
-    inertia IA and bias pA to (U, chol D, u) of the joint and the parent's (IA, pA)."""
-    U = Ib @ Sb + IA @ St
-    D = Sb.T @ (Ib @ Sb) + St.T @ (IA @ St)
+    inertia IA and bias pA to (U, chol D, u) of the joint and the parent's (IA, pA).
+    ``body``: the segment's (IbSb, Db, bb, ub) (:class:`Segment`)."""
+    IbSb, Db, bb, ub = body
+    U = IbSb + IA @ St
+    D = Db + St.T @ (IA @ St)
     if armature is not None:
         D = D + ca.diag(armature)
-    L = _chol3(D)
-    u = tau - Sb.T @ (Ib @ cb + pb) - St.T @ (IA @ ct + pA)
-    Y = _solve_cols(L, U.T)  # L⁻¹ Uᵀ (3×6): U D⁻¹ Uᵀ = Yᵀ Y
-    return U, L, u, Ib + IA - Y.T @ Y, Ib @ cb + pb + IA @ ct + pA + U @ chol_solve_factored(L, u)
+    L, UDU = _articulate(U, D)
+    u = tau - ub - St.T @ (IA @ ct + pA)
+    IA_new = _symmetric(Ib + IA - UDU)
+    return U, L, u, IA_new, bb + IA @ ct + pA + U @ _joint_solve(L, u)
+
+
+def _body(s: Segment) -> tuple[SX, SX, SX, SX]:
+    return s.IbSb, s.Db, s.bb, s.ub
 
 
 def _aba_forward(U: SX, L: list[list[SX]], u: SX, St: SX, ct: SX, A: SX) -> tuple[SX, SX]:
     """One segment of the forward pass: q̈_i and the tip frame's spatial acceleration."""
-    qi = chol_solve_factored(L, u - U.T @ A)
+    qi = _joint_solve(L, u - U.T @ A)
     return qi, A + St @ qi + ct
 
 
@@ -228,7 +343,7 @@ def forward_dynamics(
 ) -> SX:
     """q̈ with (B + diag(armature)) q̈ + C q̇ + G − J_tipᵀ f_ext = τ, by the articulated-body
     algorithm (three passes, O(n))."""
-    n = len(segs)
+    n, k = len(segs), dof(segs)
     ext = _ext_wrenches(segs, f_ext)
     IA, pA = SX.zeros(6, 6), -ext[n - 1]
     Us: list[SX] = [SX()] * n
@@ -236,9 +351,9 @@ def forward_dynamics(
     us: list[SX] = [SX()] * n
     for i in range(n - 1, -1, -1):
         s = segs[i]
-        arm = None if armature is None else armature[3 * i : 3 * i + 3]
-        tau_i = tau[3 * i : 3 * i + 3]
-        Us[i], Ls[i], us[i], IA, pA = _aba_back(s.Sb, s.St, s.cb, s.ct, s.Ib, s.pb, IA, pA, tau_i, arm)
+        arm = None if armature is None else armature[k * i : k * i + k]
+        tau_i = tau[k * i : k * i + k]
+        Us[i], Ls[i], us[i], IA, pA = _aba_back(_body(s), s.St, s.ct, s.Ib, IA, pA, tau_i, arm)
         if i > 0:
             pA = pA - ext[i - 1]
     A = ca.vertcat(SX.zeros(3), -gravity)
@@ -253,7 +368,7 @@ def mass_matrix(segs: list[Segment]) -> SX:
     """B (3n × 3n) by the composite rigid body algorithm: B_jj = S_bᵀ I_b S_b + S_tᵀ I^C S_t,
     B_ij = S_t,iᵀ (I_b,j S_b,j + I^C_{j+1} S_t,j) for i < j (I^C: the bodies beyond tip j)."""
     n = len(segs)
-    blocks: list[list[SX]] = [[SX.zeros(3, 3)] * n for _ in range(n)]
+    blocks: list[list[SX]] = [[SX()] * n for _ in range(n)]
     IC = SX.zeros(6, 6)
     for j in range(n - 1, -1, -1):
         s = segs[j]
@@ -267,13 +382,13 @@ def mass_matrix(segs: list[Segment]) -> SX:
 
 
 def tip_jacobian(segs: list[Segment]) -> SX:
-    """J_tip (3n × 3n): the linear Jacobian of each tip origin, tips stacked."""
-    n = len(segs)
+    """J_tip (3n × kn): the linear Jacobian of each tip origin, tips stacked."""
+    n, dk = len(segs), dof(segs)
     rows = []
     for k in range(n):
         P = segs[k].tip
         cols = [segs[j].St[3:, :] - pcc3d.skew(P) @ segs[j].St[:3, :] for j in range(k + 1)]
-        cols += [SX.zeros(3, 3)] * (n - k - 1)
+        cols += [SX.zeros(3, dk)] * (n - k - 1)
         rows.append(ca.horzcat(*cols))
     return ca.vertcat(*rows)
 
@@ -286,7 +401,7 @@ def gravity_potential(segs: list[Segment], gravity: SX) -> SX:
     return sum((-s.m * ca.dot(gravity, s.com) for s in segs), SX(0))
 
 
-#: numbers stored per segment by :class:`MassSolver`: S_t (18), U (18), chol(D) (6)
+#: numbers stored per segment by :class:`MassSolver` for the 3D robot: S_t (18), U (18), chol(D) (6)
 FACTOR_PER_SEGMENT = 42
 
 
@@ -298,42 +413,64 @@ class MassSolver:
         """q (3n,) and the parameter symbols: rest lengths L0, masses m, inertias (n,)."""
         self.q, self.n = q, n
         self.segs = segments(q, SX.zeros(3 * n), L0, m, inertia, n)
+        self.compact = False
+
+    @classmethod
+    def of_segments(cls, segs: list[Segment]) -> MassSolver:
+        """The solver of any chain of :class:`Segment` (built at q̇ = 0), k joint variables each.
+
+        Its factorisation is compact: entries that are constants (such as a planar chain's
+        out-of-plane zeros) are left out of the vector and enter :meth:`solve` as constants."""
+        solver = cls.__new__(cls)
+        solver.n, solver.segs, solver.compact = len(segs), segs, True
+        return solver
 
     def factor(self, armature: SX) -> SX:
         """The factorisation (FACTOR_PER_SEGMENT · n,) of B + diag(armature)."""
         parts: list[SX] = [SX.zeros(0)] * self.n
         IA = SX.zeros(6, 6)
+        k = dof(self.segs)
         for i in range(self.n - 1, -1, -1):
             s = self.segs[i]
-            U = s.Ib @ s.Sb + IA @ s.St
-            D = s.Sb.T @ (s.Ib @ s.Sb) + s.St.T @ (IA @ s.St) + ca.diag(armature[3 * i : 3 * i + 3])
-            L = _chol3(D)
-            Y = _solve_cols(L, U.T)
-            IA = s.Ib + IA - Y.T @ Y
-            lower = [L[r][c] for r in range(3) for c in range(r + 1)]
+            U = s.IbSb + IA @ s.St
+            D = s.Db + s.St.T @ (IA @ s.St) + ca.diag(armature[k * i : k * i + k])
+            L, UDU = _articulate(U, D)
+            IA = _symmetric(s.Ib + IA - UDU)
+            lower = [L[r][c] for r in range(k) for c in range(r + 1)]
             parts[i] = ca.vertcat(ca.vec(s.St), ca.vec(U), *lower)
-        return ca.vertcat(*parts)
+        F = ca.vertcat(*parts)
+        if not self.compact:
+            return F
+        entries = [F[j] for j in range(F.numel())]
+        self._constants = {j: float(e) for j, e in enumerate(entries) if e.is_constant()}
+        return ca.vertcat(*[e for j, e in enumerate(entries) if j not in self._constants])
 
     def solve(self, F: SX, b: SX) -> SX:
         """x = (B + diag a)⁻¹ b from a factorisation F of :meth:`factor`."""
-        n, k = self.n, FACTOR_PER_SEGMENT
+        n, d = self.n, dof(self.segs)
+        k = factor_size(d)
+        if self.compact:  # the full layout again, the constants of :meth:`factor` in place
+            stored = iter(F[j] for j in range(F.numel()))
+            full = [SX(self._constants[j]) if j in self._constants else next(stored) for j in range(k * n)]
+            F = ca.vertcat(*full)
         St, U, L = [], [], []
         for i in range(n):
             blk = F[k * i : k * (i + 1)]
-            St.append(ca.reshape(blk[:18], 6, 3))
-            U.append(ca.reshape(blk[18:36], 6, 3))
-            lo = blk[36:42]
-            L.append([[lo[0], SX(0), SX(0)], [lo[1], lo[2], SX(0)], [lo[3], lo[4], lo[5]]])
-        z: list[SX] = [SX.zeros(3)] * n
+            St.append(ca.reshape(blk[: 6 * d], 6, d))
+            U.append(ca.reshape(blk[6 * d : 12 * d], 6, d))
+            lo = iter(blk[12 * d + j] for j in range(d * (d + 1) // 2))
+            rows = [[next(lo) for _ in range(r + 1)] for r in range(d)]
+            L.append([row + [SX(0)] * (d - len(row)) for row in rows])
+        z: list[SX] = [SX.zeros(d)] * n
         pA = SX.zeros(6)
         for i in range(n - 1, -1, -1):
-            u = b[3 * i : 3 * i + 3] - St[i].T @ pA
+            u = b[d * i : d * i + d] - St[i].T @ pA
             z[i] = u
-            pA = pA + U[i] @ chol_solve_factored(L[i], u)
+            pA = pA + U[i] @ _joint_solve(L[i], u)
         A = SX.zeros(6)
         x = []
         for i in range(n):
-            xi = chol_solve_factored(L[i], z[i] - U[i].T @ A)
+            xi = _joint_solve(L[i], z[i] - U[i].T @ A)
             x.append(xi)
             A = A + St[i] @ xi
         return ca.vertcat(*x)
@@ -382,33 +519,48 @@ def _lmat(v: SX) -> list[list[SX]]:
 
 def _segment_functions() -> dict[str, ca.Function]:
     """The per-segment steps of the recursions as SX functions, the same for every segment
-    and every n: called from an MX graph, the generated code holds each once."""
+    and every n: called from an MX graph, the generated code holds each once.  The chain's
+    ends have their own versions, as the inlined recursion simplifies them: ``segment_base``
+    (the first segment: its parent frame is the fixed base) and ``aba_back_tip``,
+    ``factor_tip`` (the last: nothing beyond it, IA = 0)."""
     sym = SX.sym
     R, o, w, v, qj, qdj = sym("R", 3, 3), sym("o", 3), sym("w", 3), sym("v", 3), sym("qj", 3), sym("qdj", 3)
     L0, m, inertia = sym("L0"), sym("m"), sym("I")
-    seg, w_new, v_new = _segment(R, o, w, v, qj, qdj, L0, m, inertia)
     cse = {"cse": True}
-    fns = {
-        "segment": ca.Function(
-            "sf_segment",
-            [R, o, w, v, qj, qdj, L0, m, inertia],
-            [seg.Sb, seg.St, seg.cb, seg.ct, seg.Ib, seg.pb, seg.tip, seg.R_tip, w_new, v_new],
+    fns: dict[str, ca.Function] = {}
+    zero3 = SX.zeros(3)
+    for key, parent, ins in (
+        ("segment", (R, o, w, v), [R, o, w, v]),
+        ("segment_base", (SX.eye(3), zero3, zero3, zero3), []),
+    ):
+        seg, w_new, v_new = _segment(*parent, qj, qdj, L0, m, inertia)
+        fns[key] = ca.Function(
+            f"sf_{key}",
+            [*ins, qj, qdj, L0, m, inertia],
+            [seg.IbSb, seg.Db, seg.bb, seg.ub, seg.St, seg.ct, seg.Ib, seg.tip, seg.R_tip, w_new, v_new],
             cse,
-        ),
-    }
-    Sb, St, cb, ct = sym("Sb", 6, 3), sym("St", 6, 3), sym("cb", 6), sym("ct", 6)
-    Ib, pb = sym("Ib", 6, 6), sym("pb", 6)
+        )
+    IbSb, Db, bb, ub = sym("IbSb", 6, 3), sym("Db", 3, 3), sym("bb", 6), sym("ub", 3)
+    St, ct, Ib = sym("St", 6, 3), sym("ct", 6), sym("Ib", 6, 6)
     IA, pA, tau, arm, A = sym("IA", 6, 6), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
-    U, L, u, IA_new, pA_new = _aba_back(Sb, St, cb, ct, Ib, pb, IA, pA, tau)
+    body = (IbSb, Db, bb, ub)
+    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, IA, pA, tau)
     fns["aba_back"] = ca.Function(
-        "sf_aba_back", [Sb, St, cb, ct, Ib, pb, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
+        "sf_aba_back", [*body, St, ct, Ib, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
+    )
+    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, SX.zeros(6, 6), pA, tau)
+    fns["aba_back_tip"] = ca.Function(
+        "sf_aba_back_tip", [*body, St, ct, Ib, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
     )
     Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
     qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
     fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
     zero6 = SX.zeros(6)
-    U, L, _, IA_new, _ = _aba_back(Sb, St, zero6, zero6, Ib, zero6, IA, zero6, SX.zeros(3), arm)
-    fns["factor"] = ca.Function("sf_factor", [Sb, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
+    zbody = (IbSb, Db, zero6, SX.zeros(3))
+    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, IA, zero6, SX.zeros(3), arm)
+    fns["factor"] = ca.Function("sf_factor", [IbSb, Db, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
+    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, SX.zeros(6, 6), zero6, SX.zeros(3), arm)
+    fns["factor_tip"] = ca.Function("sf_factor_tip", [IbSb, Db, St, Ib, arm], [U, _lvec(L), IA_new], cse)
     b = sym("b", 3)
     z = b - St.T @ pA
     fns["solve_back"] = ca.Function(
@@ -452,29 +604,34 @@ class SplitRecursion:
         out: list[list[ca.MX]] = []
         for j in range(self.n):
             sl = slice(3 * j, 3 * j + 3)
-            res: list[ca.MX] = self.fns["segment"].call(
-                [R, o, w, v, q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
-            )
+            own = [q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
+            if j == 0:
+                res: list[ca.MX] = self.fns["segment_base"].call(own)
+            else:
+                res = self.fns["segment"].call([R, o, w, v, *own])
             out.append(res)
-            o, R, w, v = res[6], res[7], res[8], res[9]
+            o, R, w, v = res[7], res[8], res[9], res[10]
         return out
 
     def _forward(self, segs: list[list[ca.MX]], gen: ca.MX, f_ext: ca.MX, g: ca.MX) -> ca.MX:
         n = self.n
         forces = [f_ext[3 * i : 3 * i + 3] for i in range(n)]
-        ext = [ca.vertcat(ca.cross(s[6], f), f) for s, f in zip(segs, forces, strict=True)]
+        ext = [ca.vertcat(ca.cross(s[7], f), f) for s, f in zip(segs, forces, strict=True)]
         IA, pA = ca.MX.zeros(6, 6), -ext[n - 1]
         back: list[list[ca.MX]] = [[]] * n
         for i in range(n - 1, -1, -1):
-            Sb, St, cb, ct, Ib, pb = segs[i][:6]
-            U, Lv, u, IA, pA = self.fns["aba_back"](Sb, St, cb, ct, Ib, pb, IA, pA, gen[3 * i : 3 * i + 3])
+            tau = gen[3 * i : 3 * i + 3]
+            if i == n - 1:
+                U, Lv, u, IA, pA = self.fns["aba_back_tip"](*segs[i][:7], pA, tau)
+            else:
+                U, Lv, u, IA, pA = self.fns["aba_back"](*segs[i][:7], IA, pA, tau)
             back[i] = [U, Lv, u]
             if i > 0:
                 pA = pA - ext[i - 1]
         A = ca.vertcat(ca.MX.zeros(3), -g)
         qdd = []
         for i in range(n):
-            qi, A = self.fns["aba_forward"](*back[i], segs[i][1], segs[i][3], A)
+            qi, A = self.fns["aba_forward"](*back[i], segs[i][4], segs[i][5], A)
             qdd.append(qi)
         return ca.vertcat(*qdd)
 
@@ -495,8 +652,12 @@ class SplitRecursion:
         IA = ca.MX.zeros(6, 6)
         parts: list[ca.MX] = [ca.MX()] * self.n
         for i in range(self.n - 1, -1, -1):
-            Sb, St, Ib = segs[i][0], segs[i][1], segs[i][4]
-            U, Lv, IA = self.fns["factor"](Sb, St, Ib, IA, armature[3 * i : 3 * i + 3])
+            IbSb, Db, St, Ib = segs[i][0], segs[i][1], segs[i][4], segs[i][6]
+            arm = armature[3 * i : 3 * i + 3]
+            if i == self.n - 1:
+                U, Lv, IA = self.fns["factor_tip"](IbSb, Db, St, Ib, arm)
+            else:
+                U, Lv, IA = self.fns["factor"](IbSb, Db, St, Ib, IA, arm)
             parts[i] = ca.vertcat(ca.vec(St), ca.vec(U), Lv)
         return qdd, ca.vertcat(*parts)
 
