@@ -326,6 +326,7 @@ def stage_sources(spec: FmuSpec, twin_xml: bytes, dest: Path) -> tuple[list[str]
         files.append((name, (C_DIR / name).read_bytes()))
     if spec.role == "plant":
         files.append(("advance.c", (RUNTIME / "advance.c").read_bytes()))
+        files.append(("advance.h", (RUNTIME / "advance.h").read_bytes()))
     for name in shared:
         files.append((f"{name}.c", (RUNTIME / f"{name}.c").read_bytes()))
         files.append((f"{name}.h", (RUNTIME / f"{name}.h").read_bytes()))

@@ -13,19 +13,7 @@
 #include <math.h>
 #include <string.h>
 
-typedef long long sf_int;
-typedef int (*sf_kernel)(const double **arg, double **res, sf_int *iw, double *w, int mem);
-
-/* keep in step with runtime/driver.py */
-typedef struct {
-    double rtol, atol, h_max, h_min; /* h_max: INFINITY for no limit */
-    sf_int max_substeps;
-    sf_int by_position; /* velocity_error == "position" */
-    sf_int nx;          /* 2 nq */
-    sf_int has_lower;   /* lower[] holds a bound for every entry (-INFINITY: none) */
-} sf_settings;
-
-enum { SF_OK = 0, SF_TOO_MANY = 1, SF_H_MIN = 2, SF_DOMAIN = 3, SF_KERNEL = 4 };
+#include "advance.h"
 
 #define SAFETY 0.9
 #define FAC_MIN 0.2
@@ -182,13 +170,6 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
  * time of the switch to ROS34PW2 (NAN: none).  io[2..4] as in softfmu_advance.  io[5] out: the
  * time reached (x holds the state there).  stats[0], stats[1]: accepted, rejected substeps;
  * stats[2]: output rows written. */
-typedef struct {
-    sf_kernel fn;
-    const double **arg;
-    double **res;
-    sf_int *iw;
-    double *w;
-} sf_kernel_ref;
 
 /* x(t0 + θh) = (1 − θ) x0 + θ x1 + θ(θ − 1)((1 − 2θ)(x1 − x0) + (θ − 1) h f0 + θ h f1) */
 static void hermite(sf_int nx, double theta, double h, const double *x0, const double *f0,

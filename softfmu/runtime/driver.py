@@ -39,7 +39,7 @@ from .cachedir import cache_root, compiler, locked
 _HERE = Path(__file__).resolve().parent
 #: the C sources compiled into the library, and the headers they include
 SOURCES = tuple(_HERE / f for f in ("advance.c", "noise.c", "actuation.c", "lqr.c", "loop.c"))
-HEADERS = tuple(_HERE / f for f in ("noise.h", "actuation.h", "lqr.h"))
+HEADERS = tuple(_HERE / f for f in ("advance.h", "noise.h", "actuation.h", "lqr.h"))
 SOURCE = SOURCES[0]
 LIBRARY = "advance.so"
 #: -ffp-contract=off: no fused multiply-add where the target has one, so every build of these

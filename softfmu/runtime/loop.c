@@ -23,29 +23,10 @@
 #include <string.h>
 
 #include "actuation.h"
+#include "advance.h"
 #include "noise.h"
 
-typedef long long sf_int;
-typedef int (*sf_kernel)(const double **arg, double **res, sf_int *iw, double *w, int mem);
-
-/* advance.c */
-typedef struct {
-    double rtol, atol, h_max, h_min;
-    sf_int max_substeps, by_position, nx, has_lower;
-} sf_settings;
-typedef struct {
-    sf_kernel fn;
-    const double **arg;
-    double **res;
-    sf_int *iw;
-    double *w;
-} sf_kernel_ref;
-int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw, double *w,
-                    const sf_settings *s, const double *lower, double H, double *x, double *io, sf_int *stats);
-
-#define JUMP_GROWTH 1.25
-
-/* keep in step with softfmu/runtime/loop.py */
+/* keep in step with softfmu/sim/native_loop.py */
 typedef struct {
     sf_kernel_ref step;      /* the model's step kernel (its x, u, p, h buffers) */
     const sf_settings *settings;

@@ -14,14 +14,6 @@
 
 #include "sf_fmu.h"
 
-typedef long long sf_int;
-/* advance.c (shared with the library and the pythonfmu FMUs) */
-int softfmu_advance(sf_kernel_fn step, const double **arg, double **res, sf_int *iw, double *w,
-                    const sf_settings *s, const double *lower, double H, double *x, double *io, sf_int *stats);
-enum { SF_OK = 0, SF_TOO_MANY = 1, SF_H_MIN = 2, SF_DOMAIN = 3, SF_KERNEL = 4 };
-
-#define JUMP_GROWTH 1.25
-
 struct sf_work {
     sf_call step;
     double x_in[SF_NX], u[SF_NUT], h[1], x_new[SF_NX], err[SF_NX];

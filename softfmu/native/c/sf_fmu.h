@@ -79,10 +79,7 @@ typedef struct {
 #endif
 #define SF_NX (2 * SF_NQ)
 #define SF_NUT (SF_NU + SF_NEXT)
-typedef struct {
-    double rtol, atol, h_max, h_min;
-    long long max_substeps, by_position, nx, has_lower;
-} sf_settings; /* = advance.c's */
+#include "advance.h" /* sf_settings, softfmu_advance: the substep loop (softfmu/runtime/advance.c) */
 typedef struct {
     double p[SF_NP];       /* the model's parameter vector (kernel order) */
     sf_settings settings;  /* the integrator's */
