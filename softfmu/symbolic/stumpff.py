@@ -20,6 +20,8 @@ from math import factorial
 
 import casadi as ca
 
+from ..errors import GenerationError
+
 SX = ca.SX
 
 #: series below this w (|x| < 2), closed forms above; 13 terms keep the series' truncation
@@ -75,7 +77,7 @@ class Family:
 def _check(e: SX, families: list[Family]) -> None:
     for fam in families:
         if ca.depends_on(e, fam.c[fam.kmax - 1 : fam.kmax + 1]):
-            raise ValueError(f"Differentiating needs c_{fam.kmax + 1}: raise kmax of {fam.name}.")
+            raise GenerationError(f"Differentiating needs c_{fam.kmax + 1}: raise kmax of {fam.name}.")
 
 
 def jacobian(e: SX, q: SX, families: list[Family]) -> SX:
