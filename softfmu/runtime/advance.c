@@ -89,6 +89,16 @@ static double next_after_rejected(double e, double exponent, double h_try)
     return h_try * fac;
 }
 
+#define JUMP_GROWTH 1.25 /* = runtime.integrator._JUMP_GROWTH */
+
+double softfmu_first_substep(double H, double h_next, double h_max, int jumped, double h_jump)
+{
+    double h = (isnan(h_next) || h_next == 0.0) ? H : h_next;
+    h = fmin(h, h_max);
+    if (jumped && !isnan(h_jump)) h = fmin(h, JUMP_GROWTH * h_jump);
+    return h;
+}
+
 /* One interval [t, t + H] from x (overwritten with the result, or with the last accepted
  * state on failure).  io[0] in: the first substep; out: the proposed next substep.
  * io[1] out: the first accepted substep (NAN if none).  io[2] out: on failure, the last

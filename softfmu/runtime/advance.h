@@ -26,10 +26,12 @@ typedef struct {
 
 enum { SF_OK = 0, SF_TOO_MANY = 1, SF_H_MIN = 2, SF_DOMAIN = 3, SF_KERNEL = 4 };
 
-/* after an input jump the first substep is at most this times the previous jump's */
-#define JUMP_GROWTH 1.25
-
 int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw, double *w,
                     const sf_settings *s, const double *lower, double H, double *x, double *io, sf_int *stats);
+
+/* The first substep of an interval of H (Integrator.advance's rule): the proposal h_next left by
+ * the previous interval (NAN or 0: none, then H), at most h_max, and after an input jump at most
+ * 1.25 times the first substep taken after the previous jump (h_jump; NAN: none). */
+double softfmu_first_substep(double H, double h_next, double h_max, int jumped, double h_jump);
 
 #endif

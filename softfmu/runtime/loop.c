@@ -113,10 +113,8 @@ sf_int softfmu_loop(sf_loop_plant *p, sf_loop_controller *c, double t0, double h
             for (sf_int i = 0; i < p->n_ext; ++i) u[nu + i] += p->f_dist[i];
         memcpy(u_in, u, nut * sizeof(double));
         const int jumped = p->scal[2] != 0.0 && memcmp(u, p->u_prev, nut * sizeof(double)) != 0;
-        double hs = (isnan(p->scal[0]) || p->scal[0] == 0.0) ? h : p->scal[0];
-        hs = fmin(hs, p->settings->h_max);
-        if (jumped && !isnan(p->scal[1])) hs = fmin(hs, JUMP_GROWTH * p->scal[1]);
-        double io[5] = {hs, NAN, NAN, NAN, NAN};
+        double io[5] = {softfmu_first_substep(h, p->scal[0], p->settings->h_max, jumped, p->scal[1]), NAN, NAN, NAN,
+                        NAN};
         sf_int st[2] = {0, 0};
         memcpy(xk, p->x, nx * sizeof(double));
         if (softfmu_advance(p->step.fn, p->step.arg, p->step.res, p->step.iw, p->step.w, p->settings, p->lower, h,

@@ -220,10 +220,7 @@ int sf_role_step(sf_instance *inst, double t, double H)
     const int jumped = r->has_u_prev && memcmp(u, r->u_prev, sizeof r->u_prev) != 0;
     memcpy(r->u_prev, u, sizeof r->u_prev);
     r->has_u_prev = 1;
-    double h = (isnan(r->h_next) || r->h_next == 0) ? H : r->h_next;
-    h = fmin(h, r->settings.h_max);
-    if (jumped && !isnan(r->h_jump)) h = fmin(h, JUMP_GROWTH * r->h_jump);
-    double io[5] = {h, NAN, NAN, NAN, NAN};
+    double io[5] = {softfmu_first_substep(H, r->h_next, r->settings.h_max, jumped, r->h_jump), NAN, NAN, NAN, NAN};
     sf_int stats[2] = {0, 0};
     memcpy(w->x, r->x, sizeof w->x);
     const int status = softfmu_advance(w->step.fn, w->step.arg, w->step.res, w->step.iw, w->step.w, &r->settings,
