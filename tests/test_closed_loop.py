@@ -206,3 +206,19 @@ def test_record_every_keeps_every_kth_row_and_the_last() -> None:
         assert np.array_equal(v[idx], thin[key]), key
     with pytest.raises(ParameterError, match="experiment.record_every must be a positive integer"):
         load("pendulum", [], {"experiment.record_every": 0}).run()
+
+
+def test_to_csv_reports_its_progress_and_writes_the_same_bytes(tmp_path):
+    """softfmu scenario run's CSV writing shows progress: to_csv calls back after every block
+    with the fraction of rows written, up to 1, and writes what it writes without a callback."""
+    from softfmu.sim.closed_loop import ClosedLoopResult
+
+    t = 0.005 * np.arange(5001)
+    signals = {"plant.q": np.column_stack([np.sin(t), np.cos(t)]), "controller.tau": t[:, None] ** 2}
+    res = ClosedLoopResult(t, signals)
+    fractions: list[float] = []
+    with_bar = res.to_csv(tmp_path / "a.csv", progress=fractions.append)
+    plain = res.to_csv(tmp_path / "b.csv")
+    assert with_bar.read_bytes() == plain.read_bytes()
+    assert len(fractions) == 3 and fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert len(plain.read_text(encoding="utf-8").splitlines()) == 5002

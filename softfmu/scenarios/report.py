@@ -63,7 +63,8 @@ def run_scenario(
         "real_time_factor": float(res.t[-1]) / wall,
         "metrics": m.as_dict(),
     }
-    csv = res.to_csv(out / f"{tag}.csv")
+    csv_bar = fraction_bar(f"{tag}: writing the CSV") if progress else None
+    csv = res.to_csv(out / f"{tag}.csv", progress=csv_bar)
     files = [csv]
     if plots:
         model = sc.plant_model()

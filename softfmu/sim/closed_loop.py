@@ -116,21 +116,28 @@ class ClosedLoopResult:
         sig = {n: np.asarray(v)[keep] for n, v in self.signals.items()}
         return ClosedLoopResult(self.t[keep], sig, self.status, self.message, info)
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write atomically (a temporary file renamed into place), block by block."""
+    def to_csv(self, path: str | Path, progress: Callable[[float], None] | None = None) -> Path:
+        """Write atomically (a temporary file renamed into place), block by block;
+        ``progress``: called with the fraction of the rows written after each block."""
         path = Path(path)
+        rows = 2_000 if progress is not None else 20_000
+        total = max(len(self.t), 1)
+        done = 0
         with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(self.columns())
             if self.rows is not None and self._on_disk():
-                for _, block in self.rows.blocks(20_000):
-                    w.writerows(block.tolist())
+                blocks: Iterator[np.ndarray] = (block for _, block in self.rows.blocks(rows))
             else:
-                for start in range(0, len(self.t), 20_000):
-                    sl = slice(start, start + 20_000)
-                    w.writerows(
-                        np.column_stack([self.t[sl], *(v[sl] for v in self.signals.values())]).tolist()
-                    )
+                blocks = (
+                    np.column_stack([self.t[sl], *(v[sl] for v in self.signals.values())])
+                    for sl in (slice(a, a + rows) for a in range(0, len(self.t), rows))
+                )
+            for block in blocks:
+                w.writerows(block.tolist())
+                done += len(block)
+                if progress is not None:
+                    progress(done / total)
         return path
 
 
