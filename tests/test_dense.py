@@ -162,6 +162,28 @@ def test_dense_run_errors() -> None:
         r.simulate(np.zeros(3), np.zeros(3), 20.0, 0.01, f_ext=[0, 0, -50.0])
 
 
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (IntegratorSettings(rtol=1e-12, atol=1e-14, max_substeps=3), r"more than 3 substeps"),
+        (IntegratorSettings(rtol=1e-12, atol=1e-14, h_min=1e-3), r"substep fell below h_min = 0\.001 s"),
+    ],
+    ids=["max_substeps", "h_min"],
+)
+def test_dense_loops_fail_alike(settings: IntegratorSettings, message: str) -> None:
+    """softfmu_dense (C) and the Python loop give up at the same substep with the same message
+    (the substep tried and its error norm are part of it)."""
+    r = robot(1, "c", Robot3DParams.uniform(1))
+    errors = []
+    for driver in (r.kernels.driver(), None):
+        ks = [r.kernels["step"].clone(), r.kernels["step_dopri5"].clone()]
+        x0, u, t = np.r_[0.5, 0.2, 0.0, 1.0, 1.0, 0.0], np.zeros(r.nu_total), np.array([0.1])
+        with pytest.raises(StateError, match=message) as info:
+            dense.run(*ks, r.p, x0, u, t, settings, "ros34pw2", r.check_domain, r.domain_lower(), driver)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1]
+
+
 def test_peer_benchmark_is_skipped_without_soromox(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
     """`softfmu bench --peers` installs nothing: without a Python that imports soromox it says
     so and succeeds."""

@@ -74,6 +74,19 @@ static int out_of_domain(const sf_settings *s, const double *lower, const double
     return 1;
 }
 
+/* After a rejected substep h_try of error norm e (h: the smaller substep proposed for the retry):
+ * whether h fell below h_min; if so the failure is recorded in io (io[0] = h, io[2] = h_try,
+ * io[3] = e). */
+static int below_h_min(const sf_settings *s, double h, double h_try, double e, double *io)
+{
+    if (!(h < s->h_min))
+        return 0;
+    io[0] = h;
+    io[2] = h_try;
+    io[3] = e;
+    return 1;
+}
+
 /* The standard controller after an accepted substep h_try of error norm e (the interval's last
  * substep, shortened to land on its end, keeps the larger of h and the proposal). */
 static double next_after_accepted(double e, double exponent, double h, double h_try, int last)
@@ -146,12 +159,8 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
         } else {
             stats[1] += 1;
             h = next_after_rejected(e, exponent, h_try);
-            if (h < s->h_min) {
-                io[0] = h;
-                io[2] = h_try;
-                io[3] = e;
+            if (below_h_min(s, h, h_try, e, io))
                 return SF_H_MIN;
-            }
         }
         h = fmin(h, s->h_max);
     }
@@ -287,12 +296,8 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
             stats[1] += 1;
             const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
             h = next_after_rejected(e, exponent, h_try);
-            if (h < s->h_min) {
-                io[0] = h;
-                io[2] = h_try;
-                io[3] = e;
+            if (below_h_min(s, h, h_try, e, io))
                 return SF_H_MIN;
-            }
         }
         h = fmin(h, s->h_max);
     }
