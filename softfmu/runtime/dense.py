@@ -35,6 +35,7 @@ from .integrator import (
     IntegratorSettings,
     IntegratorStats,
     _below_h_min,
+    _next_substep,
     _too_many,
     c_settings,
 )
@@ -170,10 +171,7 @@ def _run_python(run: _Inputs) -> DenseResult:
 
     while t < T:
         n_since += 1
-        if n_since > s.max_substeps:
-            raise _too_many(s, T, h)
-        last = h >= (T - t) * (1 - 1e-12)
-        h_try = (T - t) if last else h
+        last, h_try = _next_substep(s, n_since, T - t, h, T)
         k = dp if use_dp else ros
         assert k is not None
         call(k, x, h_try)

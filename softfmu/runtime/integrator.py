@@ -97,6 +97,19 @@ _EXPONENT = -1.0 / 3.0  # 1/(embedded order + 1)
 _JUMP_GROWTH = 1.25
 
 
+def _next_substep(
+    s: IntegratorSettings, n_sub: int, left: float, h: float, span: float
+) -> tuple[bool, float]:
+    """The head of a substep in both Python loops (this module's and :mod:`.dense`'s, as in
+    advance.c): raises when ``n_sub`` (the substeps counted so far, this one included) exceeds
+    max_substeps (``span``: the interval the message names); else (last, h_try): whether the
+    proposal h reaches the end, ``left`` away (then the substep lands on it), and the substep."""
+    if n_sub > s.max_substeps:
+        raise _too_many(s, span, h)
+    last = h >= left * (1 - 1e-12)
+    return last, (left if last else h)
+
+
 @dataclass
 class IntegratorStats:
     accepted: int = 0
@@ -249,10 +262,7 @@ class Integrator:
         nq = xk.size // 2
         while done < H:
             n_sub += 1
-            if n_sub > s.max_substeps:
-                raise _too_many(s, H, h)
-            last = h >= (H - done) * (1 - 1e-12)
-            h_try = (H - done) if last else h
+            last, h_try = _next_substep(s, n_sub, H - done, h, H)
             self._x[:] = xk
             self._h[0] = h_try
             self._step.eval()
