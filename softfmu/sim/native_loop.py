@@ -90,8 +90,25 @@ def _library() -> Any:
     return fn
 
 
-def _kernel_ref(f: CFunction) -> driver.KernelRef:
-    return driver.KernelRef(*f.pointers)
+def _record(cls: type[ctypes.Structure], **values: Any) -> Any:
+    """The record ``cls`` of loop.c from its fields by name (all of them): a pointer field takes
+    an array (its data; the array must outlive the record) or a ctypes object (its address), a
+    kernel field a :class:`CFunction` (its :class:`driver.KernelRef`), a number itself."""
+    kinds = {f[0]: f[1] for f in cls._fields_}
+    if values.keys() != kinds.keys():
+        raise TypeError(f"{cls.__name__}: fields missing or unknown: {sorted(kinds.keys() ^ values.keys())}")
+    return cls(**{name: _field(kinds[name], v) for name, v in values.items()})
+
+
+def _field(kind: Any, v: Any) -> Any:
+    if kind is _ptr:
+        if isinstance(v, np.ndarray):
+            assert v.flags.c_contiguous
+            return v.ctypes.data
+        return ctypes.addressof(v)
+    if kind is driver.KernelRef:
+        return driver.KernelRef(*v.pointers)
+    return v
 
 
 def applies(plant: Plant, controller: Any) -> bool:
@@ -141,22 +158,23 @@ class NativeLoop:
         self._tau, self._e = np.zeros(nu), np.zeros(nc)
         self._rows = np.zeros((-(-BLOCK // every) + 1, width))
         self._n_rows = np.zeros(1, dtype=np.int64)
-        a = lambda arr: arr.ctypes.data  # noqa: E731
         law = controller._law
         assert isinstance(law, CFunction) and isinstance(integ._step, CFunction)
-        self._p = _PlantC(
-            _kernel_ref(integ._step), ctypes.addressof(native._settings), a(native._lower),
-            a(self._x), a(self._y), a(self._noise_scale), a(self._f_dist),
-            float(plant.disturbance.start), a(self._u_prev), a(self._scal), a(self._stats),
-            ctypes.addressof(self._rng), a(self._work), n, nu, model.n_ext,
+        self._p = _record(
+            _PlantC, step=integ._step, settings=native._settings, lower=native._lower, x=self._x,
+            y=self._y, noise_scale=self._noise_scale, f_dist=self._f_dist,
+            dist_start=float(plant.disturbance.start), u_prev=self._u_prev, scal=self._scal,
+            stats=self._stats, rng=self._rng, work=self._work, n=n, nu=nu, n_ext=model.n_ext,
         )  # fmt: skip
         out = law.outputs  # v, Yᵀσ, A, σ
-        self._c = _ControllerC(
-            _kernel_ref(law), a(controller._signals), a(controller._pi_in), a(out[0]), a(out[1]),
-            a(out[2]), a(out[3]), a(self._pi_hat), a(self._Y_sigma), a(self._h_K_pi), act.eps,
-            act.mu_max, a(self._act_work), nc, nu, npi,
+        self._c = _record(
+            _ControllerC, law=law, sig=controller._signals, pi_in=controller._pi_in, v=out[0],
+            Ysig=out[1], A=out[2], sigma=out[3], pi_hat=self._pi_hat, Y_sigma=self._Y_sigma,
+            h_K_pi=self._h_K_pi, eps=act.eps, mu_max=act.mu_max, act_work=self._act_work, nc=nc,
+            nu=nu, n_pi=npi,
         )  # fmt: skip
         self._head = (ctypes.addressof(self._p), ctypes.addressof(self._c))
+        a = lambda arr: arr.ctypes.data  # noqa: E731
         self._tail = (a(self._tau), a(self._e), a(self._rows), width, a(self._n_rows))
 
     def run(
