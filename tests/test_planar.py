@@ -9,6 +9,7 @@ from scipy.integrate import solve_ivp
 
 from softfmu import IntegratorSettings, ParameterError, PlanarParams, PlanarPCC
 
+from ._helpers import random_planar_params
 from .conftest import Bdot, model
 
 NS = [1, 2, 4]
@@ -16,16 +17,6 @@ NS = [1, 2, 4]
 
 def planar(n: int, backend: str = "casadi", params: PlanarParams | None = None) -> PlanarPCC:
     return model("planar", n, backend, params)  # type: ignore[no-any-return]
-
-
-def random_params(n: int, rng: np.random.Generator) -> PlanarParams:
-    return PlanarParams(
-        m=rng.uniform(0.005, 0.02, n),
-        L0=rng.uniform(0.05, 0.15, n),
-        k=rng.uniform(0.5, 2.0, n),
-        beta=rng.uniform(0.05, 0.2, n),
-        g=rng.normal(size=2) * 5,
-    )
 
 
 def arc_end(theta: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +42,7 @@ def random_state(n: int, rng: np.random.Generator, scale: float = 1.5) -> tuple[
 @pytest.mark.parametrize("n", NS)
 def test_tip_frame_equals_arc_end_for_any_theta(n: int) -> None:
     rng = np.random.default_rng(100 + n)
-    p = random_params(n, rng)
+    p = random_planar_params(n, rng)
     r = planar(n, params=p)
     cases = [np.zeros(n), np.full(n, 1e-9), rng.uniform(-7, 7, n), np.full(n, 2 * np.pi)]
     cases += [rng.uniform(-3, 3, n) for _ in range(5)]
@@ -78,7 +69,7 @@ def test_hangs_along_gravity_and_bends_counter_clockwise() -> None:
 @pytest.mark.parametrize("n", NS)
 def test_B_symmetric_positive_definite(n: int) -> None:
     rng = np.random.default_rng(110 + n)
-    r = planar(n, params=random_params(n, rng))
+    r = planar(n, params=random_planar_params(n, rng))
     for scale in (0.0, 1e-8, 1.0, 3.0, 7.0):
         B = r.B(random_state(n, rng, max(scale, 1e-30))[0])
         assert np.abs(B - B.T).max() <= 1e-15 * np.abs(B).max()
@@ -94,7 +85,7 @@ def test_B_at_straight_configuration_scenario_values() -> None:
 @pytest.mark.parametrize("n", NS)
 def test_Bdot_minus_2C_is_skew_for_any_sigma(n: int) -> None:
     rng = np.random.default_rng(120 + n)
-    r = planar(n, params=random_params(n, rng))
+    r = planar(n, params=random_planar_params(n, rng))
     for _ in range(3):
         q, qd = random_state(n, rng)
         B_dot = Bdot(r, q, qd)
@@ -110,7 +101,7 @@ def test_Bdot_minus_2C_is_skew_for_any_sigma(n: int) -> None:
 @pytest.mark.parametrize("n", NS)
 def test_fast_velocity_term_and_gravity(n: int) -> None:
     rng = np.random.default_rng(130 + n)
-    r = planar(n, params=random_params(n, rng))
+    r = planar(n, params=random_planar_params(n, rng))
     q, qd = random_state(n, rng)
     T = r.terms(q, qd)
     assert np.abs(T["Cqd"] - r.C(q, qd) @ qd).max() < 1e-12 * max(1e-6, np.abs(T["Cqd"]).max())
@@ -126,7 +117,7 @@ def test_fast_velocity_term_and_gravity(n: int) -> None:
 def test_power_balance(n: int) -> None:
     """dE/dt = q̇ᵀ(A τ + J_tipᵀ f − D q̇) at random states and inputs."""
     rng = np.random.default_rng(140 + n)
-    r = planar(n, params=random_params(n, rng))
+    r = planar(n, params=random_planar_params(n, rng))
     for _ in range(3):
         q, qd = random_state(n, rng)
         tau, f = 0.01 * rng.normal(size=n), 0.1 * rng.normal(size=2 * n)
@@ -160,7 +151,7 @@ def test_energy_conserved_without_damping() -> None:
 def test_chain_formulation_equals_direct(n: int) -> None:
     """Eqs. (4)–(5) through the 4n-joint R-P-P-R chain give the direct model's terms."""
     rng = np.random.default_rng(150 + n)
-    r = planar(n, params=random_params(n, rng))
+    r = planar(n, params=random_planar_params(n, rng))
     for scale in (0.0, 1e-7, 1.0, 4.0):
         q, qd = random_state(n, rng, max(scale, 1e-30))
         direct, chain = r.terms(q, qd), r.chain_terms(q, qd)
@@ -186,7 +177,7 @@ def test_no_nan_at_or_near_straight_and_continuous() -> None:
 @pytest.mark.parametrize("n", [1, 4])
 def test_compiled_equals_fallback(n: int) -> None:
     rng = np.random.default_rng(170 + n)
-    p = random_params(n, rng)
+    p = random_planar_params(n, rng)
     rc, rv = planar(n, "c", p), planar(n, "casadi", p)
     assert rc.kernels["dyn"].backend == "c" and rv.kernels["dyn"].backend == "casadi"
     for scale in (0.0, 1e-7, 1.0, 3.0):

@@ -6,7 +6,6 @@ inertia and with point masses.  Both are evaluated by CasADi's VM (nothing compi
 from __future__ import annotations
 
 import functools
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -15,6 +14,7 @@ import pytest
 from softfmu.params import Robot3DParams
 from softfmu.symbolic import kernels, recursive3d, robot3d
 
+from ._helpers import assert_steps_equal, assert_terms_equal, rel
 from .conftest import random_params
 
 TOL = 1e-12
@@ -29,13 +29,6 @@ def formulations(n: int, split: bool = False) -> tuple[dict[str, ca.Function], d
     terms, forward, solver = recursive3d.model_terms(mech, n, split)
     new = kernels.build(mech, f"recursive_n{n}", terms, forward, solver)
     return oracle, new
-
-
-def _rel(a: Any, b: Any) -> float:
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if a.shape != b.shape:  # a CasADi column against a flat array
-        a, b = a.ravel(), b.ravel()
-    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
 
 
 def _states(n: int, rng: np.random.Generator) -> list[tuple[str, Robot3DParams, np.ndarray, np.ndarray]]:
@@ -71,12 +64,7 @@ def _check(n: int, split: bool = False) -> None:
         u = rng.normal(size=6 * n)
         x = np.r_[q, qd]
         where = f"n={n}, {label}"
-        names = oracle["terms"].name_out()
-        for a, b, name in zip(oracle["terms"](q, qd, p), new["terms"](q, qd, p), names, strict=True):
-            assert _rel(b, a) <= TOL, f"{name}: {where}: {_rel(b, a):.2e}"
-        for a, b, name in zip(oracle["energy"](x, p), new["energy"](x, p), ("T", "U_g", "U_e"), strict=True):
-            assert _rel(b, a) <= TOL, f"{name}: {where}"
-        assert _rel(new["C"](q, qd, p), oracle["C"](q, qd, p)) <= TOL, f"C: {where}"
+        assert_terms_equal(oracle, new, q, qd, p, TOL, where)
         B = np.asarray(oracle["terms"](q, qd, p)[0])
         if np.linalg.cond(B) > 1e8:
             # straight point-mass chains of n ≥ 5 reach cond(B) ≈ 1e10: neither solve keeps 8
@@ -95,13 +83,8 @@ def _check(n: int, split: bool = False) -> None:
         B_dq = B @ (qdd_n - qdd_o)
         scale = np.abs(B).max() * np.abs(qdd_o).max() if points else np.abs(B @ qdd_o).max()
         assert np.abs(B_dq).max() <= TOL * scale, f"dyn: {where}"
-        assert _rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {_rel(qdd_n, qdd_o):.2e}"
-        for h in (1e-4, 1e-2):
-            xo, eo, fo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
-            xn, en, fn = (np.asarray(v).ravel() for v in new["step"](x, u, p, h))
-            assert _rel(xn, xo) <= solve_tol, f"step x_new, h={h}: {where}: {_rel(xn, xo):.2e}"
-            assert np.abs(en - eo).max() <= solve_tol * np.abs(xo).max(), f"step err, h={h}: {where}"
-            assert _rel(fn, fo) <= solve_tol, f"step f0, h={h}: {where}: {_rel(fn, fo):.2e}"
+        assert rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {rel(qdd_n, qdd_o):.2e}"
+        assert_steps_equal(oracle, new, x, u, p, (1e-4, 1e-2), solve_tol, where)
 
 
 @pytest.mark.parametrize("split", [False, True])
@@ -135,7 +118,7 @@ def test_mass_solver_solves_shifted_mass_matrix() -> None:
         Fv, B = fac(q, arm, p)
         rhs = rng.normal(size=3 * n)
         ref = np.linalg.solve(np.asarray(B) + np.diag(arm), rhs)
-        assert _rel(solve(Fv, rhs), ref) <= 1e-13
+        assert rel(solve(Fv, rhs), ref) <= 1e-13
     assert recursive3d.FACTOR_PER_SEGMENT * n == F.numel()
 
 
@@ -152,7 +135,7 @@ def test_inverse_dynamics_inverts_forward_dynamics() -> None:
     rng = np.random.default_rng(3)
     args = [rng.uniform(-1, 1, 3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n), rng.normal(size=3 * n)]
     args += [rng.uniform(0.5, 1.5, n), rng.uniform(0.5, 2, n), rng.uniform(0.02, 0.2, n), rng.normal(size=3)]
-    assert _rel(f(*args), args[2]) <= 1e-13
+    assert rel(f(*args), args[2]) <= 1e-13
 
 
 @pytest.mark.slow
@@ -181,10 +164,10 @@ def test_split_equals_inlined_at_sixteen_segments() -> None:
             q[0::3] = q[1::3] = 0.0
         xv, uv = np.r_[q, rng.normal(size=3 * n)], rng.normal(size=6 * n)
         p = random_params(n, rng).vector()
-        assert _rel(dyn(xv, uv, p), inlined(xv, uv, p)) <= TOL
+        assert rel(dyn(xv, uv, p), inlined(xv, uv, p)) <= TOL
         a, rhs = rng.uniform(0, 1, 3 * n), rng.normal(size=3 * n)
         ref = np.linalg.solve(np.asarray(B(q, p)) + np.diag(a), rhs)
-        assert _rel(solve(xv, uv, p, a, rhs), ref) <= 1e-12
+        assert rel(solve(xv, uv, p, a, rhs), ref) <= 1e-12
 
 
 def test_build_segments_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:

@@ -6,7 +6,6 @@ same robot (kind ``planar_lagrangian``): every model function at random states, 
 from __future__ import annotations
 
 import functools
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -14,6 +13,8 @@ import pytest
 
 from softfmu.params import PlanarParams
 from softfmu.symbolic import recursive3d, recursive_planar, registry
+
+from ._helpers import assert_steps_equal, assert_terms_equal, random_planar_params, rel
 
 TOL = 1e-12
 
@@ -25,21 +26,6 @@ def formulations(n: int) -> tuple[dict[str, ca.Function], dict[str, ca.Function]
     new = registry.BUILDERS["planar_recursive"](n)
     assert isinstance(oracle, dict) and isinstance(new, dict)
     return oracle, new
-
-
-def _rel(a: Any, b: Any) -> float:
-    a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
-    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
-
-
-def _params(n: int, rng: np.random.Generator) -> PlanarParams:
-    return PlanarParams(
-        m=rng.uniform(0.005, 0.02, n),
-        L0=rng.uniform(0.05, 0.15, n),
-        k=rng.uniform(0.5, 2.0, n),
-        beta=rng.uniform(0.05, 0.2, n),
-        g=rng.normal(size=2) * 5,
-    )
 
 
 def _states(n: int, rng: np.random.Generator) -> list[tuple[str, np.ndarray]]:
@@ -54,17 +40,12 @@ def _check(n: int) -> None:
     oracle, new = formulations(n)
     rng = np.random.default_rng(200 + n)
     for label, q in _states(n, rng):
-        p = _params(n, rng).vector()
+        p = random_planar_params(n, rng).vector()
         qd = rng.normal(size=n)
         u = 0.01 * rng.normal(size=3 * n)  # τ [N·m] and tip forces [N] on 5–20 g segments
         x = np.r_[q, qd]
         where = f"n={n}, {label}"
-        names = oracle["terms"].name_out()
-        for a, b, name in zip(oracle["terms"](q, qd, p), new["terms"](q, qd, p), names, strict=True):
-            assert _rel(b, a) <= TOL, f"{name}: {where}: {_rel(b, a):.2e}"
-        for a, b, name in zip(oracle["energy"](x, p), new["energy"](x, p), ("T", "U_g", "U_e"), strict=True):
-            assert _rel(b, a) <= TOL, f"{name}: {where}: {_rel(b, a):.2e}"
-        assert _rel(new["C"](q, qd, p), oracle["C"](q, qd, p)) <= TOL, f"C: {where}"
+        assert_terms_equal(oracle, new, q, qd, p, TOL, where)
         # q̈ and the step are solves: either formulation is good to ~ε cond(B) (the point-mass
         # chain reaches cond(B) ≈ 1e6 at n = 8); the backward error B Δq̈ is held to 1e-12
         B = np.asarray(oracle["terms"](q, qd, p)[0])
@@ -74,26 +55,22 @@ def _check(n: int) -> None:
         assert np.abs(B @ (qdd_n - qdd_o)).max() <= TOL * np.abs(B).max() * np.abs(qdd_o).max(), (
             f"dyn: {where}"
         )
-        assert _rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {_rel(qdd_n, qdd_o):.2e}"
-        for h in (1e-5, 1e-3):  # the planar robot takes substeps of 25–100 µs (docs/numerics.md)
-            xo, eo, fo = (np.asarray(v).ravel() for v in oracle["step"](x, u, p, h))
-            xn, en, fn = (np.asarray(v).ravel() for v in new["step"](x, u, p, h))
-            assert _rel(xn, xo) <= solve_tol, f"step x_new, h={h}: {where}: {_rel(xn, xo):.2e}"
-            assert np.abs(en - eo).max() <= solve_tol * np.abs(xo).max(), f"step err, h={h}: {where}"
-            assert _rel(fn, fo) <= solve_tol, f"step f0, h={h}: {where}: {_rel(fn, fo):.2e}"
+        assert rel(qdd_n, qdd_o) <= solve_tol, f"dyn: {where}: {rel(qdd_n, qdd_o):.2e}"
+        # the planar robot takes substeps of 25–100 µs (docs/numerics.md)
+        assert_steps_equal(oracle, new, x, u, p, (1e-5, 1e-3), solve_tol, where)
         # the explicit step within its stability bound: h |λ|max = 1 for the eigenvalues λ of
         # the linear part [[0, I], [−B⁻¹K, −B⁻¹D]] (stiff springs and dampers on light masses)
         K, D = (np.asarray(v) for v in oracle["terms"](q, qd, p)[5:7])
         W = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(B, K), -np.linalg.solve(B, D)]])
         h = 1.0 / np.abs(np.linalg.eigvals(W)).max()
         do, dn = oracle["step_dopri5"](x, u, p, h), new["step_dopri5"](x, u, p, h)
-        assert _rel(dn[0], do[0]) <= solve_tol, f"dopri5 x_new: {where}"
-        assert _rel(dn[2], do[2]) <= solve_tol, f"dopri5 dense: {where}"
+        assert rel(dn[0], do[0]) <= solve_tol, f"dopri5 x_new: {where}"
+        assert rel(dn[2], do[2]) <= solve_tol, f"dopri5 dense: {where}"
         err_scale = solve_tol * np.abs(np.asarray(do[0])).max()
         assert np.abs(np.asarray(dn[1]) - np.asarray(do[1])).max() <= err_scale, f"dopri5 err: {where}"
         # the stiffness test ‖k₇ − k₆‖² is a difference of stages ~1e4 times larger: its
         # rounding is relative to those
-        assert _rel(dn[3], do[3]) <= 1e-8, f"stiff: {where}: {_rel(dn[3], do[3]):.2e}"
+        assert rel(dn[3], do[3]) <= 1e-8, f"stiff: {where}: {rel(dn[3], do[3]):.2e}"
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
@@ -125,9 +102,9 @@ def test_compact_factorisation_solves_shifted_mass_matrix() -> None:
     fac = ca.Function("f", [q, a, p], [F])
     rng = np.random.default_rng(8)
     for q0 in (rng.uniform(-2, 2, n), np.zeros(n)):
-        pv = _params(n, rng).vector()
+        pv = random_planar_params(n, rng).vector()
         arm = rng.uniform(0, 2, n)
         rhs = rng.normal(size=n)
         B = np.asarray(oracle["terms"](q0, np.zeros(n), pv)[0])
         ref = np.linalg.solve(B + np.diag(arm), rhs)
-        assert _rel(solve(fac(q0, arm, pv), rhs, pv), ref) <= 1e-12
+        assert rel(solve(fac(q0, arm, pv), rhs, pv), ref) <= 1e-12

@@ -18,8 +18,8 @@ from softfmu import (
 )
 from softfmu.models.base import regressor_rank
 
+from ._helpers import random_planar_params
 from .conftest import model, random_params
-from .test_planar import random_params as planar_random_params
 
 
 def _pendulum_params(cls: type[ModelParams]) -> Callable[[int, np.random.Generator], ModelParams]:
@@ -38,7 +38,7 @@ def _pendulum_params(cls: type[ModelParams]) -> Callable[[int, np.random.Generat
 
 RANDOM_PARAMS: dict[str, Callable[[int, np.random.Generator], ModelParams]] = {
     "robot3d": random_params,
-    "planar": planar_random_params,
+    "planar": random_planar_params,
     "pendulum_pcc": _pendulum_params(PendulumParams),
     "pendulum_affine": _pendulum_params(AffinePendulumParams),
 }
