@@ -29,12 +29,13 @@ from .. import dopri5
 from ..errors import ParameterError, StateError
 from . import driver as native
 from .integrator import (
-    _FAC_MAX,
-    _FAC_MIN,
-    _SAFETY,
+    _EXPONENT,
     IntegratorSettings,
     IntegratorStats,
+    _after_accepted,
+    _after_rejected,
     _below_h_min,
+    _error_norm,
     _next_substep,
     _too_many,
     c_settings,
@@ -129,16 +130,6 @@ def _hermite(
     return (1.0 - th) * x0 + th * x1 + th * (th - 1.0) * cubic
 
 
-def _error_norm(s: IntegratorSettings, x: np.ndarray, x_new: np.ndarray, err: np.ndarray, h: float) -> float:
-    nq = x.size // 2
-    scale = s.atol + s.rtol * np.maximum(np.abs(x), np.abs(x_new))
-    r = err / scale
-    if s.velocity_error == "position":
-        r[nq:] = h * err[nq:] / scale[:nq]
-    e = math.sqrt(float(r @ r) / r.size)
-    return e if math.isfinite(e) else math.inf
-
-
 def _run_python(run: _Inputs) -> DenseResult:
     """The loop of ``softfmu_dense`` in Python (see advance.c for the algorithm; the bounds
     are left to ``run.check``)."""
@@ -183,6 +174,7 @@ def _run_python(run: _Inputs) -> DenseResult:
                 j += 1
             pending = None
         e = _error_norm(s, x, x_new, err, h_try)
+        exponent = -1.0 / 5.0 if k is dp else _EXPONENT  # 1/(embedded order + 1)
         if e <= 1.0:
             t_new = T if last else t + h_try
             if use_dp:
@@ -213,7 +205,6 @@ def _run_python(run: _Inputs) -> DenseResult:
                     nonstiff_count += 1
                     if nonstiff_count == dopri5.NONSTIFF_RESET:
                         stiff_count = 0
-            exponent = -1.0 / 5.0 if k is dp else -1.0 / 3.0
             x = x_new.copy()
             t = t_new
             stats.accepted += 1
@@ -223,15 +214,10 @@ def _run_python(run: _Inputs) -> DenseResult:
                 n_since = 0
             if check is not None:
                 check(x)
-            fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**exponent))
-            h = max(h, h_try * fac) if last else h_try * fac
+            h = _after_accepted(e, exponent, h, h_try, last)
         else:
             stats.rejected += 1
-            exponent = -1.0 / 5.0 if k is dp else -1.0 / 3.0
-            fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**exponent)
-            h = h_try * fac
-            if h < s.h_min:
-                raise _below_h_min(s, e)
+            h = _after_rejected(s, e, exponent, h_try)
         h = min(h, h_max)
     if pending is not None:
         call(ros, x, h)

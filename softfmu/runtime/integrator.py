@@ -110,6 +110,36 @@ def _next_substep(
     return last, (left if last else h)
 
 
+def _error_norm(s: IntegratorSettings, x: np.ndarray, x_new: np.ndarray, err: np.ndarray, h: float) -> float:
+    """The scaled RMS norm of a substep h's error estimate (inf if it is not finite: a
+    non-finite x_new enters the scale too); as error_norm of advance.c."""
+    nq = x.size // 2
+    scale = s.atol + s.rtol * np.maximum(np.abs(x), np.abs(x_new))
+    r = err / scale
+    if s.velocity_error == "position":
+        r[nq:] = h * err[nq:] / scale[:nq]
+    e = math.sqrt(float(r @ r) / r.size)
+    return e if math.isfinite(e) else math.inf
+
+
+def _after_accepted(e: float, exponent: float, h: float, h_try: float, last: bool) -> float:
+    """The next substep after an accepted h_try of error norm e (h: the proposal before it; a
+    last substep, shortened to land on the end, says nothing of the natural size: h is kept
+    when larger); as next_after_accepted of advance.c."""
+    fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**exponent))
+    return max(h, h_try * fac) if last else h_try * fac
+
+
+def _after_rejected(s: IntegratorSettings, e: float, exponent: float, h_try: float) -> float:
+    """The retry after a rejected h_try of error norm e (a non-finite norm shrinks it the most);
+    raises when it falls below h_min.  As next_after_rejected and below_h_min of advance.c."""
+    fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**exponent)
+    h = h_try * fac
+    if h < s.h_min:
+        raise _below_h_min(s, e)
+    return h
+
+
 @dataclass
 class IntegratorStats:
     accepted: int = 0
@@ -258,8 +288,6 @@ class Integrator:
         xk = np.array(x, dtype=float)
         first_accepted: float | None = None
         n_sub = 0
-        by_position = s.velocity_error == "position"
-        nq = xk.size // 2
         while done < H:
             n_sub += 1
             last, h_try = _next_substep(s, n_sub, H - done, h, H)
@@ -267,16 +295,7 @@ class Integrator:
             self._h[0] = h_try
             self._step.eval()
             x_new = self._x_new
-            r = self._err / (s.atol + s.rtol * np.maximum(np.abs(xk), np.abs(x_new)))
-            if by_position:
-                r[nq:] = (
-                    h_try
-                    * self._err[nq:]
-                    / (s.atol + s.rtol * np.maximum(np.abs(xk[:nq]), np.abs(x_new[:nq])))
-                )
-            e = math.sqrt(float(r @ r) / r.size)
-            if not math.isfinite(e):  # also catches a non-finite x_new (it enters the scale)
-                e = math.inf
+            e = _error_norm(s, xk, x_new, self._err, h_try)
             if e <= 1.0:
                 xk = x_new.copy()
                 done = H if last else done + h_try
@@ -285,15 +304,10 @@ class Integrator:
                     first_accepted = h_try
                 if self._check is not None:
                     self._check(xk)
-                fac = _FAC_MAX if e == 0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * e**_EXPONENT))
-                # a truncated final substep says nothing about the natural size: keep h
-                h = max(h, h_try * fac) if last else h_try * fac
+                h = _after_accepted(e, _EXPONENT, h, h_try, last)
             else:
                 self.stats.rejected += 1
-                fac = _FAC_MIN if not math.isfinite(e) else max(_FAC_MIN, _SAFETY * e**_EXPONENT)
-                h = h_try * fac
-                if h < s.h_min:
-                    raise _below_h_min(s, e)
+                h = _after_rejected(s, e, _EXPONENT, h_try)
             h = min(h, s.h_max or math.inf)
         self._h_next = h
         if jumped:
