@@ -48,6 +48,23 @@ static double error_norm(const sf_settings *s, const double *x, const double *x_
     return isfinite(e) ? e : INFINITY;
 }
 
+/* The head of a substep (n_sub: the substeps counted, this one included; left: what remains of
+ * the span): 0 when n_sub exceeds max_substeps (the failure recorded in io: io[0] = io[2] = h);
+ * else 1 with *last, whether the proposal h reaches the end (then the substep lands on it), and
+ * *h_try, the substep. */
+static int next_substep(const sf_settings *s, sf_int n_sub, double left, double h, int *last, double *h_try,
+                        double *io)
+{
+    if (n_sub > s->max_substeps) {
+        io[0] = h;
+        io[2] = h;
+        return 0;
+    }
+    *last = h >= left * (1 - 1e-12);
+    *h_try = *last ? left : h;
+    return 1;
+}
+
 /* The first entry of x at or below its lower bound, or -1 (none, or no bounds). */
 static sf_int below_lower(const sf_settings *s, const double *lower, const double *x)
 {
@@ -131,13 +148,10 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
     sf_int n_sub = 0;
     io[1] = NAN;
     while (done < H) {
-        if (++n_sub > s->max_substeps) {
-            io[0] = h;
-            io[2] = h;
+        int last;
+        double h_try;
+        if (!next_substep(s, ++n_sub, H - done, h, &last, &h_try, io))
             return SF_TOO_MANY;
-        }
-        const int last = h >= (H - done) * (1 - 1e-12);
-        const double h_try = last ? (H - done) : h;
         memcpy(x_in, x, (size_t)nx * sizeof(double));
         h_in[0] = h_try;
         if (step(arg, res, iw, w, 0) != 0) {
@@ -222,13 +236,10 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
     io[1] = NAN;
     io[5] = 0.0;
     while (t < T) {
-        if (++n_since > s->max_substeps) {
-            io[0] = h;
-            io[2] = h;
+        int last;
+        double h_try;
+        if (!next_substep(s, ++n_since, T - t, h, &last, &h_try, io))
             return SF_TOO_MANY;
-        }
-        const int last = h >= (T - t) * (1 - 1e-12);
-        const double h_try = last ? (T - t) : h;
         const sf_kernel_ref *k = use_dp ? dp : ros;
         if (call(k, nx, x, h_try) != 0) {
             io[2] = h_try;
@@ -242,6 +253,7 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
             stats[2] = j;
         }
         const double e = error_norm(s, x, x_new, k->res[1], h_try);
+        const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0; /* 1/(embedded order + 1) */
         if (e <= 1.0) {
             const double t_new = last ? T : t + h_try;
             if (use_dp) {
@@ -280,7 +292,6 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
                     stiff_count = 0;
                 }
             }
-            const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
             memcpy(x, x_new, (size_t)nx * sizeof(double));
             t = t_new;
             io[5] = t;
@@ -294,7 +305,6 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
             h = next_after_accepted(e, exponent, h, h_try, last);
         } else {
             stats[1] += 1;
-            const double exponent = k == dp ? -1.0 / 5.0 : -1.0 / 3.0;
             h = next_after_rejected(e, exponent, h_try);
             if (below_h_min(s, h, h_try, e, io))
                 return SF_H_MIN;
