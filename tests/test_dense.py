@@ -184,6 +184,27 @@ def test_dense_loops_fail_alike(settings: IntegratorSettings, message: str) -> N
     assert errors[0] == errors[1]
 
 
+def test_compiled_loops_word_a_domain_bound_without_check() -> None:
+    """With lower bounds but no check to word the violation, both C loops (softfmu_advance and
+    softfmu_dense) name the entry, its value and its bound."""
+    from softfmu.runtime.integrator import Integrator
+
+    r = robot(1, "c", Robot3DParams.uniform(1, g=(0, 0, 0)))
+    lower = np.r_[-np.inf, -np.inf, -0.01, np.full(3, -np.inf)]  # δL > −1 cm
+    u = np.r_[np.zeros(3), 0, 0, -50.0]
+    message = r"^State entry 3 left the domain \(x = -0\.01\d* <= -0\.01\)\.$"
+    integ = Integrator(r.kernels["step"].clone(), r.p, None, None, lower, r.kernels.driver())
+    assert integ.native
+    x = np.zeros(6)
+    with pytest.raises(StateError, match=message):
+        for _ in range(100):
+            x = integ.advance(x, u, 1e-2)
+    ks = [r.kernels["step"].clone(), r.kernels["step_dopri5"].clone()]
+    with pytest.raises(StateError, match=message):
+        t = np.array([1.0])
+        dense.run(*ks, r.p, np.zeros(6), u, t, None, "ros34pw2", None, lower, r.kernels.driver())
+
+
 def test_peer_benchmark_is_skipped_without_soromox(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
     """`softfmu bench --peers` installs nothing: without a Python that imports soromox it says
     so and succeeds."""

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import dopri5
-from ..errors import ParameterError, StateError
+from ..errors import ParameterError
 from . import driver as native
 from .integrator import (
     _EXPONENT,
@@ -34,11 +34,10 @@ from .integrator import (
     IntegratorStats,
     _after_accepted,
     _after_rejected,
-    _below_h_min,
     _error_norm,
     _next_substep,
-    _too_many,
     c_settings,
+    native_failure,
 )
 from .kernel import CFunction, Function
 
@@ -257,14 +256,4 @@ def _run_c(lib: ctypes.CDLL, run: _Inputs) -> DenseResult:
     stats = IntegratorStats(int(st[0]), int(st[1]))
     if status == native.OK:
         return DenseResult(rows, stats, None if math.isnan(io[1]) else float(io[1]))
-    T = float(t_out[-1])
-    if status == native.TOO_MANY:
-        raise _too_many(s, T, float(io[2]))
-    if status == native.H_MIN:
-        raise _below_h_min(s, float(io[3]))
-    if status == native.DOMAIN:
-        if run.check is not None:
-            run.check(x.copy())
-        i = int(io[4])
-        raise StateError(f"State entry {i + 1} left the domain (x = {x[i]:g} <= {low[i]:g}).")
-    raise StateError("A compiled step kernel failed.")
+    raise native_failure(status, s, float(t_out[-1]), io, x, low, run.check, "A compiled step kernel failed.")

@@ -345,16 +345,38 @@ class _NativeLoop:
         integ.stats.rejected += int(st[1])
         if status == native.OK:
             return self._x.copy(), float(io[1]), float(io[0])
-        s = integ.settings
-        if status == native.TOO_MANY:
-            raise _too_many(s, H, float(io[2]))
-        if status == native.H_MIN:
-            raise _below_h_min(s, float(io[3]))
-        if status == native.DOMAIN:
-            if integ._check is not None:
-                integ._check(self._x.copy())
-            i = int(io[4])
-            raise StateError(
-                f"State entry {i + 1} left the domain (x = {self._x[i]:g} <= {self._lower[i]:g})."
-            )
-        raise StateError(f"The compiled function {self._step.sig.name} failed.")
+        raise native_failure(
+            status,
+            integ.settings,
+            H,
+            io,
+            self._x,
+            self._lower,
+            integ._check,
+            f"The compiled function {self._step.sig.name} failed.",
+        )
+
+
+def native_failure(
+    status: int,
+    s: IntegratorSettings,
+    span: float,
+    io: np.ndarray,
+    x: np.ndarray,
+    lower: np.ndarray,
+    check: Callable[[np.ndarray], None] | None,
+    kernel_failed: str,
+) -> StateError:
+    """The error of a failed C loop (softfmu_advance, softfmu_dense): ``status`` its SF_* code,
+    io and x (the last accepted state) as it left them, span the interval or run [s];
+    ``check`` words a domain violation when given, ``kernel_failed`` is the SF_KERNEL message."""
+    if status == native.TOO_MANY:
+        return _too_many(s, span, float(io[2]))
+    if status == native.H_MIN:
+        return _below_h_min(s, float(io[3]))
+    if status == native.DOMAIN:
+        if check is not None:
+            check(x.copy())
+        i = int(io[4])
+        return StateError(f"State entry {i + 1} left the domain (x = {x[i]:g} <= {lower[i]:g}).")
+    return StateError(kernel_failed)
