@@ -119,6 +119,27 @@ static double next_after_rejected(double e, double exponent, double h_try)
     return h_try * fac;
 }
 
+/* The end of a substep h_try of error norm e, x its end state if accepted (*h: the proposal it
+ * was taken with): counts it, checks the domain (accepted) or h_min (rejected) and sets *h to
+ * the next substep, at most h_max.  SF_OK, or the failure (recorded in io). */
+static int end_substep(const sf_settings *s, const double *lower, const double *x, double e, double exponent,
+                       double h_try, int last, double *h, double *io, sf_int *stats)
+{
+    if (e <= 1.0) {
+        stats[0] += 1;
+        if (out_of_domain(s, lower, x, *h, h_try, io))
+            return SF_DOMAIN;
+        *h = next_after_accepted(e, exponent, *h, h_try, last);
+    } else {
+        stats[1] += 1;
+        *h = next_after_rejected(e, exponent, h_try);
+        if (below_h_min(s, *h, h_try, e, io))
+            return SF_H_MIN;
+    }
+    *h = fmin(*h, s->h_max);
+    return SF_OK;
+}
+
 #define JUMP_GROWTH 1.25 /* = runtime.integrator._JUMP_GROWTH */
 
 double softfmu_first_substep(double H, double h_next, double h_max, int jumped, double h_jump)
@@ -162,21 +183,14 @@ int softfmu_advance(sf_kernel step, const double **arg, double **res, sf_int *iw
         if (e <= 1.0) {
             memcpy(x, x_new, (size_t)nx * sizeof(double));
             done = last ? H : done + h_try;
-            stats[0] += 1;
             if (isnan(first)) {
                 first = h_try;
                 io[1] = first;
             }
-            if (out_of_domain(s, lower, x, h, h_try, io))
-                return SF_DOMAIN;
-            h = next_after_accepted(e, exponent, h, h_try, last);
-        } else {
-            stats[1] += 1;
-            h = next_after_rejected(e, exponent, h_try);
-            if (below_h_min(s, h, h_try, e, io))
-                return SF_H_MIN;
         }
-        h = fmin(h, s->h_max);
+        const int status = end_substep(s, lower, x, e, exponent, h_try, last, &h, io, stats);
+        if (status != SF_OK)
+            return status;
     }
     io[0] = h;
     return SF_OK;
@@ -295,21 +309,14 @@ int softfmu_dense(const sf_kernel_ref *ros, const sf_kernel_ref *dp, const sf_se
             memcpy(x, x_new, (size_t)nx * sizeof(double));
             t = t_new;
             io[5] = t;
-            stats[0] += 1;
             if (passed < n_out && t_out[passed] <= t) {
                 while (passed < n_out && t_out[passed] <= t) ++passed;
                 n_since = 0;
             }
-            if (out_of_domain(s, lower, x, h, h_try, io))
-                return SF_DOMAIN;
-            h = next_after_accepted(e, exponent, h, h_try, last);
-        } else {
-            stats[1] += 1;
-            h = next_after_rejected(e, exponent, h_try);
-            if (below_h_min(s, h, h_try, e, io))
-                return SF_H_MIN;
         }
-        h = fmin(h, s->h_max);
+        const int status = end_substep(s, lower, x, e, exponent, h_try, last, &h, io, stats);
+        if (status != SF_OK)
+            return status;
     }
     if (pending) { /* ẋ at the end: one more call (its step is not used) */
         if (call(ros, nx, x, h) != 0) {
