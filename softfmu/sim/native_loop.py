@@ -91,12 +91,11 @@ def _library() -> Any:
 
 
 def _record(cls: type[ctypes.Structure], **values: Any) -> Any:
-    """The record ``cls`` of loop.c from its fields by name (all of them): a pointer field takes
-    an array (its data; the array must outlive the record) or a ctypes object (its address), a
-    kernel field a :class:`CFunction` (its :class:`driver.KernelRef`), a number itself."""
+    """The record ``cls`` of loop.c from its fields by name (all of them, asserted): a pointer
+    field takes an array (its data; the array must outlive the record) or a ctypes object (its
+    address), a kernel field a :class:`CFunction` (its :class:`driver.KernelRef`), a number itself."""
     kinds = {f[0]: f[1] for f in cls._fields_}
-    if values.keys() != kinds.keys():
-        raise TypeError(f"{cls.__name__}: fields missing or unknown: {sorted(kinds.keys() ^ values.keys())}")
+    assert values.keys() == kinds.keys(), f"{cls.__name__}: {sorted(kinds.keys() ^ values.keys())}"
     return cls(**{name: _field(kinds[name], v) for name, v in values.items()})
 
 
