@@ -239,11 +239,17 @@ def _split_stage_functions(
     X, U, P, H = ca.MX.sym("x", 2 * n), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
     hg = H * tab.GAMMA
     k, d = solver.stiffness_damping(P)
-    qdd0, F = solver.start(X, U, P, hg * d + hg**2 * k)
-    start = ca.Function(f"{name}_step_start", [X, U, P, H], [qdd0, F])
+    arm = hg * d + hg**2 * k
+    qdd0, F = solver.start(X, U, P, arm)
+    # the stages' weights (hγD + h²γ²K, hγK) are formed once, in the start, and travel with F
+    Fw = ca.vertcat(F, arm, hg * k)
+    start = ca.Function(f"{name}_step_start", [X, U, P, H], [qdd0, Fw])
     dyn = ca.Function(f"{name}_step_dyn", [X, U, P], [solver.qdd(X, U, P)])
-    r, Fs = ca.MX.sym("r", 2 * n), ca.MX.sym("F", F.numel())
+    # F in the start's own sparsity (the solver may leave structural zeros out)
+    r, Fs = ca.MX.sym("r", 2 * n), ca.MX.sym("F", Fw.sparsity())
     rq, rv = r[:n], r[n:]
-    uv = hg * (rv - solver.solve(Fs, (hg * d + hg**2 * k) * rv + hg * (k * rq)))
+    nF = F.numel()
+    arm_s, hk_s = Fs[nF : nF + n], Fs[nF + n :]
+    uv = hg * (rv - solver.solve(Fs[:nF], arm_s * rv + hk_s * rq))
     stage = ca.Function(f"{name}_step_stage", [r, Fs, P, H], [ca.vertcat(hg * (rq + uv), uv)])
     return start, dyn, stage

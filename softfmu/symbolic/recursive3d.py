@@ -517,50 +517,85 @@ def _lmat(v: SX) -> list[list[SX]]:
     return [[v[0], SX(0), SX(0)], [v[1], v[2], SX(0)], [v[3], v[4], v[5]]]
 
 
+def _actuation(qj: SX, L0: SX) -> SX:
+    """A_i(q_i) of :func:`.pcc3d.actuation_block` on the segment's Stumpff family c_k(Δ²)
+    (sinc Δ = c_1, g(Δ) = c_3): written on the same family as :func:`_segment`'s, so that in
+    one function common subexpressions merge it with the kinematics' c_k."""
+    dx, dy = qj[0], qj[1]
+    L = L0 + qj[2]
+    cw = stumpff.Family("cw", dx**2 + dy**2, ca.vertcat(2 * dx, 2 * dy, 0), 7)
+    g, s1 = cw[3], cw[1]
+    A = ca.vertcat(
+        ca.horzcat(dx * dy * g, -(dx**2 * g + s1), dx * g * L),
+        ca.horzcat(dy**2 * g + s1, -dx * dy * g, dy * g * L),
+        ca.horzcat(0, 0, s1),
+    )
+    return stumpff.substitute([A], [cw])[0]
+
+
 def _segment_functions() -> dict[str, ca.Function]:
     """The per-segment steps of the recursions as SX functions, the same for every segment
     and every n: called from an MX graph, the generated code holds each once.  The chain's
     ends have their own versions, as the inlined recursion simplifies them: ``segment_base``
     (the first segment: its parent frame is the fixed base) and ``aba_back_tip``,
-    ``factor_tip`` (the last: nothing beyond it, IA = 0)."""
+    ``factor_tip`` (the last: nothing beyond it, IA = 0).
+
+    The segment's kinematics also give its generalised force A_i τ_i − K_i q_i − D_i q̇_i (on
+    the Stumpff functions it evaluates anyway), and the body's spatial inertia I_b passes
+    between the functions in its own sparsity (no densifying copy)."""
     sym = SX.sym
     R, o, w, v, qj, qdj = sym("R", 3, 3), sym("o", 3), sym("w", 3), sym("v", 3), sym("qj", 3), sym("qdj", 3)
     L0, m, inertia = sym("L0"), sym("m"), sym("I")
+    tau_j, k_j, beta_j = sym("tau", 3), sym("k", 3), sym("beta", 3)
+    gen = _actuation(qj, L0) @ tau_j - k_j * qj - beta_j * qdj
     cse = {"cse": True}
     fns: dict[str, ca.Function] = {}
     zero3 = SX.zeros(3)
+    # outputs with their structural zeros dropped (S_t: 15 of 18, I_b: 24 of 36), Dᵦ as its
+    # lower triangle: the per-segment functions exchange only the entries that can be nonzero
+    sparse = (0, 1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0)
+    patterns: list[ca.Sparsity] = []
     for key, parent, ins in (
         ("segment", (R, o, w, v), [R, o, w, v]),
         ("segment_base", (SX.eye(3), zero3, zero3, zero3), []),
     ):
         seg, w_new, v_new = _segment(*parent, qj, qdj, L0, m, inertia)
-        fns[key] = ca.Function(
-            f"sf_{key}",
-            [*ins, qj, qdj, L0, m, inertia],
-            [seg.IbSb, seg.Db, seg.bb, seg.ub, seg.St, seg.ct, seg.Ib, seg.tip, seg.R_tip, w_new, v_new],
-            cse,
-        )
-    IbSb, Db, bb, ub = sym("IbSb", 6, 3), sym("Db", 3, 3), sym("bb", 6), sym("ub", 3)
-    St, ct, Ib = sym("St", 6, 3), sym("ct", 6), sym("Ib", 6, 6)
-    IA, pA, tau, arm, A = sym("IA", 6, 6), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
+        outs = [seg.IbSb, ca.tril(seg.Db), seg.bb, seg.ub, seg.St, seg.ct, seg.Ib, seg.tip, seg.R_tip]
+        outs = [ca.sparsify(e) if sp else e for e, sp in zip([*outs, w_new, v_new, gen], sparse, strict=True)]
+        if patterns:  # the base segment in the general one's pattern (it has more zeros)
+            outs = [ca.project(e, sp) for e, sp in zip(outs, patterns, strict=True)]
+        else:
+            patterns = [e.sparsity() for e in outs]
+        fns[key] = ca.Function(f"sf_{key}", [*ins, qj, qdj, L0, m, inertia, tau_j, k_j, beta_j], outs, cse)
+    IbSb, Db_l, bb, ub = sym("IbSb", 6, 3), sym("Db", patterns[1]), sym("bb", 6), sym("ub", 3)
+    St, ct, Ib = sym("St", patterns[4]), sym("ct", 6), sym("Ib", patterns[6])
+    Db = ca.tril2symm(Db_l)
+    lower = ca.Sparsity.lower(6)
+    IA_l, pA, tau, arm, A = sym("IA", lower), sym("pA", 6), sym("tau", 3), sym("arm", 3), sym("A", 6)
+    IAf_l, f_tip, tip = sym("IAf", lower), sym("f", 3), sym("tip", 3)
+    IA, IAf = ca.tril2symm(IA_l), ca.tril2symm(IAf_l)
     body = (IbSb, Db, bb, ub)
-    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, IA, pA, tau)
-    fns["aba_back"] = ca.Function(
-        "sf_aba_back", [*body, St, ct, Ib, IA, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
-    )
-    U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, SX.zeros(6, 6), pA, tau)
-    fns["aba_back_tip"] = ca.Function(
-        "sf_aba_back_tip", [*body, St, ct, Ib, pA, tau], [U, _lvec(L), u, IA_new, pA_new], cse
-    )
+    # the tip's external force enters the bias the segment passes on: p^A − (tip × f; f)
+    pA_f = pA - ca.vertcat(ca.cross(tip, f_tip), f_tip)
+    own = [IbSb, Db_l, bb, ub, St, ct, Ib]
+    zero6, zeros66 = SX.zeros(6), SX.zeros(6, 6)
+    zbody = (IbSb, Db, zero6, SX.zeros(3))
+    for key, IA_in, IAf_in, pA_in, extra in (
+        ("", IA, IAf, pA_f, [IA_l, pA]),
+        ("_tip", zeros66, zeros66, -ca.vertcat(ca.cross(tip, f_tip), f_tip), []),
+    ):
+        U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, IA_in, pA_in, tau)
+        fns[f"aba_back{key}"] = ca.Function(
+            f"sf_aba_back{key}", [*own, *extra, f_tip, tip, tau], [U, _lvec(L), u, ca.tril(IA_new), pA_new], cse
+        )
+        # the step's start: the same pass and the factorisation of B + diag(arm) in one call
+        Uf, Lf, _, IAf_new, _ = _aba_back(zbody, St, zero6, Ib, IAf_in, zero6, SX.zeros(3), arm)
+        fins = [*own, *extra, *([IAf_l] if extra else []), f_tip, tip, tau, arm]
+        fouts = [U, _lvec(L), u, ca.tril(IA_new), pA_new, Uf, _lvec(Lf), ca.tril(IAf_new)]
+        fns[f"aba_back_factor{key}"] = ca.Function(f"sf_aba_back_factor{key}", fins, fouts, cse)
     Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
     qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
     fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
-    zero6 = SX.zeros(6)
-    zbody = (IbSb, Db, zero6, SX.zeros(3))
-    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, IA, zero6, SX.zeros(3), arm)
-    fns["factor"] = ca.Function("sf_factor", [IbSb, Db, St, Ib, IA, arm], [U, _lvec(L), IA_new], cse)
-    U, L, _, IA_new, _ = _aba_back(zbody, St, zero6, Ib, SX.zeros(6, 6), zero6, SX.zeros(3), arm)
-    fns["factor_tip"] = ca.Function("sf_factor_tip", [IbSb, Db, St, Ib, arm], [U, _lvec(L), IA_new], cse)
     b = sym("b", 3)
     z = b - St.T @ pA
     fns["solve_back"] = ca.Function(
@@ -583,11 +618,7 @@ class SplitRecursion:
     def __init__(self, mech: Mechanics, n: int) -> None:
         self.n = n
         self.fns = _segment_functions()
-        q, qd, p = mech.q, mech.qd, mech.p
-        tau = SX.sym("tau", mech.A.shape[1])
-        self._gen = ca.Function(
-            "sf_generalised_force", [q, qd, tau, p], [mech.A @ tau - mech.K @ q - mech.D @ qd], {"cse": True}
-        )
+        p = mech.p
         self._kd = ca.Function("sf_stiffness_damping", [p], [ca.diag(mech.K), ca.diag(mech.D)])
 
     def stiffness_damping(self, p: ca.MX) -> tuple[ca.MX, ca.MX]:
@@ -598,13 +629,15 @@ class SplitRecursion:
     def _views(self, p: ca.MX) -> dict[str, ca.MX]:
         return {f.name: p[s] for f, s in Robot3DParams.layout(self.n)}
 
-    def _kinematics(self, q: ca.MX, qd: ca.MX, p: ca.MX) -> list[list[ca.MX]]:
+    def _kinematics(self, q: ca.MX, qd: ca.MX, tau: ca.MX, p: ca.MX) -> list[list[ca.MX]]:
+        """Per segment the outputs of ``segment``: the body's share, S_t, c_t, I_b, the tip's pose
+        and velocity, and the generalised force A_i τ_i − K_i q_i − D_i q̇_i (index 11)."""
         P = self._views(p)
         R, o, w, v = ca.MX.eye(3), ca.MX.zeros(3), ca.MX.zeros(3), ca.MX.zeros(3)
         out: list[list[ca.MX]] = []
         for j in range(self.n):
             sl = slice(3 * j, 3 * j + 3)
-            own = [q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j]]
+            own = [q[sl], qd[sl], P["L0"][j], P["m"][j], P["inertia"][j], tau[sl], P["k"][sl], P["beta"][sl]]
             if j == 0:
                 res: list[ca.MX] = self.fns["segment_base"].call(own)
             else:
@@ -613,53 +646,50 @@ class SplitRecursion:
             o, R, w, v = res[7], res[8], res[9], res[10]
         return out
 
-    def _forward(self, segs: list[list[ca.MX]], gen: ca.MX, f_ext: ca.MX, g: ca.MX) -> ca.MX:
+    def _forward(
+        self, segs: list[list[ca.MX]], f_ext: ca.MX, g: ca.MX, armature: ca.MX | None = None
+    ) -> tuple[ca.MX, ca.MX | None]:
+        """q̈ by the articulated-body passes; with ``armature`` also the factorisation of
+        B + diag(armature) (the same backward pass, one call per segment)."""
         n = self.n
-        forces = [f_ext[3 * i : 3 * i + 3] for i in range(n)]
-        ext = [ca.vertcat(ca.cross(s[7], f), f) for s, f in zip(segs, forces, strict=True)]
-        IA, pA = ca.MX.zeros(6, 6), -ext[n - 1]
+        IA, IAf, pA = ca.MX(), ca.MX(), ca.MX()
         back: list[list[ca.MX]] = [[]] * n
+        parts: list[ca.MX] = [ca.MX()] * n
         for i in range(n - 1, -1, -1):
-            tau = gen[3 * i : 3 * i + 3]
-            if i == n - 1:
-                U, Lv, u, IA, pA = self.fns["aba_back_tip"](*segs[i][:7], pA, tau)
+            s = segs[i]
+            chain = [] if i == n - 1 else [IA, pA]
+            tail = [f_ext[3 * i : 3 * i + 3], s[7], s[11]]
+            key = "_tip" if i == n - 1 else ""
+            if armature is None:
+                U, Lv, u, IA, pA = self.fns[f"aba_back{key}"](*s[:7], *chain, *tail)
             else:
-                U, Lv, u, IA, pA = self.fns["aba_back"](*segs[i][:7], IA, pA, tau)
+                fchain = [] if i == n - 1 else [IAf]
+                U, Lv, u, IA, pA, Uf, Lvf, IAf = self.fns[f"aba_back_factor{key}"](
+                    *s[:7], *chain, *fchain, *tail, armature[3 * i : 3 * i + 3]
+                )
+                parts[i] = ca.vertcat(ca.vec(s[4]), ca.vec(Uf), Lvf)
             back[i] = [U, Lv, u]
-            if i > 0:
-                pA = pA - ext[i - 1]
         A = ca.vertcat(ca.MX.zeros(3), -g)
         qdd = []
         for i in range(n):
             qi, A = self.fns["aba_forward"](*back[i], segs[i][4], segs[i][5], A)
             qdd.append(qi)
-        return ca.vertcat(*qdd)
+        return ca.vertcat(*qdd), None if armature is None else ca.vertcat(*parts)
+
+    def _segments(self, x: ca.MX, u: ca.MX, p: ca.MX) -> list[list[ca.MX]]:
+        N = 3 * self.n
+        return self._kinematics(x[:N], x[N:], u[:N], p)
 
     def qdd(self, x: ca.MX, u: ca.MX, p: ca.MX) -> ca.MX:
         """Forward dynamics q̈(x, u, p), u = (τ, f_ext)."""
-        return self._qdd(x, u, p)[0]
-
-    def _qdd(self, x: ca.MX, u: ca.MX, p: ca.MX) -> tuple[ca.MX, list[list[ca.MX]]]:
-        N = 3 * self.n
-        q, qd, tau, f_ext = x[:N], x[N:], u[:N], u[N:]
-        segs = self._kinematics(q, qd, p)
-        gen = self._gen(q, qd, tau, p)
-        return self._forward(segs, gen, f_ext, self._views(p)["g"]), segs
+        return self._forward(self._segments(x, u, p), u[3 * self.n :], self._views(p)["g"])[0]
 
     def start(self, x: ca.MX, u: ca.MX, p: ca.MX, armature: ca.MX) -> tuple[ca.MX, ca.MX]:
-        """(q̈, the factorisation of B + diag(armature)) at one state (kinematics shared)."""
-        qdd, segs = self._qdd(x, u, p)
-        IA = ca.MX.zeros(6, 6)
-        parts: list[ca.MX] = [ca.MX()] * self.n
-        for i in range(self.n - 1, -1, -1):
-            IbSb, Db, St, Ib = segs[i][0], segs[i][1], segs[i][4], segs[i][6]
-            arm = armature[3 * i : 3 * i + 3]
-            if i == self.n - 1:
-                U, Lv, IA = self.fns["factor_tip"](IbSb, Db, St, Ib, arm)
-            else:
-                U, Lv, IA = self.fns["factor"](IbSb, Db, St, Ib, IA, arm)
-            parts[i] = ca.vertcat(ca.vec(St), ca.vec(U), Lv)
-        return qdd, ca.vertcat(*parts)
+        """(q̈, the factorisation of B + diag(armature)) at one state (kinematics and the
+        backward pass shared)."""
+        qdd, F = self._forward(self._segments(x, u, p), u[3 * self.n :], self._views(p)["g"], armature)
+        assert F is not None
+        return qdd, F
 
     def solve(self, F: ca.MX, b: ca.MX) -> ca.MX:
         """(B + diag a)⁻¹ b from a factorisation of :meth:`start` (the layout of
