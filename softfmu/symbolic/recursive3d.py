@@ -328,6 +328,61 @@ def _aba_back(
     return U, L, u, IA_new, bb + IA @ ct + pA + U @ _joint_solve(L, u)
 
 
+def _ldl(D: SX) -> SX:
+    """D = L diag(d) Lᵀ (3×3, L unit lower triangular) as (l₁₀, l₂₀, l₂₁, 1/d₀, 1/d₁, 1/d₂):
+    the split recursion's joint factor, three divisions and no square root, its solves and
+    U D⁻¹ Uᵀ products only (:func:`_ldl_solve`, :func:`_ldl_udu`)."""
+    i0 = 1 / D[0, 0]
+    l10, l20 = D[1, 0] * i0, D[2, 0] * i0
+    i1 = 1 / (D[1, 1] - l10 * D[1, 0])
+    e21 = D[2, 1] - l20 * D[1, 0]
+    l21 = e21 * i1
+    i2 = 1 / (D[2, 2] - l20 * D[2, 0] - l21 * e21)
+    return ca.vertcat(l10, l20, l21, i0, i1, i2)
+
+
+def _ldl_rows(Lv: SX, M: SX) -> list[SX]:
+    """The rows of L⁻¹ M (forward substitution with the unit factor of :func:`_ldl`)."""
+    y0 = M[0, :]
+    y1 = M[1, :] - Lv[0] * y0
+    return [y0, y1, M[2, :] - Lv[1] * y0 - Lv[2] * y1]
+
+
+def _ldl_solve(Lv: SX, u: SX) -> SX:
+    """D⁻¹ u from :func:`_ldl`."""
+    y = _ldl_rows(Lv, u)
+    x2 = y[2] * Lv[5]
+    x1 = y[1] * Lv[4] - Lv[2] * x2
+    return ca.vertcat(y[0] * Lv[3] - Lv[0] * x1 - Lv[1] * x2, x1, x2)
+
+
+def _ldl_udu(Lv: SX, U: SX) -> SX:
+    """U D⁻¹ Uᵀ = Σ_k y_kᵀ y_k / d_k, y = L⁻¹ Uᵀ."""
+    y = _ldl_rows(Lv, U.T)
+    return sum(((Lv[3 + k] * y[k]).T @ y[k] for k in range(3)), SX.zeros(6, 6))
+
+
+def _aba_back_ldl(
+    body: tuple[SX, SX, SX, SX], St: SX, ct: SX, Ib: SX, IA: SX, pA: SX, tau: SX, armature: SX | None = None
+) -> tuple[SX, SX, SX, SX, SX]:
+    """:func:`_aba_back` with the joint factor of :func:`_ldl` (the split recursion's)."""
+    IbSb, Db, bb, ub = body
+    U = IbSb + IA @ St
+    D = Db + St.T @ (IA @ St)
+    if armature is not None:
+        D = D + ca.diag(armature)
+    Lv = _ldl(D)
+    u = tau - ub - St.T @ (IA @ ct + pA)
+    IA_new = _symmetric(Ib + IA - _ldl_udu(Lv, U))
+    return U, Lv, u, IA_new, bb + IA @ ct + pA + U @ _ldl_solve(Lv, u)
+
+
+def _aba_forward_ldl(U: SX, Lv: SX, u: SX, St: SX, ct: SX, A: SX) -> tuple[SX, SX]:
+    """:func:`_aba_forward` with the joint factor of :func:`_ldl`."""
+    qi = _ldl_solve(Lv, u - U.T @ A)
+    return qi, A + St @ qi + ct
+
+
 def _body(s: Segment) -> tuple[SX, SX, SX, SX]:
     return s.IbSb, s.Db, s.bb, s.ub
 
@@ -509,14 +564,6 @@ def model_terms(
     return d, forward, MassSolver(q, P["L0"], P["m"], P["inertia"], n)
 
 
-def _lvec(L: list[list[SX]]) -> SX:
-    return ca.vertcat(*[L[r][c] for r in range(3) for c in range(r + 1)])
-
-
-def _lmat(v: SX) -> list[list[SX]]:
-    return [[v[0], SX(0), SX(0)], [v[1], v[2], SX(0)], [v[3], v[4], v[5]]]
-
-
 def _actuation(qj: SX, L0: SX) -> SX:
     """A_i(q_i) of :func:`.pcc3d.actuation_block` on the segment's Stumpff family c_k(Δ²)
     (sinc Δ = c_1, g(Δ) = c_3): written on the same family as :func:`_segment`'s, so that in
@@ -584,24 +631,24 @@ def _segment_functions() -> dict[str, ca.Function]:
         ("", IA, IAf, pA_f, [IA_l, pA]),
         ("_tip", zeros66, zeros66, -ca.vertcat(ca.cross(tip, f_tip), f_tip), []),
     ):
-        U, L, u, IA_new, pA_new = _aba_back(body, St, ct, Ib, IA_in, pA_in, tau)
+        U, Lv, u, IA_new, pA_new = _aba_back_ldl(body, St, ct, Ib, IA_in, pA_in, tau)
         fns[f"aba_back{key}"] = ca.Function(
-            f"sf_aba_back{key}", [*own, *extra, f_tip, tip, tau], [U, _lvec(L), u, ca.tril(IA_new), pA_new], cse
+            f"sf_aba_back{key}", [*own, *extra, f_tip, tip, tau], [U, Lv, u, ca.tril(IA_new), pA_new], cse
         )
         # the step's start: the same pass and the factorisation of B + diag(arm) in one call
-        Uf, Lf, _, IAf_new, _ = _aba_back(zbody, St, zero6, Ib, IAf_in, zero6, SX.zeros(3), arm)
+        Uf, Lf, _, IAf_new, _ = _aba_back_ldl(zbody, St, zero6, Ib, IAf_in, zero6, SX.zeros(3), arm)
         fins = [*own, *extra, *([IAf_l] if extra else []), f_tip, tip, tau, arm]
-        fouts = [U, _lvec(L), u, ca.tril(IA_new), pA_new, Uf, _lvec(Lf), ca.tril(IAf_new)]
+        fouts = [U, Lv, u, ca.tril(IA_new), pA_new, Uf, Lf, ca.tril(IAf_new)]
         fns[f"aba_back_factor{key}"] = ca.Function(f"sf_aba_back_factor{key}", fins, fouts, cse)
     Us, Lv, us = sym("U", 6, 3), sym("Lv", 6), sym("u", 3)
-    qi, A_new = _aba_forward(Us, _lmat(Lv), us, St, ct, A)
+    qi, A_new = _aba_forward_ldl(Us, Lv, us, St, ct, A)
     fns["aba_forward"] = ca.Function("sf_aba_forward", [Us, Lv, us, St, ct, A], [qi, A_new], cse)
     b = sym("b", 3)
     z = b - St.T @ pA
     fns["solve_back"] = ca.Function(
-        "sf_solve_back", [St, Us, Lv, pA, b], [z, pA + Us @ chol_solve_factored(_lmat(Lv), z)], cse
+        "sf_solve_back", [St, Us, Lv, pA, b], [z, pA + Us @ _ldl_solve(Lv, z)], cse
     )
-    xi, A_new = _aba_forward(Us, _lmat(Lv), us, St, zero6, A)
+    xi, A_new = _aba_forward_ldl(Us, Lv, us, St, zero6, A)
     fns["solve_forward"] = ca.Function("sf_solve_forward", [St, Us, Lv, us, A], [xi, A_new], cse)
     return fns
 
