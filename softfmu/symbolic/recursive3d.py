@@ -739,8 +739,8 @@ class SplitRecursion:
         return qdd, F
 
     def solve(self, F: ca.MX, b: ca.MX) -> ca.MX:
-        """(B + diag a)⁻¹ b from a factorisation of :meth:`start` (the layout of
-        :class:`MassSolver`)."""
+        """(B + diag a)⁻¹ b from a factorisation of :meth:`start`: per segment S_t (its
+        nonzeros), U and the joint factor of :func:`_ldl`, 42 entries as in :class:`MassSolver`."""
         n, k = self.n, FACTOR_PER_SEGMENT
         blk = [F[k * i : k * (i + 1)] for i in range(n)]
         St = [ca.reshape(bl[:18], 6, 3) for bl in blk]
