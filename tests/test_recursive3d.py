@@ -139,6 +139,23 @@ def test_mass_solver_solves_shifted_mass_matrix() -> None:
     assert recursive3d.FACTOR_PER_SEGMENT * n == F.numel()
 
 
+def test_ldl_joint_factor_solves_and_forms_udu() -> None:
+    """The split recursion's joint factor D = L diag(d) Lᵀ: D⁻¹ u and U D⁻¹ Uᵀ against dense
+    numpy at random symmetric positive definite D (including a badly conditioned one)."""
+    D, U, u = ca.SX.sym("D", 3, 3), ca.SX.sym("U", 6, 3), ca.SX.sym("u", 3)
+    Lv = recursive3d._ldl(D)
+    f = ca.Function("f", [D, U, u], [recursive3d._ldl_solve(Lv, u), recursive3d._ldl_udu(Lv, U)])
+    rng = np.random.default_rng(9)
+    for scale in (1.0, 1e-6):
+        M = rng.normal(size=(3, 3))
+        Dv = M @ M.T + np.diag([1.0, scale, 1.0])
+        Uv, uv = rng.normal(size=(6, 3)), rng.normal(size=3)
+        x, udu = f(Dv, Uv, uv)
+        assert _rel(x, np.linalg.solve(Dv, uv)) <= 1e-12 * np.linalg.cond(Dv)
+        ref = Uv @ np.linalg.solve(Dv, Uv.T)
+        assert _rel(udu, ref) <= 1e-12 * np.linalg.cond(Dv)
+
+
 def test_inverse_dynamics_inverts_forward_dynamics() -> None:
     """RNEA(q, q̇, ABA(q, q̇, τ)) = τ with tip forces (n = 3, no oracle involved)."""
     n = 3
