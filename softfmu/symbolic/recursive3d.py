@@ -585,7 +585,8 @@ def _segment_functions() -> dict[str, ca.Function]:
     and every n: called from an MX graph, the generated code holds each once.  The chain's
     ends have their own versions, as the inlined recursion simplifies them: ``segment_base``
     (the first segment: its parent frame is the fixed base) and ``aba_back_tip``,
-    ``factor_tip`` (the last: nothing beyond it, IA = 0).
+    ``aba_back_factor_tip`` (the last: nothing beyond it, IA = 0).  ``aba_back_factor`` is the
+    step's start: one segment of the backward pass and of the factorisation of B + diag(arm).
 
     The segment's kinematics also give its generalised force A_i τ_i − K_i q_i − D_i q̇_i (on
     the Stumpff functions it evaluates anyway), and the body's spatial inertia I_b passes
@@ -598,7 +599,7 @@ def _segment_functions() -> dict[str, ca.Function]:
     cse = {"cse": True}
     fns: dict[str, ca.Function] = {}
     zero3 = SX.zeros(3)
-    # outputs with their structural zeros dropped (S_t: 15 of 18, I_b: 24 of 36), Dᵦ as its
+    # outputs with their structural zeros dropped (S_t: 15 of 18, I_b: 24 of 36), D_b as its
     # lower triangle: the per-segment functions exchange only the entries that can be nonzero
     sparse = (0, 1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0)
     patterns: list[ca.Sparsity] = []
