@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from softfmu.errors import GenerationError
 from softfmu.params import PlanarParams
 from softfmu.symbolic import recursive3d, recursive_planar, registry
 
@@ -108,3 +109,13 @@ def test_compact_factorisation_solves_shifted_mass_matrix() -> None:
         B = np.asarray(oracle["terms"](q0, np.zeros(n), pv)[0])
         ref = np.linalg.solve(B + np.diag(arm), rhs)
         assert rel(solve(fac(q0, arm, pv), rhs, pv), ref) <= 1e-12
+
+
+def test_compact_solve_before_factor_is_a_named_error() -> None:
+    """A compact solver knows its constants only after factor(): solve() before it says so."""
+    n = 2
+    q = ca.SX.sym("q", n)
+    L0, m = ca.SX.sym("L0", n), ca.SX.sym("m", n)
+    solver = recursive3d.MassSolver.of_segments(recursive_planar.segments(q, ca.SX.zeros(n), L0, m, n))
+    with pytest.raises(GenerationError, match=r"needs factor\(\) first"):
+        solver.solve(ca.SX.sym("F", 4), ca.SX.sym("b", n))

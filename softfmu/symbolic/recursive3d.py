@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from ..errors import GenerationError
 from ..params import Robot3DParams
 from . import pcc3d, stumpff
 from .lagrangian import Dynamics, Mechanics
@@ -469,6 +470,7 @@ class MassSolver:
         self.q, self.n = q, n
         self.segs = segments(q, SX.zeros(3 * n), L0, m, inertia, n)
         self.compact = False
+        self._constants: dict[int, float] | None = None  # a compact factorisation's, set by factor()
 
     @classmethod
     def of_segments(cls, segs: list[Segment]) -> MassSolver:
@@ -478,6 +480,7 @@ class MassSolver:
         out-of-plane zeros) are left out of the vector and enter :meth:`solve` as constants."""
         solver = cls.__new__(cls)
         solver.n, solver.segs, solver.compact = len(segs), segs, True
+        solver._constants = None
         return solver
 
     def factor(self, armature: SX) -> SX:
@@ -505,8 +508,11 @@ class MassSolver:
         n, d = self.n, dof(self.segs)
         k = factor_size(d)
         if self.compact:  # the full layout again, the constants of :meth:`factor` in place
+            constants = self._constants
+            if constants is None:
+                raise GenerationError("MassSolver.solve: a compact factorisation needs factor() first.")
             stored = iter(F[j] for j in range(F.numel()))
-            full = [SX(self._constants[j]) if j in self._constants else next(stored) for j in range(k * n)]
+            full = [SX(constants[j]) if j in constants else next(stored) for j in range(k * n)]
             F = ca.vertcat(*full)
         St, U, L = [], [], []
         for i in range(n):
