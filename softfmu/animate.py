@@ -94,11 +94,14 @@ def animate(
     max_frames: int = 200,
     title: str = "",
     quiet: bool = True,
+    status: str = "ok",
 ) -> Path:
     """Write the animation of the backbone of ``model`` over the samples (t (N,), q (N, nq)).
 
     Playback: the frames span the run evenly, at ``fps`` frames per second (the time-lapse
-    factor is shown in the title); a progress bar unless ``quiet``; returns the path written."""
+    factor is shown in the title); a progress bar unless ``quiet``; returns the path written.
+    ``status``: the run's (``ok``, ``diverged``, ...); a run that did not finish says so in red
+    on every frame (``DIVERGED at t = 0.6 s``), as its figures do."""
     path = Path(path)
     writer = _writer(path, fps)
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
@@ -134,10 +137,10 @@ def animate(
         d = g / np.linalg.norm(g) * span * 0.3
         corner = mid + np.where(d < 0, 0.8, -0.8) * span  # start on the side it points away from
         if dim == 3:
-            ax.quiver(*corner, *d, color="0.4", arrow_length_ratio=0.3)
+            ax.quiver(*corner, *d, color="C3", arrow_length_ratio=0.3)
         else:
-            ax.annotate("", corner + d, corner, arrowprops={"arrowstyle": "->", "color": "0.4"})
-        ax.text(*(corner + 1.15 * d), "g", color="0.4")
+            ax.annotate("", corner + d, corner, arrowprops={"arrowstyle": "->", "color": "C3"})
+        ax.text(*(corner + 1.15 * d), "g", color="C3")
 
     def pts(a: np.ndarray) -> list[np.ndarray]:
         return [a[:, k] for k in range(dim)]
@@ -146,12 +149,20 @@ def animate(
     trail: Any
     joint: Any
     tip: Any
+    # the shape figure's markers: base a black square, junctions circles, the tip a triangle
     (line,) = ax.plot(*pts(shapes[0]), color="C0", lw=2.5, label="backbone")
     (trail,) = ax.plot(*pts(shapes[0][-1:]), color="C1", lw=0.8, alpha=0.7, label="tip path")
-    (joint,) = ax.plot(*pts(shapes[0][joints[:-1]]), "o", color="C2", ms=5, label="junctions")
-    (tip,) = ax.plot(*pts(shapes[0][-1:]), "o", color="C3", ms=7, label="tip")
+    (joint,) = ax.plot(
+        *pts(shapes[0][joints[:-1]]), "o", color="C2", ms=5, mec="k", mew=0.4, label="junctions"
+    )
+    (tip,) = ax.plot(*pts(shapes[0][-1:]), "^", color="C1", ms=8, mec="k", mew=0.5, label="tip")
     ax.plot(*pts(shapes[0][:1]), "ks", ms=8, label="base")
     ax.legend(loc="upper right", fontsize=7)
+    if status != "ok":
+        from .plotting import status_headline
+
+        fig.subplots_adjust(bottom=0.13)  # room below the x label
+        fig.text(0.5, 0.015, status_headline(status, float(t[-1])), ha="center", color="C3", fontsize=11)
     head = title + "\n" if title else ""
     txt = fig.suptitle("")
     tips = np.array([s[-1] for s in shapes])
@@ -183,17 +194,25 @@ def animate(
 
 
 # -- from a result CSV ------------------------------------------------------------------------
+def _summary(csv: Path) -> dict[str, Any]:
+    """The summary beside a result CSV, ``<stem>_summary.json`` (``<stem>_metrics.json`` before
+    it was renamed), or {} when there is none."""
+    for name in (csv.stem + "_summary.json", csv.stem + "_metrics.json"):
+        f = csv.with_name(name)
+        if f.is_file():
+            out = json.loads(f.read_text(encoding="utf-8"))
+            return out if isinstance(out, dict) else {}
+    return {}
+
+
 def _model_from_summary(csv: Path) -> tuple[Any, str]:
-    """The plant model of a run, from the summary beside its CSV, ``<stem>_summary.json``:
-    of softfmu run (the plant FMU and the parameters set: it has ``components``) or of
-    softfmu scenario run (the scenario; ``<stem>_metrics.json`` before it was renamed)."""
+    """The plant model of a run, from the summary beside its CSV (:func:`_summary`): of
+    softfmu run (the plant FMU and the parameters set: it has ``components``) or of softfmu
+    scenario run (the scenario)."""
     from .models import MODELS
 
     run = csv.with_name(csv.stem + "_summary.json")
-    s = json.loads(run.read_text(encoding="utf-8")) if run.is_file() else {}
-    scen = csv.with_name(csv.stem + "_metrics.json")
-    if not s and scen.is_file():
-        s = json.loads(scen.read_text(encoding="utf-8"))
+    s = _summary(csv)
     if s and "components" not in s and "scenario" in s:
         from .scenarios import load
 
@@ -253,7 +272,8 @@ def animate_csv(
     **kw: Any,
 ) -> Path:
     """Animate a result CSV (``time`` and ``<signal>[k]`` columns); ``out`` defaults to the CSV's
-    name with ``.gif``."""
+    name with ``.gif``.  The run's status (a diverged run says so) comes from the summary beside
+    the CSV unless ``status`` is given."""
     from .cosim.master import CosimResult
 
     csv = Path(csv)
@@ -265,4 +285,5 @@ def animate_csv(
         model, title = _model_from_summary(csv)
     if signal not in res:
         raise ParameterError(f"{csv}: No {signal} columns to animate.")
+    kw.setdefault("status", str(_summary(csv).get("status", "ok")))
     return animate(model, res.t, res[signal], out or csv.with_suffix(".gif"), title=title, **kw)

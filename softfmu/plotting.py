@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,7 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator  # noqa: E402
 
 
 def plot_trajectories(
@@ -164,14 +165,72 @@ def _mark_events(
         ax.axvline(t_end, color="k", lw=1.0, ls=":", gid="diverged", label=lab(f"diverged at {t_end:.4g} s"))
 
 
+def status_headline(status: str, t_end: float) -> str:
+    """``DIVERGED at t = 0.6 s``: a run that did not finish, said as its figures say it."""
+    return f"{status.upper()} at t = {t_end:.4g} s"
+
+
+#: a failed FMU step's wording, ``plant: Plant_robot3d_n4: step at t = 0.6 s failed: <why>``:
+#: the title already says when, and the FMU's name adds nothing to the component's
+_STEP_FAILED = re.compile(r"(?P<who>[\w.-]+): [\w.-]+: step at t = [^:]*? failed: ")
+
+
 def _status_title(title: str, res: Any) -> str:
-    """The caller's title, and when the run did not finish: its status, where, and why."""
+    """The caller's title, and when the run did not finish: its status, where, and why (the
+    simulator's message, wrapped to two lines at most)."""
     if res.status == "ok":
         return title
     why = re.sub(r"^t = [^:]*: ", "", res.message)  # the simulators' messages start with where
-    why = why if len(why) <= 90 else why[:87] + "..."
+    why = _STEP_FAILED.sub(r"\g<who>: ", why)
     head = f"{title}\n" if title else ""
-    return f"{head}{res.status.upper()} at t = {float(res.t[-1]):.4g} s\n{why}"
+    lines = textwrap.wrap(why, 100, max_lines=2, placeholder=" ...")
+    return "\n".join([f"{head}{status_headline(res.status, float(res.t[-1]))}", *lines])
+
+
+#: a stopped run's panel whose values grow past this many times their level over the run's
+#: first tenth gets a symmetric-log axis (the blow-up would flatten everything before it)
+BLOWUP_RATIO = 20.0
+
+
+def _blowup_scale(ax: Any, n: int) -> bool:
+    """Give ``ax`` a symlog y-axis when its curves (of ``n`` samples) end far above their early
+    level: linear within that level, logarithmic beyond.  Returns whether it did."""
+    ys = [np.asarray(ln.get_ydata(), dtype=float) for ln in ax.get_lines() if len(ln.get_ydata()) == n]
+    if not ys or n < 3:
+        return False
+    k = max(3, math.ceil(0.1 * n))
+    early = np.abs(np.concatenate([y[:k] for y in ys]))
+    every = np.abs(np.concatenate(ys))
+    early, every = early[np.isfinite(early)], every[np.isfinite(every)]
+    if not every.size or every.max() == 0.0:
+        return False
+    level = early.max() if early.size and early.max() > 0 else every[every > 0].min()
+    if every.max() <= BLOWUP_RATIO * level:
+        return False
+    ax.set_yscale("symlog", linthresh=float(level), linscale=0.5)
+    # 0 and at most two decades each side the curves reach, the first a quarter of the axis
+    # away from the linear band (the default ticks pile up around 0 when the blow-up spans
+    # tens of decades)
+    top = math.log10(every.max())
+    lo = math.ceil(math.log10(level) + max(0.7, 0.25 * (top - math.log10(level) + 0.5)))
+    hi = math.floor(top)
+    decades = np.unique(np.linspace(min(lo, hi), hi, max(1, min(2, hi - lo + 1))).round())
+    data = np.concatenate(ys)
+    signs = [sg for sg in (-1.0, 1.0) if np.nanmax(sg * data) > level]
+    ax.yaxis.set_major_locator(FixedLocator(sorted([0.0, *(sg * 10.0**d for sg in signs for d in decades)])))
+    ax.yaxis.set_minor_locator(NullLocator())
+    if np.nanmin(data) >= 0.0:  # a norm: no empty half below 0
+        ax.set_ylim(bottom=0.0)
+    elif np.nanmax(data) <= 0.0:
+        ax.set_ylim(top=0.0)
+    ax.set_gid("symlog")
+    return True
+
+
+def _finite(a: np.ndarray) -> np.ndarray:
+    """``a`` with ±inf as NaN (matplotlib cannot scale an axis to inf; NaN is a gap)."""
+    a = np.asarray(a, dtype=float)
+    return a if np.isfinite(a).all() else np.where(np.isinf(a), np.nan, a)
 
 
 def _plot_group(
@@ -205,11 +264,11 @@ def closed_loop_figure(
     if hasattr(res, "thinned"):
         res = res.thinned(MAX_PLOT_ROWS)
     t = res.t
-    q_d = res["reference.q_d"][:, :max_channels]
+    q_d = _finite(res["reference.q_d"][:, :max_channels])
     nc = q_d.shape[1]
-    q = res["plant.q_true"][:, :nc]
+    q = _finite(res["plant.q_true"][:, :nc])
     e = q_d - q
-    tau = res["controller.tau"]
+    tau = _finite(res["controller.tau"])
     co = _coordinates(model, nc, tau.shape[1])
     kinds, in_kinds = co.kinds, list(dict.fromkeys(co.input_units))
     cols = (max(co.segment) + 1) if co.per_segment else 1
@@ -238,14 +297,14 @@ def closed_loop_figure(
         _plot_group(ax, t, e, co, co.index(u))
         ax.set_ylabel(f"e = q_d − q [{u}]")
     ax_n = panel(2 * r0, slice(None))
-    ax_n.plot(t, np.linalg.norm(e, axis=1), "k", lw=0.9, label="‖e(t)‖₂")
+    ax_n.plot(t, _finite(np.linalg.norm(e, axis=1)), "k", lw=0.9, label="‖e(t)‖₂")
     ax_n.set_ylabel("‖e(t)‖₂ [" + (kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined") + "]")
     ax_pi = panel(2 * r0 + 1, slice(None))
-    pi = res["controller.pi_hat"]
+    pi = _finite(res["controller.pi_hat"])
     if pi.shape[1]:
         ax_pi.plot(t, pi, lw=0.6, color="0.65")
         ax_pi.plot([], [], lw=0.6, color="0.65", label="π̂ entries")
-        ax_pi.plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.4, label="‖π̂‖")
+        ax_pi.plot(t, _finite(np.linalg.norm(pi, axis=1)), "k", lw=1.4, label="‖π̂‖")
         ax_pi.legend(fontsize=7, loc="upper left")
     ax_pi.set_ylabel("π̂ [SI, per product]")
     for r, u in enumerate(in_kinds):
@@ -259,6 +318,8 @@ def closed_loop_figure(
         ax.set_ylabel(f"τ [{_FORCE_UNIT.get(u, 'SI')}]")
     stopped = res.status != "ok"
     for ax in axes:
+        if stopped:
+            _blowup_scale(ax, len(t))
         _mark_events(ax, windows, float(t[-1]), stopped, label=ax is ax_n)
         ax.grid(alpha=0.3)
     ax_n.legend(fontsize=7, loc="upper right")

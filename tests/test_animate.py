@@ -103,3 +103,26 @@ def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     gif = next(tmp_path.glob("*.gif"))
     assert len(set(frames(gif))) == 4
+
+
+def test_a_diverged_run_says_so_on_every_frame(tmp_path: Path) -> None:
+    """The status line (DIVERGED at t = …, in red as in the figures) below the axes of every
+    frame of a run that did not finish, and not in one that did."""
+    model = model_for("pendulum_affine", 1)
+    t = np.linspace(0.0, 0.5, 11)
+    q = 0.3 * np.sin(np.outer(t, 4.0 * np.arange(1, model.nq + 1)))
+
+    def red_rows(status: str) -> list[int]:
+        path = animate(model, t, q, tmp_path / f"{status}.gif", max_frames=3, status=status)
+        with Image.open(path) as im:
+            out = []
+            for k in range(im.n_frames):
+                im.seek(k)
+                a = np.asarray(im.convert("RGB"), dtype=int)
+                bottom = a[int(0.9 * len(a)) :]
+                red = (bottom[..., 0] > 180) & (bottom[..., 1] < 90) & (bottom[..., 2] < 90)
+                out.append(int(red.sum()))
+            return out
+
+    assert all(n > 20 for n in red_rows("diverged"))
+    assert red_rows("ok") == [0, 0, 0]

@@ -249,6 +249,9 @@ def test_fmu_runs_count_steps_and_say_each_error_once(ssps: Path, tmp_path: Path
     summary = json.loads((out / "robot3d_point_mass_summary.json").read_text(encoding="utf-8"))
     assert summary["steps_done"] == done and summary["status"] == "diverged"
     assert (out / "robot3d_point_mass.csv").read_text().count("\n") == done + 2  # header, t0, each step
+    # the plant's discarded step is said once: in the run's line, not again as a log message
+    said = diverged["stdout"] + diverged["stderr"]
+    assert said.count("fell below h_min") == 1, said
     # the FMU's logged error and the run's error: one message
     assert negative["rc"] == 1
     assert negative["stderr"] == (

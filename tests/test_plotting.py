@@ -176,3 +176,56 @@ def test_shape_figure(models, name) -> None:
             assert lo <= p.min() and hi >= p.max()
     finally:
         plt.close(fig)
+
+
+def _blown_up(model: object, nc: int, status: str) -> ClosedLoopResult:
+    """A run whose last tenth grows exponentially to ~1e100 (a diverged loop), with an inf τ."""
+    res = _result(model, nc, nc, status=status)
+    t = res.t
+    grow = np.exp(np.clip(t - 9.0, 0.0, None) * 230.0)[:, None]  # 1 until t = 9 s, e^230 at 10 s
+    sig = {k: res[k] for k in ("reference.q_d", "controller.pi_hat")}
+    sig["plant.q_true"] = res["plant.q_true"] * grow
+    tau = res["controller.tau"] * grow
+    tau[-1, 0] = np.inf
+    sig["controller.tau"] = tau
+    return ClosedLoopResult(t, sig, status, res.message)
+
+
+def test_a_blown_up_run_gets_log_axes_and_finite_limits(models) -> None:
+    model = models["robot3d"]
+    fig = closed_loop_figure(_blown_up(model, 12, "diverged"), "scenario 3", model=model)
+    try:
+        by_label = {ax.get_ylabel(): ax for ax in fig.axes if ax.get_ylabel()}
+        for label in ("e = q_d − q [rad]", "e = q_d − q [m]", "τ [N·m]", "τ [N]"):
+            ax = by_label[label]
+            assert ax.get_yscale() == "symlog", label
+            ticks = [v for v in ax.get_yticks() if ax.get_ylim()[0] <= v <= ax.get_ylim()[1]]
+            assert 0.0 in ticks and len(ticks) <= 5, (label, ticks)
+            assert max(abs(v) for v in ticks) > 1e50  # the ticks reach the blow-up
+        norm = next(ax for lab, ax in by_label.items() if lab.startswith("‖e(t)‖₂"))
+        assert norm.get_yscale() == "symlog" and norm.get_ylim()[0] == 0.0  # a norm: nothing below 0
+        assert by_label["π̂ [SI, per product]"].get_yscale() == "linear"  # bounded: kept linear
+        for ax in fig.axes:
+            assert np.isfinite(ax.get_ylim()).all()
+    finally:
+        plt.close(fig)
+    # such numbers in a run that finished: linear axes (a figure of an ok run is unchanged)
+    model = models["planar"]
+    fig = closed_loop_figure(_blown_up(model, 4, "ok"), "scenario 1", model=model)
+    try:
+        assert {ax.get_yscale() for ax in fig.axes} == {"linear"}
+    finally:
+        plt.close(fig)
+
+
+def test_a_failed_fmu_step_is_said_in_full_in_the_title(models) -> None:
+    model = models["pendulum"]
+    res = _result(model, 1, 1, status="diverged")
+    why = "segment 1: δL must be > −L0 = -1 m (segment length L0 + δL > 0), got δL = -1.02341 m"
+    msg = f"t = 10 s: plant: Plant_robot3d_n4: step at t = 10 s failed: {why}"  # softfmu run's wording
+    fig = closed_loop_figure(ClosedLoopResult(res.t, res.signals, "diverged", msg), "scenario", model=model)
+    try:
+        title = fig._suptitle.get_text()
+        assert title.split("\n") == ["scenario", "DIVERGED at t = 10 s", f"plant: {why}"], title
+    finally:
+        plt.close(fig)

@@ -118,24 +118,32 @@ from ..params import ROBOT3D_MAX_SEGMENTS as MAX_SEGMENTS  # noqa: E402
 # -- run --------------------------------------------------------------------------------------
 class _Printer:
     """The FMUs' log messages on stderr: warnings at once (informational ones with
-    ``--verbose``); errors at the end (:meth:`flush`), only those the error that ended the run
-    does not already say, so that each error is said once."""
+    ``--verbose``); errors and discarded steps at the end (:meth:`flush`), only those the
+    message that ended the run does not already say, so that each error is said once.  On a
+    terminal a message starts on a line of its own (a progress bar may hold the current one)."""
 
     def __init__(self, verbose: bool) -> None:
         self.verbose = verbose
         self.errors: list[Any] = []
 
+    @staticmethod
+    def _write(text: str) -> None:
+        sys.stderr.write(("\n" if sys.stderr.isatty() else "") + f"{text}\n")
+        sys.stderr.flush()
+
     def __call__(self, m: Any) -> None:
-        if m.status in ("error", "fatal"):
+        if m.status in ("error", "fatal", "discard"):
             self.errors.append(m)
-        elif m.status != "ok" or self.verbose:
-            sys.stderr.write(f"\n{m}\n" if m.status != "ok" else f"{m}\n")
+        elif m.status != "ok":
+            self._write(str(m))
+        elif self.verbose:
+            sys.stderr.write(f"{m}\n")
             sys.stderr.flush()
 
     def flush(self, said: str = "") -> None:
         for m in self.errors:  # the master quotes an initialization error without its prefix
             if m.message.split(": initialization failed: ")[-1].rstrip(".") not in said:
-                sys.stderr.write(f"\n{m}\n")
+                self._write(str(m))
         self.errors.clear()
 
 
@@ -304,7 +312,13 @@ def _run(args: argparse.Namespace) -> int:
         else:
             gif = Path(args.out) / f"{tag}.gif"
             q = res["plant.q_true"]
-            kw = {"fps": args.fps, "max_frames": args.frames, "title": title, "quiet": args.quiet}
+            kw = {
+                "fps": args.fps,
+                "max_frames": args.frames,
+                "title": title,
+                "quiet": args.quiet,
+                "status": res.status,
+            }
             files.append(animate(model, res.t, q, gif, **kw))
     for f in files:
         print(f"wrote {f}")
