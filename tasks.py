@@ -6,6 +6,7 @@
     python3 tasks.py integration  # set up, then the second tier of tests (CI runs both)
     python3 tasks.py bench   # set up, then run the benchmark
     python3 tasks.py validate  # set up, then the long batch validation (campaigns/paper_*.toml)
+    python3 tasks.py docs    # set up (+ mkdocs), then build the documentation site, warnings as errors
 
 Set-up creates ./.venv and installs the package (editable) with its dev tools once; later runs
 reuse it.  Any further arguments are passed to the command (e.g. ``test -k kinematics``).
@@ -24,6 +25,8 @@ PY = VENV / "bin" / "python"
 STAMP = VENV / ".softfmu-installed"
 #: pytest-xdist: two worker processes (the tests are safe in parallel; FMUs are built once per run)
 WORKERS = ("-n", "2")
+#: the documentation site's builder (mkdocs.yml), installed into .venv by ``tasks.py docs`` only
+MKDOCS = "mkdocs>=1.6,<2"
 
 
 def run(*cmd: str | Path) -> None:
@@ -43,7 +46,7 @@ def setup() -> None:
 
 def main() -> int:
     task, args = (sys.argv[1] if len(sys.argv) > 1 else "help"), sys.argv[2:]
-    if task not in ("main", "test", "integration", "bench", "validate"):
+    if task not in ("main", "test", "integration", "bench", "validate", "docs"):
         print(__doc__)
         return 2
     setup()
@@ -64,10 +67,14 @@ def main() -> int:
                     failed.append(f.stem)
             print("validation: " + (f"FAILED {', '.join(failed)}" if failed else "every campaign passed"))
             return 1 if failed else 0
+        elif task == "docs":  # docs/ as a site in build/site: links, anchors, nav checked (--strict)
+            if subprocess.run([str(PY), "-c", "import mkdocs"], cwd=ROOT, capture_output=True).returncode:
+                run(PY, "-m", "pip", "install", "--quiet", MKDOCS)
+            run(PY, "-m", "mkdocs", "build", "--strict", *args)
         elif task == "integration":  # what the default run leaves out (marker integration)
             run(PY, "-m", "pytest", "-q", *WORKERS, "-m", "integration", *args)
         else:
-            run(env_bin / "ruff", "check", "softfmu", "tests", "examples", "tasks.py")
+            run(env_bin / "ruff", "check", "softfmu", "tests", "examples", "tasks.py", "docs/hooks.py")
             run(env_bin / "mypy")
             run(PY, "-m", "pytest", "-q", *WORKERS, *args)
     except subprocess.CalledProcessError as exc:

@@ -40,7 +40,7 @@ FENCE = re.compile(r"^```([\w+-]*)\n(.*?)^```", re.S | re.M)
 MD_NAME = re.compile(r"(?<![\w./-])((?:[\w.-]+/)*[\w-]+\.md)\b")
 #: Markdown files the programs write (not in the repository, documented as outputs)
 GENERATED_MD = {"fmus/README.md", "README.md", "report.md", "summary.md"}
-TASKS = {"main", "test", "integration", "bench", "validate"}
+TASKS = {"main", "test", "integration", "bench", "validate", "docs"}
 
 
 def text(path: Path) -> str:
