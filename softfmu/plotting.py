@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import textwrap
@@ -18,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator  # noqa: E402
 
 
@@ -51,7 +53,8 @@ def plot_shapes_3d(
 
 
 def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a figure with its own layout (room for its title) keeps it
+        fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -318,17 +321,33 @@ def closed_loop_figure(
         ax.set_ylabel(f"τ [{_FORCE_UNIT.get(u, 'SI')}]")
     stopped = res.status != "ok"
     for ax in axes:
-        if stopped:
-            _blowup_scale(ax, len(t))
+        if not (stopped and _blowup_scale(ax, len(t))) and ax is not ax_pi:
+            _headroom(ax)
         _mark_events(ax, windows, float(t[-1]), stopped, label=ax is ax_n)
         ax.grid(alpha=0.3)
     ax_n.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     full = _status_title(title, res)
+    top = 1.0
     if full:
         fig.suptitle(full, color="C3" if stopped else "k")
-    fig.tight_layout()
+        # the title's lines above the panels' own titles (tight_layout alone let a one-line
+        # title overlap the 3D robot's "segment k" titles)
+        top = 1.0 - (0.25 * (full.count("\n") + 1) + 0.1) / fig.get_figheight()
+    fig.set_layout_engine(TightLayoutEngine(rect=(0.0, 0.0, 1.0, top)))
     return fig
+
+
+#: room added above a panel's curves for the legend in its upper right corner
+HEADROOM = 0.3
+
+
+def _headroom(ax: Any) -> None:
+    """Raise the top of a linear panel by :data:`HEADROOM` of its span: the legend sits above
+    the curves instead of over them."""
+    lo, hi = ax.get_ylim()
+    if np.isfinite([lo, hi]).all() and hi > lo:
+        ax.set_ylim(lo, hi + HEADROOM * (hi - lo))
 
 
 def plot_closed_loop(
@@ -385,7 +404,7 @@ def shapes_figure(
     ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
     lo, hi = _fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
     g_vec = np.zeros(dim) if g is None else np.asarray(g, dtype=float)
-    _gravity_arrow(ax, g_vec, lo, hi)
+    _gravity_arrow(ax, g_vec, lo, hi, np.vstack(shapes))
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     if dim == 3:
@@ -426,12 +445,32 @@ def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np
     return lo - grow, hi + grow
 
 
-def _gravity_arrow(ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-    """An arrow along g from a corner of the box, a fifth of its largest side long."""
+def _gravity_arrow(
+    ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, pts: np.ndarray | None = None
+) -> None:
+    """An arrow along g, a fifth of the box's largest side long, from the corner of the box
+    farthest from the backbone's points ``pts`` (not over the base of a robot that hangs from
+    the box's top)."""
     if not np.any(g):
         return
     d = g / np.linalg.norm(g) * 0.2 * float((hi - lo).max())
-    start = np.where(d > 0, lo, hi) + np.where(d > 0, 1, -1) * 0.08 * (hi - lo)
+    inset = 0.08 * (hi - lo)
+    along = np.abs(d) >= 0.5 * np.abs(d).max()  # the axes gravity points along: start upstream
+    options = []
+    for corner in itertools.product((0, 1), repeat=len(g)):
+        c = np.where(np.asarray(corner) == 1, hi - inset, lo + inset)
+        c = np.where(along, np.where(d > 0, lo + inset, hi - inset), c)
+        options.append(c)
+    if pts is not None and len(pts):
+        span = np.maximum(hi - lo, 1e-9)
+
+        def clearance(c: np.ndarray) -> float:  # the nearest point of the arrow's path, in box units
+            path = c + np.linspace(0.0, 1.0, 5)[:, None] * d
+            return float(np.min(np.linalg.norm((pts[:, None, :] - path[None]) / span, axis=2)))
+
+        start = max(options, key=clearance)
+    else:
+        start = options[-1]
     if len(g) == 3:
         ax.quiver(*start, *d, color="C3", lw=1.5, arrow_length_ratio=0.25, gid="gravity")
     else:

@@ -79,6 +79,13 @@ def test_closed_loop_panels_units_and_names(models, name, nc, nu, panels) -> Non
             typed += len(seen)
         assert typed == (10 if name == "robot3d" else 2)  # every q and e panel was checked
         assert fig._suptitle.get_text() == "a title"
+        # drawn: the figure's title clears the panels' own titles (the 3D robot's "segment k")
+        fig.canvas.draw()
+        top = fig._suptitle.get_window_extent()
+        for ax in fig.axes:
+            if ax.get_title():
+                assert not top.overlaps(ax.title.get_window_extent()), ax.get_title()
+            assert ax.get_window_extent().y1 <= top.y0 + 1
     finally:
         plt.close(fig)
 
@@ -227,5 +234,24 @@ def test_a_failed_fmu_step_is_said_in_full_in_the_title(models) -> None:
     try:
         title = fig._suptitle.get_text()
         assert title.split("\n") == ["scenario", "DIVERGED at t = 10 s", f"plant: {why}"], title
+    finally:
+        plt.close(fig)
+
+
+def test_the_gravity_arrow_keeps_clear_of_the_robot(models) -> None:
+    """The arrow starts in the corner of the box farthest from the backbone (it was drawn over
+    the base of the hanging 3D robot)."""
+    model = models["planar"]
+    res = _result(model, 4, 4)
+    fig = shape_figure(model, res, n_shapes=5)
+    try:
+        ax = fig.axes[0]
+        (arrow,) = [c for c in ax.get_children() if c.get_gid() == "gravity"]
+        start, end = np.asarray(arrow.xyann), np.asarray(arrow.xy)
+        pts = np.vstack([model.backbone(res["plant.q_true"][i]) for i in (0, 50, 100, 150, 200)])
+        span = np.array([np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim())])
+        path = start + np.linspace(0, 1, 11)[:, None] * (end - start)
+        gap = np.min(np.linalg.norm((pts[:, None, :] - path[None]) / span, axis=2))
+        assert gap > 0.1, gap  # a tenth of the box at least between the arrow and any point
     finally:
         plt.close(fig)
