@@ -19,7 +19,6 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
 from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator  # noqa: E402
 
 
@@ -276,7 +275,9 @@ def closed_loop_figure(
     kinds, in_kinds = co.kinds, list(dict.fromkeys(co.input_units))
     cols = (max(co.segment) + 1) if co.per_segment else 1
     rows = len(kinds) * 2 + 2 + len(in_kinds)
-    fig = plt.figure(figsize=(max(9.0, 3.2 * cols), 1.9 * rows + 1.0))
+    # constrained layout: room for the figure's title above the panels' own titles (tight_layout
+    # let a one-line title overlap the 3D robot's "segment k" titles)
+    fig = plt.figure(figsize=(max(9.0, 3.2 * cols), 1.9 * rows + 1.0), layout="constrained")
     gs = fig.add_gridspec(rows, cols)
     first = fig.add_subplot(gs[0, 0])
     axes: list[Any] = []
@@ -328,13 +329,8 @@ def closed_loop_figure(
     ax_n.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     full = _status_title(title, res)
-    top = 1.0
     if full:
         fig.suptitle(full, color="C3" if stopped else "k")
-        # the title's lines above the panels' own titles (tight_layout alone let a one-line
-        # title overlap the 3D robot's "segment k" titles)
-        top = 1.0 - (0.25 * (full.count("\n") + 1) + 0.1) / fig.get_figheight()
-    fig.set_layout_engine(TightLayoutEngine(rect=(0.0, 0.0, 1.0, top)))
     return fig
 
 
