@@ -20,9 +20,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from .errors import ParameterError, one_of  # noqa: E402
+from .plotting import fit_limits, gravity_arrow, status_headline  # noqa: E402
 from .progress import bar  # noqa: E402
 
 
@@ -100,8 +102,8 @@ def animate(
 
     Playback: the frames span the run evenly, at ``fps`` frames per second (the time-lapse
     factor is shown in the title); a progress bar unless ``quiet``; returns the path written.
-    ``status``: the run's (``ok``, ``diverged``, ...); a run that did not finish says so in red
-    on every frame (``DIVERGED at t = 0.6 s``), as its figures do."""
+    ``status``: the run's (``ok``, ``diverged``, ...); a run that did not finish says so in the
+    title of every frame (``DIVERGED at t = 0.6 s``), in red, as its figures do."""
     path = Path(path)
     writer = _writer(path, fps)
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
@@ -113,34 +115,30 @@ def animate(
     per = len(shapes[0]) // max(1, model.n)  # points per segment (the backbone's layout)
     joints = [per * (s + 1) - 1 for s in range(model.n)]
     allp = np.vstack(shapes)
-    lo, hi = allp.min(0), allp.max(0)
-    span = max(float((hi - lo).max()), 0.05) * 0.6
-    mid = (hi + lo) / 2
     g = np.asarray(getattr(model.params, "g", np.zeros(dim)), dtype=float)[:dim]
     speed = (t[idx[-1]] - t[idx[0]]) / max(1, len(idx) - 1) * fps
     fig = plt.figure(figsize=(6, 6))
     ax: Any = fig.add_subplot(projection="3d") if dim == 3 else fig.add_subplot()
-    for k, setter in enumerate((ax.set_xlim, ax.set_ylim) + ((ax.set_zlim,) if dim == 3 else ())):
-        setter(mid[k] - span, mid[k] + span)
-    labels = ("x [m]", "y [m]", "z [m]")
-    ax.set_xlabel(labels[0])
-    ax.set_ylabel(labels[1])
+    # the shape figure's box, once for the whole motion: fitted to it (10 % margin, 5 cm at
+    # least), 3D short sides at least a third of the longest, planar ones equal aspect
+    lo, hi = fit_limits(allp, 0.0 if dim == 3 else 0.6)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
     if dim == 3:
-        ax.set_zlabel(labels[2])
-        ax.set_box_aspect((1, 1, 1))
+        span = hi - lo
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_zlabel("z [m]")
+        ax.set_box_aspect(np.maximum(span, 0.35 * span.max()))
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(MaxNLocator(4))
         if g[2] > 0:  # a hanging robot (gravity along +z): +z drawn downwards
             ax.invert_zaxis()
     else:
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-    if np.linalg.norm(g) > 0:  # gravity: an arrow from a corner of the box
-        d = g / np.linalg.norm(g) * span * 0.3
-        corner = mid + np.where(d < 0, 0.8, -0.8) * span  # start on the side it points away from
-        if dim == 3:
-            ax.quiver(*corner, *d, color="C3", arrow_length_ratio=0.3)
-        else:
-            ax.annotate("", corner + d, corner, arrowprops={"arrowstyle": "->", "color": "C3"})
-        ax.text(*(corner + 1.15 * d), "g", color="C3")
+    gravity_arrow(ax, g, lo, hi, allp)  # from the box corner farthest from the robot
 
     def pts(a: np.ndarray) -> list[np.ndarray]:
         return [a[:, k] for k in range(dim)]
@@ -157,14 +155,14 @@ def animate(
     )
     (tip,) = ax.plot(*pts(shapes[0][-1:]), "^", color="C1", ms=8, mec="k", mew=0.5, label="tip")
     ax.plot(*pts(shapes[0][:1]), "ks", ms=8, label="base")
-    ax.legend(loc="upper right", fontsize=7)
-    if status != "ok":
-        from .plotting import status_headline
-
-        fig.subplots_adjust(bottom=0.13)  # room below the x label
-        fig.text(0.5, 0.015, status_headline(status, float(t[-1])), ha="center", color="C3", fontsize=11)
-    head = title + "\n" if title else ""
-    txt = fig.suptitle("")
+    # the legend below the axes (inside them it covered the base or the gravity arrow)
+    fig.legend(loc="lower center", ncol=3, fontsize=7, frameon=False, bbox_to_anchor=(0.5, 0.0))
+    fig.subplots_adjust(bottom=0.14)
+    # the title as the figures': a run that did not finish says so, in red
+    head = "".join(
+        f"{line}\n" for line in (title, "" if status == "ok" else status_headline(status, t[-1])) if line
+    )
+    txt = fig.suptitle("", color="k" if status == "ok" else "C3")
     tips = np.array([s[-1] for s in shapes])
     moving = (line, trail, joint, tip, txt)
 
@@ -231,7 +229,12 @@ def _model_from_summary(csv: Path) -> tuple[Any, str]:
         for f in cls.Params.FIELDS:
             size = cls.Params.field_size(f, n)
             params[f.name] = [float(values[f"{f.name}[{k + 1}]"]) for k in range(size)]
-        return cls(cls.Params(**params)), str(s.get("system", ""))
+        title = str(s.get("system", ""))
+        if s.get("scenario"):  # a system generated from a scenario: its title, and the system
+            from .scenarios import load
+
+            title = f"{load(s['scenario']).title}\n{title}.ssp through the FMUs"
+        return cls(cls.Params(**params)), title
     raise ParameterError(f"{csv}: No {run.name} beside it names the model; give --model.")
 
 

@@ -398,9 +398,9 @@ def shapes_figure(
     if len(joints) > 1:
         ax.plot([], [], "o", color="0.6", mec="k", mew=0.3, ms=3.5, label="segment junctions")
     ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
-    lo, hi = _fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
+    lo, hi = fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
     g_vec = np.zeros(dim) if g is None else np.asarray(g, dtype=float)
-    _gravity_arrow(ax, g_vec, lo, hi, np.vstack(shapes))
+    gravity_arrow(ax, g_vec, lo, hi, np.vstack(shapes))
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     if dim == 3:
@@ -430,7 +430,7 @@ def shapes_figure(
     return fig
 
 
-def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Per-axis limits around the points with a 10 % margin (5 cm at least), each side widened
     about its centre to at least ``min_ratio`` of the longest (an equal-aspect plot stays
     readable)."""
@@ -441,7 +441,7 @@ def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np
     return lo - grow, hi + grow
 
 
-def _gravity_arrow(
+def gravity_arrow(
     ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, pts: np.ndarray | None = None
 ) -> None:
     """An arrow along g, a fifth of the box's largest side long, from the corner of the box

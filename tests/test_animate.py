@@ -106,8 +106,8 @@ def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:
 
 
 def test_a_diverged_run_says_so_on_every_frame(tmp_path: Path) -> None:
-    """The status line (DIVERGED at t = …, in red as in the figures) below the axes of every
-    frame of a run that did not finish, and not in one that did."""
+    """The title of every frame of a run that did not finish is red (and says DIVERGED at t = …,
+    as the figures do); a finished run's is black."""
     model = model_for("pendulum_affine", 1)
     t = np.linspace(0.0, 0.5, 11)
     q = 0.3 * np.sin(np.outer(t, 4.0 * np.arange(1, model.nq + 1)))
@@ -119,8 +119,8 @@ def test_a_diverged_run_says_so_on_every_frame(tmp_path: Path) -> None:
             for k in range(im.n_frames):
                 im.seek(k)
                 a = np.asarray(im.convert("RGB"), dtype=int)
-                bottom = a[int(0.9 * len(a)) :]
-                red = (bottom[..., 0] > 180) & (bottom[..., 1] < 90) & (bottom[..., 2] < 90)
+                top = a[: int(0.12 * len(a))]  # the title's rows
+                red = (top[..., 0] > 180) & (top[..., 1] < 90) & (top[..., 2] < 90)
                 out.append(int(red.sum()))
             return out
 
