@@ -111,7 +111,8 @@ def _png(fig: Any) -> bytes:
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
@@ -123,6 +124,7 @@ def _histograms(spec: CampaignSpec, recs: list[RunRecord], nominal: RunRecord | 
     cols = [m for m in _NUMERIC if any(r.metrics and _finite(r.metrics.get(m)) for r in recs)]
     if not cols:
         return None
+    units = _units(spec)
     fig, axes = plt.subplots(1, len(cols), figsize=(3.2 * len(cols), 2.8), squeeze=False)
     for ax, m in zip(axes[0], cols, strict=True):
         v = np.array([r.metrics[m] for r in recs if r.metrics and _finite(r.metrics.get(m))], dtype=float)
@@ -137,11 +139,53 @@ def _histograms(spec: CampaignSpec, recs: list[RunRecord], nominal: RunRecord | 
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
         ax.set_title(m, fontsize=9)
-        ax.set_xlabel({"rms_e": "rad or m", "rms_e_dist": "rad or m", "e_dist_peak": "rad or m"}.get(m, ""))
+        ax.set_xlabel(f"[{units[m]}]" if m in units else "")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("runs")
     fig.suptitle(f"{spec.name}: metric distributions over {len(recs)} runs", fontsize=10)
     return _png(fig)
+
+
+def _scenario(spec: CampaignSpec) -> Any | None:
+    """The scenario of a scenario-target campaign (its plant's units, its metric windows), or
+    None (an SSP target, or a scenario that no longer loads)."""
+    if not spec.target.scenario:
+        return None
+    try:
+        from ..scenarios import load
+
+        return load(spec.target.scenario, list(spec.target.variants))
+    except Exception:  # a report is still written without units
+        return None
+
+
+def _units(spec: CampaignSpec) -> dict[str, str]:
+    """The unit of each metric, and ``q`` and ``param:<key>`` entries, from the target's plant
+    model (the 3D robot's errors combine rad and m; its τ N·m and N); SI when unknown."""
+    sc = _scenario(spec)
+    model = sc.plant_model() if sc is not None else None
+    if model is None:
+        q, tau, fields = "SI", "SI", {}
+    else:
+        kinds = list(dict.fromkeys(model.coordinate_units()))
+        q = kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined"
+        force = {"rad": "N·m", "m": "N"}
+        tau = " and ".join(dict.fromkeys(force.get(k, "SI") for k in model.input_kinds()))
+        fields = {f"plant.params.{f.name}": f.unit for f in model.Params.FIELDS if f.unit}
+    out = {m: q for m in ("rms_e", "rms_e_dist", "e_dist_peak", "q")}
+    out |= {"pi_hat_max": "SI, per product", "pi_hat_rel": "× ‖π‖", "tau_peak": tau}
+    out |= {f"param:{k}": u for k, u in fields.items()}
+    out |= {"param:plant.disturbance.magnitude": "N", "param:plant.disturbance.start": "s"}
+    return out
+
+
+def _windows(spec: CampaignSpec) -> dict[str, float] | None:
+    """The nominal run's metric windows and disturbance onset (the scenario's, then the
+    campaign's ``[metrics]``), or None when the target names no scenario."""
+    sc = _scenario(spec)
+    if sc is None:
+        return None
+    return {**sc.windows(), **spec.windows}
 
 
 def _finite(x: Any) -> bool:
@@ -166,7 +210,7 @@ def _envelope(
         t, e = s["time"], s["e_rms"]
         inside = t_ref <= t[-1] + 1e-12
         E[j, inside] = np.interp(t_ref[inside], t, e)
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig, ax = plt.subplots(figsize=(11, 3.8), layout="constrained")
     with np.errstate(all="ignore"):
         lo, p5, med, p95, hi = (np.nanpercentile(E, q, axis=0) for q in (0, 5, 50, 95, 100))
     ax.fill_between(t_ref, lo, hi, color="#4878a8", alpha=0.18, lw=0, label="min–max")
@@ -180,9 +224,14 @@ def _envelope(
         ax.plot(ns["time"], ns["e_rms"], color="k", ls="--", lw=0.9, label="nominal")
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("RMS over channels of q_d − q")
+    ax.set_ylabel(f"RMS over channels\nof q_d − q [{_units(spec)['q']}]")
+    w = _windows(spec)
+    if w is not None:  # the nominal run's windows and onset (a run's own onset may be varied)
+        from ..plotting import _mark_events
+
+        _mark_events(ax, w, float(t_ref[-1]), False, label=True)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, ncol=3, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the curves, not on them
     alive = np.isfinite(E).sum(axis=0)
     if alive.min() < len(series):
         ax.set_title(
@@ -201,6 +250,7 @@ def _scatter(spec: CampaignSpec, recs: list[RunRecord], metric: str) -> bytes | 
     if not keys or len(pts) < 3:
         return None
     keys = keys[:8]
+    units = _units(spec)
     fig, axes = plt.subplots(1, len(keys), figsize=(2.8 * len(keys), 2.6), squeeze=False, sharey=True)
     for ax, k in zip(axes[0], keys, strict=True):
         xs, ys = [], []
@@ -213,11 +263,15 @@ def _scatter(spec: CampaignSpec, recs: list[RunRecord], metric: str) -> bytes | 
             xs.append(x)
             ys.append(float(r.metrics[metric]))  # type: ignore[index]
         ax.scatter(xs, ys, s=10, color="#4878a8")
+        unit = units.get(f"param:{k}")
         ax.set_xlabel(
-            k + (" (mean)" if any(isinstance(r.params.get(k), list) for r in pts) else ""), fontsize=7
+            k
+            + (" (mean)" if any(isinstance(r.params.get(k), list) for r in pts) else "")
+            + (f" [{unit}]" if unit else ""),
+            fontsize=7,
         )
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel(metric)
+    axes[0, 0].set_ylabel(f"{metric} [{units[metric]}]" if metric in units else metric)
     fig.suptitle(f"{metric} against the varied values", fontsize=10)
     return _png(fig)
 
