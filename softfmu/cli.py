@@ -22,7 +22,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     from .models import SoftRobot3D
     from .params import Robot3DParams
-    from .plotting import plot_shapes_3d, plot_trajectories
+    from .plotting import plot_free_response, plot_shapes_3d
 
     n = args.segments
     # scenario-3 segments (m = 1 kg, L0 = 1 m, k = 1, β = 0.1) with the rod inertia; the axial
@@ -38,12 +38,13 @@ def _demo(args: argparse.Namespace) -> int:
     res = robot.simulate(q0, np.zeros(3 * n), args.stop_time, 1e-3)
     out = Path(args.out)
     E = np.array([robot.energy(q, qd)["E"] for q, qd in zip(res.q[::10], res.qd[::10], strict=True)])
-    f1 = plot_trajectories(
+    f1 = plot_free_response(
+        robot,
         res.t,
-        {"q": res.q, "qd": res.qd},
+        res.q,
+        res.qd,
         out / "robot3d_free_response.png",
-        title=f"3D PCC robot, {n} segments: free response",
-        ylabels=["q [rad, m]", "q̇ [1/s, m/s]"],
+        f"3D PCC robot, {n} segments: free response",
     )
     idx = np.linspace(0, len(res.t) - 1, 9).astype(int)
     f2 = plot_shapes_3d(

@@ -37,6 +37,42 @@ def plot_trajectories(
     return _save(fig, path)
 
 
+def free_response_figure(model: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, title: str = "") -> Figure:
+    """A free response (no controller): q and q̇ over t, one panel per coordinate kind (the 3D
+    robot: bending [rad] and elongation [m]), each coordinate by its own name and in the
+    colour it has in the closed-loop figure."""
+    co = _coordinates(model, q.shape[1], q.shape[1])
+    kinds = co.kinds
+    fig, axes = plt.subplots(
+        2 * len(kinds),
+        1,
+        figsize=(9, 2.4 * 2 * len(kinds) + 0.6),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
+    )
+    for r, u in enumerate(kinds):
+        idx = co.index(u)
+        for ax, ys, label in ((axes[2 * r, 0], q, f"q [{u}]"), (axes[2 * r + 1, 0], qd, f"q̇ [{u}/s]")):
+            for j in idx:
+                ax.plot(t, ys[:, j], color=co.colours[j], lw=1.0, label=co.names[j])
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            _headroom(ax)
+            ax.legend(fontsize=7, loc="upper right", ncol=min(6, len(idx)))
+    axes[-1, 0].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_free_response(
+    model: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, path: Path, title: str = ""
+) -> Path:
+    """:func:`free_response_figure` written to ``path`` (PNG)."""
+    return _save(free_response_figure(model, t, q, qd, title), path)
+
+
 def plot_shapes_3d(
     shapes: Sequence[np.ndarray],
     times: Sequence[float],
@@ -422,7 +458,7 @@ def shapes_figure(
         ScalarMappable(norm=norm, cmap=cmap),
         ax=ax,
         shrink=0.6,
-        pad=-0.06 if dim == 3 else 0.04,
+        pad=0.08 if dim == 3 else 0.04,
         label="t [s]",
     )
     if title:

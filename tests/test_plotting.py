@@ -255,3 +255,20 @@ def test_the_gravity_arrow_keeps_clear_of_the_robot(models) -> None:
         assert gap > 0.1, gap  # a tenth of the box at least between the arrow and any point
     finally:
         plt.close(fig)
+
+
+def test_free_response_figure_one_panel_per_kind(models) -> None:
+    """softfmu demo's free response: q and q̇ per coordinate kind (no "q [rad, m]" axis), each
+    coordinate by its name."""
+    from softfmu.plotting import free_response_figure
+
+    model = models["robot3d"]
+    t = np.linspace(0.0, 1.0, 21)
+    q = np.sin(np.outer(t, np.arange(1, 13)))
+    fig = free_response_figure(model, t, q, np.cos(np.outer(t, np.arange(1, 13))), "demo")
+    try:
+        assert [ax.get_ylabel() for ax in fig.axes] == ["q [rad]", "q̇ [rad/s]", "q [m]", "q̇ [m/s]"]
+        labels = [{ln.get_label() for ln in ax.get_lines()} for ax in fig.axes]
+        assert "Δx₁" in labels[0] and "δL₁" not in labels[0] and labels[2] == {f"δL{s}" for s in "₁₂₃₄"}
+    finally:
+        plt.close(fig)
