@@ -151,7 +151,13 @@ def animate(
     (line,) = ax.plot(*pts(shapes[0]), color="C0", lw=2.5, label="backbone")
     (trail,) = ax.plot(*pts(shapes[0][-1:]), color="C1", lw=0.8, alpha=0.7, label="tip path")
     (joint,) = ax.plot(
-        *pts(shapes[0][joints[:-1]]), "o", color="C2", ms=5, mec="k", mew=0.4, label="junctions"
+        *pts(shapes[0][joints[:-1]]),
+        "o",
+        color="C2",
+        ms=5,
+        mec="k",
+        mew=0.4,
+        label="junctions" if model.n > 1 else "_junctions",
     )
     (tip,) = ax.plot(*pts(shapes[0][-1:]), "^", color="C1", ms=8, mec="k", mew=0.5, label="tip")
     ax.plot(*pts(shapes[0][:1]), "ks", ms=8, label="base")
