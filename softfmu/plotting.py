@@ -517,9 +517,10 @@ def plot_shape_trace(model: Any, res: Any, path: Path, n_shapes: int = 9, title:
     return _save(shape_figure(model, res, n_shapes, title), path)
 
 
-def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None) -> Path:
+def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None, unit: str = "") -> Path:
     """Cost against accuracy of a tolerance study (:func:`softfmu.scenarios.accuracy.accuracy`):
-    max |q − q_ref| over the run against substeps per step, each point labelled rtol/atol."""
+    max |q − q_ref| over the run against substeps per step, each point labelled rtol/atol;
+    ``unit``: that of q (the 3D robot's combines rad and m)."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     pts = [p for p in study["points"] if np.isfinite(p.state_error) and p.state_error > 0]
     for p in pts:
@@ -539,7 +540,7 @@ def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None)
     ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
     ax.xaxis.set_minor_formatter(FormatStrFormatter("%g"))
     ax.set_xlabel("substeps per communication step")
-    ax.set_ylabel("max |q_true − q_ref| over the run")
+    ax.set_ylabel("max |q_true − q_ref| over the run" + (f" [{unit}]" if unit else ""))
     r = study["reference"]
     ax.set_title(
         f"{study['scenario']} {' '.join(study['variants'])}: rtol/atol against rtol {r['rtol']:g}, "

@@ -272,3 +272,26 @@ def test_free_response_figure_one_panel_per_kind(models) -> None:
         assert "Δx₁" in labels[0] and "δL₁" not in labels[0] and labels[2] == {f"δL{s}" for s in "₁₂₃₄"}
     finally:
         plt.close(fig)
+
+
+def test_accuracy_figure_names_the_unit(tmp_path, monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    import softfmu.plotting as plotting
+    from softfmu.scenarios.cli import _q_unit
+
+    seen = {}
+    monkeypatch.setattr(plotting, "_save", lambda fig, path: seen.setdefault("y", fig.axes[0].get_ylabel()))
+    pts = [
+        SimpleNamespace(rtol=r, atol=r, substeps_per_step=k, state_error=e)
+        for r, k, e in ((1e-3, 2, 1e-3), (1e-6, 9, 1e-6))
+    ]
+    study = {
+        "points": pts,
+        "scenario": "robot3d",
+        "variants": [],
+        "reference": {"rtol": 1e-10, "atol": 1e-12},
+    }
+    plotting.plot_accuracy(study, tmp_path / "a.png", 1e-3, _q_unit(load("robot3d")))
+    assert seen["y"] == "max |q_true − q_ref| over the run [rad and m combined]"
+    assert _q_unit(load("planar")) == "rad"

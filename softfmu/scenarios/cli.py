@@ -145,7 +145,7 @@ def _accuracy(args: argparse.Namespace) -> int:
     files = [
         out / f"{tag}_accuracy.md",
         out / f"{tag}_accuracy.json",
-        plot_accuracy(study, out / f"{tag}_accuracy.png", sc.noise().q_std or None),
+        plot_accuracy(study, out / f"{tag}_accuracy.png", sc.noise().q_std or None, _q_unit(sc)),
     ]
     files[0].write_text(table + "\n", encoding="utf-8")
     study_json = dict(study, points=[p.as_dict() for p in study["points"]])
@@ -505,3 +505,9 @@ def add_commands(sub: Any) -> None:
                 help="factor on every physical parameter of the controllers' model",
             )
         c.set_defaults(func=func)
+
+
+def _q_unit(sc: Any) -> str:
+    """The unit of a scenario's coordinates: "rad", or "rad and m combined" (the 3D robot)."""
+    kinds = list(dict.fromkeys(sc.plant_model().coordinate_units()))
+    return kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined"
