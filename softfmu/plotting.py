@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator  # noqa: E402
 
 
 def plot_trajectories(
@@ -35,6 +37,42 @@ def plot_trajectories(
     return _save(fig, path)
 
 
+def free_response_figure(model: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, title: str = "") -> Figure:
+    """A free response (no controller): q and q̇ over t, one panel per coordinate kind (the 3D
+    robot: bending [rad] and elongation [m]), each coordinate by its own name and in the
+    colour it has in the closed-loop figure."""
+    co = _coordinates(model, q.shape[1], q.shape[1])
+    kinds = co.kinds
+    fig, axes = plt.subplots(
+        2 * len(kinds),
+        1,
+        figsize=(9, 2.4 * 2 * len(kinds) + 0.6),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
+    )
+    for r, u in enumerate(kinds):
+        idx = co.index(u)
+        for ax, ys, label in ((axes[2 * r, 0], q, f"q [{u}]"), (axes[2 * r + 1, 0], qd, f"q̇ [{u}/s]")):
+            for j in idx:
+                ax.plot(t, ys[:, j], color=co.colours[j], lw=1.0, label=co.names[j])
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            _headroom(ax)
+            ax.legend(fontsize=7, loc="upper right", ncol=min(6, len(idx)))
+    axes[-1, 0].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_free_response(
+    model: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, path: Path, title: str = ""
+) -> Path:
+    """:func:`free_response_figure` written to ``path`` (PNG)."""
+    return _save(free_response_figure(model, t, q, qd, title), path)
+
+
 def plot_shapes_3d(
     shapes: Sequence[np.ndarray],
     times: Sequence[float],
@@ -50,7 +88,8 @@ def plot_shapes_3d(
 
 
 def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a figure with its own layout (room for its title) keeps it
+        fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -164,14 +203,72 @@ def _mark_events(
         ax.axvline(t_end, color="k", lw=1.0, ls=":", gid="diverged", label=lab(f"diverged at {t_end:.4g} s"))
 
 
+def status_headline(status: str, t_end: float) -> str:
+    """``DIVERGED at t = 0.6 s``: a run that did not finish, said as its figures say it."""
+    return f"{status.upper()} at t = {t_end:.4g} s"
+
+
+#: a failed FMU step's wording, ``plant: Plant_robot3d_n4: step at t = 0.6 s failed: <why>``:
+#: the title already says when, and the FMU's name adds nothing to the component's
+_STEP_FAILED = re.compile(r"(?P<who>[\w.-]+): [\w.-]+: step at t = [^:]*? failed: ")
+
+
 def _status_title(title: str, res: Any) -> str:
-    """The caller's title, and when the run did not finish: its status, where, and why."""
+    """The caller's title, and when the run did not finish: its status, where, and why (the
+    simulator's message, wrapped to two lines at most)."""
     if res.status == "ok":
         return title
     why = re.sub(r"^t = [^:]*: ", "", res.message)  # the simulators' messages start with where
-    why = why if len(why) <= 90 else why[:87] + "..."
+    why = _STEP_FAILED.sub(r"\g<who>: ", why)
     head = f"{title}\n" if title else ""
-    return f"{head}{res.status.upper()} at t = {float(res.t[-1]):.4g} s\n{why}"
+    lines = textwrap.wrap(why, 100, max_lines=2, placeholder=" ...")
+    return "\n".join([f"{head}{status_headline(res.status, float(res.t[-1]))}", *lines])
+
+
+#: a stopped run's panel whose values grow past this many times their level over the run's
+#: first tenth gets a symmetric-log axis (the blow-up would flatten everything before it)
+BLOWUP_RATIO = 20.0
+
+
+def _blowup_scale(ax: Any, n: int) -> bool:
+    """Give ``ax`` a symlog y-axis when its curves (of ``n`` samples) end far above their early
+    level: linear within that level, logarithmic beyond.  Returns whether it did."""
+    ys = [np.asarray(ln.get_ydata(), dtype=float) for ln in ax.get_lines() if len(ln.get_ydata()) == n]
+    if not ys or n < 3:
+        return False
+    k = max(3, math.ceil(0.1 * n))
+    early = np.abs(np.concatenate([y[:k] for y in ys]))
+    every = np.abs(np.concatenate(ys))
+    early, every = early[np.isfinite(early)], every[np.isfinite(every)]
+    if not every.size or every.max() == 0.0:
+        return False
+    level = early.max() if early.size and early.max() > 0 else every[every > 0].min()
+    if every.max() <= BLOWUP_RATIO * level:
+        return False
+    ax.set_yscale("symlog", linthresh=float(level), linscale=0.5)
+    # 0 and at most two decades each side the curves reach, the first a quarter of the axis
+    # away from the linear band (the default ticks pile up around 0 when the blow-up spans
+    # tens of decades)
+    top = math.log10(every.max())
+    lo = math.ceil(math.log10(level) + max(0.7, 0.25 * (top - math.log10(level) + 0.5)))
+    hi = math.floor(top)
+    decades = np.unique(np.linspace(min(lo, hi), hi, max(1, min(2, hi - lo + 1))).round())
+    data = np.concatenate(ys)
+    signs = [sg for sg in (-1.0, 1.0) if np.nanmax(sg * data) > level]
+    ax.yaxis.set_major_locator(FixedLocator(sorted([0.0, *(sg * 10.0**d for sg in signs for d in decades)])))
+    ax.yaxis.set_minor_locator(NullLocator())
+    if np.nanmin(data) >= 0.0:  # a norm: no empty half below 0
+        ax.set_ylim(bottom=0.0)
+    elif np.nanmax(data) <= 0.0:
+        ax.set_ylim(top=0.0)
+    ax.set_gid("symlog")
+    return True
+
+
+def _finite(a: np.ndarray) -> np.ndarray:
+    """``a`` with ±inf as NaN (matplotlib cannot scale an axis to inf; NaN is a gap)."""
+    a = np.asarray(a, dtype=float)
+    return a if np.isfinite(a).all() else np.where(np.isinf(a), np.nan, a)
 
 
 def _plot_group(
@@ -205,16 +302,18 @@ def closed_loop_figure(
     if hasattr(res, "thinned"):
         res = res.thinned(MAX_PLOT_ROWS)
     t = res.t
-    q_d = res["reference.q_d"][:, :max_channels]
+    q_d = _finite(res["reference.q_d"][:, :max_channels])
     nc = q_d.shape[1]
-    q = res["plant.q_true"][:, :nc]
+    q = _finite(res["plant.q_true"][:, :nc])
     e = q_d - q
-    tau = res["controller.tau"]
+    tau = _finite(res["controller.tau"])
     co = _coordinates(model, nc, tau.shape[1])
     kinds, in_kinds = co.kinds, list(dict.fromkeys(co.input_units))
     cols = (max(co.segment) + 1) if co.per_segment else 1
     rows = len(kinds) * 2 + 2 + len(in_kinds)
-    fig = plt.figure(figsize=(max(9.0, 3.2 * cols), 1.9 * rows + 1.0))
+    # constrained layout: room for the figure's title above the panels' own titles (tight_layout
+    # let a one-line title overlap the 3D robot's "segment k" titles)
+    fig = plt.figure(figsize=(max(9.0, 3.2 * cols), 1.9 * rows + 1.0), layout="constrained")
     gs = fig.add_gridspec(rows, cols)
     first = fig.add_subplot(gs[0, 0])
     axes: list[Any] = []
@@ -238,14 +337,14 @@ def closed_loop_figure(
         _plot_group(ax, t, e, co, co.index(u))
         ax.set_ylabel(f"e = q_d − q [{u}]")
     ax_n = panel(2 * r0, slice(None))
-    ax_n.plot(t, np.linalg.norm(e, axis=1), "k", lw=0.9, label="‖e(t)‖₂")
+    ax_n.plot(t, _finite(np.linalg.norm(e, axis=1)), "k", lw=0.9, label="‖e(t)‖₂")
     ax_n.set_ylabel("‖e(t)‖₂ [" + (kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined") + "]")
     ax_pi = panel(2 * r0 + 1, slice(None))
-    pi = res["controller.pi_hat"]
+    pi = _finite(res["controller.pi_hat"])
     if pi.shape[1]:
         ax_pi.plot(t, pi, lw=0.6, color="0.65")
         ax_pi.plot([], [], lw=0.6, color="0.65", label="π̂ entries")
-        ax_pi.plot(t, np.linalg.norm(pi, axis=1), "k", lw=1.4, label="‖π̂‖")
+        ax_pi.plot(t, _finite(np.linalg.norm(pi, axis=1)), "k", lw=1.4, label="‖π̂‖")
         ax_pi.legend(fontsize=7, loc="upper left")
     ax_pi.set_ylabel("π̂ [SI, per product]")
     for r, u in enumerate(in_kinds):
@@ -259,6 +358,8 @@ def closed_loop_figure(
         ax.set_ylabel(f"τ [{_FORCE_UNIT.get(u, 'SI')}]")
     stopped = res.status != "ok"
     for ax in axes:
+        if not (stopped and _blowup_scale(ax, len(t))) and ax is not ax_pi:
+            _headroom(ax)
         _mark_events(ax, windows, float(t[-1]), stopped, label=ax is ax_n)
         ax.grid(alpha=0.3)
     ax_n.legend(fontsize=7, loc="upper right")
@@ -266,8 +367,19 @@ def closed_loop_figure(
     full = _status_title(title, res)
     if full:
         fig.suptitle(full, color="C3" if stopped else "k")
-    fig.tight_layout()
     return fig
+
+
+#: room added above a panel's curves for the legend in its upper right corner
+HEADROOM = 0.3
+
+
+def _headroom(ax: Any) -> None:
+    """Raise the top of a linear panel by :data:`HEADROOM` of its span: the legend sits above
+    the curves instead of over them."""
+    lo, hi = ax.get_ylim()
+    if np.isfinite([lo, hi]).all() and hi > lo:
+        ax.set_ylim(lo, hi + HEADROOM * (hi - lo))
 
 
 def plot_closed_loop(
@@ -322,9 +434,9 @@ def shapes_figure(
     if len(joints) > 1:
         ax.plot([], [], "o", color="0.6", mec="k", mew=0.3, ms=3.5, label="segment junctions")
     ax.plot([], [], "^", color="0.6", mec="k", mew=0.4, ms=6, label="tip")
-    lo, hi = _fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
+    lo, hi = fit_limits(np.vstack(shapes), 0.0 if dim == 3 else 0.6)
     g_vec = np.zeros(dim) if g is None else np.asarray(g, dtype=float)
-    _gravity_arrow(ax, g_vec, lo, hi)
+    gravity_arrow(ax, g_vec, lo, hi, np.vstack(shapes))
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     if dim == 3:
@@ -346,7 +458,7 @@ def shapes_figure(
         ScalarMappable(norm=norm, cmap=cmap),
         ax=ax,
         shrink=0.6,
-        pad=-0.06 if dim == 3 else 0.04,
+        pad=0.08 if dim == 3 else 0.04,
         label="t [s]",
     )
     if title:
@@ -354,7 +466,7 @@ def shapes_figure(
     return fig
 
 
-def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Per-axis limits around the points with a 10 % margin (5 cm at least), each side widened
     about its centre to at least ``min_ratio`` of the longest (an equal-aspect plot stays
     readable)."""
@@ -365,12 +477,32 @@ def _fit_limits(pts: np.ndarray, min_ratio: float = 0.0) -> tuple[np.ndarray, np
     return lo - grow, hi + grow
 
 
-def _gravity_arrow(ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-    """An arrow along g from a corner of the box, a fifth of its largest side long."""
+def gravity_arrow(
+    ax: Any, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, pts: np.ndarray | None = None
+) -> None:
+    """An arrow along g, a fifth of the box's largest side long, from the corner of the box
+    farthest from the backbone's points ``pts`` (not over the base of a robot that hangs from
+    the box's top)."""
     if not np.any(g):
         return
     d = g / np.linalg.norm(g) * 0.2 * float((hi - lo).max())
-    start = np.where(d > 0, lo, hi) + np.where(d > 0, 1, -1) * 0.08 * (hi - lo)
+    inset = 0.08 * (hi - lo)
+    along = np.abs(d) >= 0.5 * np.abs(d).max()  # the axes gravity points along: start upstream
+    options = []
+    for corner in itertools.product((0, 1), repeat=len(g)):
+        c = np.where(np.asarray(corner) == 1, hi - inset, lo + inset)
+        c = np.where(along, np.where(d > 0, lo + inset, hi - inset), c)
+        options.append(c)
+    if pts is not None and len(pts):
+        span = np.maximum(hi - lo, 1e-9)
+
+        def clearance(c: np.ndarray) -> float:  # the nearest point of the arrow's path, in box units
+            path = c + np.linspace(0.0, 1.0, 5)[:, None] * d
+            return float(np.min(np.linalg.norm((pts[:, None, :] - path[None]) / span, axis=2)))
+
+        start = max(options, key=clearance)
+    else:
+        start = options[-1]
     if len(g) == 3:
         ax.quiver(*start, *d, color="C3", lw=1.5, arrow_length_ratio=0.25, gid="gravity")
     else:
@@ -385,9 +517,10 @@ def plot_shape_trace(model: Any, res: Any, path: Path, n_shapes: int = 9, title:
     return _save(shape_figure(model, res, n_shapes, title), path)
 
 
-def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None) -> Path:
+def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None, unit: str = "") -> Path:
     """Cost against accuracy of a tolerance study (:func:`softfmu.scenarios.accuracy.accuracy`):
-    max |q − q_ref| over the run against substeps per step, each point labelled rtol/atol."""
+    max |q − q_ref| over the run against substeps per step, each point labelled rtol/atol;
+    ``unit``: that of q (the 3D robot's combines rad and m)."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     pts = [p for p in study["points"] if np.isfinite(p.state_error) and p.state_error > 0]
     for p in pts:
@@ -407,7 +540,7 @@ def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None)
     ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
     ax.xaxis.set_minor_formatter(FormatStrFormatter("%g"))
     ax.set_xlabel("substeps per communication step")
-    ax.set_ylabel("max |q_true − q_ref| over the run")
+    ax.set_ylabel("max |q_true − q_ref| over the run" + (f" [{unit}]" if unit else ""))
     r = study["reference"]
     ax.set_title(
         f"{study['scenario']} {' '.join(study['variants'])}: rtol/atol against rtol {r['rtol']:g}, "

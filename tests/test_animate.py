@@ -103,3 +103,26 @@ def test_scenario_run_writes_an_animation(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     gif = next(tmp_path.glob("*.gif"))
     assert len(set(frames(gif))) == 4
+
+
+def test_a_diverged_run_says_so_on_every_frame(tmp_path: Path) -> None:
+    """The title of every frame of a run that did not finish is red (and says DIVERGED at t = …,
+    as the figures do); a finished run's is black."""
+    model = model_for("pendulum_affine", 1)
+    t = np.linspace(0.0, 0.5, 11)
+    q = 0.3 * np.sin(np.outer(t, 4.0 * np.arange(1, model.nq + 1)))
+
+    def red_rows(status: str) -> list[int]:
+        path = animate(model, t, q, tmp_path / f"{status}.gif", max_frames=3, status=status)
+        with Image.open(path) as im:
+            out = []
+            for k in range(im.n_frames):
+                im.seek(k)
+                a = np.asarray(im.convert("RGB"), dtype=int)
+                top = a[: int(0.12 * len(a))]  # the title's rows
+                red = (top[..., 0] > 180) & (top[..., 1] < 90) & (top[..., 2] < 90)
+                out.append(int(red.sum()))
+            return out
+
+    assert all(n > 20 for n in red_rows("diverged"))
+    assert red_rows("ok") == [0, 0, 0]

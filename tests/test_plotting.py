@@ -79,6 +79,13 @@ def test_closed_loop_panels_units_and_names(models, name, nc, nu, panels) -> Non
             typed += len(seen)
         assert typed == (10 if name == "robot3d" else 2)  # every q and e panel was checked
         assert fig._suptitle.get_text() == "a title"
+        # drawn: the figure's title clears the panels' own titles (the 3D robot's "segment k")
+        fig.canvas.draw()
+        top = fig._suptitle.get_window_extent()
+        for ax in fig.axes:
+            if ax.get_title():
+                assert not top.overlaps(ax.title.get_window_extent()), ax.get_title()
+            assert ax.get_window_extent().y1 <= top.y0 + 1
     finally:
         plt.close(fig)
 
@@ -176,3 +183,115 @@ def test_shape_figure(models, name) -> None:
             assert lo <= p.min() and hi >= p.max()
     finally:
         plt.close(fig)
+
+
+def _blown_up(model: object, nc: int, status: str) -> ClosedLoopResult:
+    """A run whose last tenth grows exponentially to ~1e100 (a diverged loop), with an inf τ."""
+    res = _result(model, nc, nc, status=status)
+    t = res.t
+    grow = np.exp(np.clip(t - 9.0, 0.0, None) * 230.0)[:, None]  # 1 until t = 9 s, e^230 at 10 s
+    sig = {k: res[k] for k in ("reference.q_d", "controller.pi_hat")}
+    sig["plant.q_true"] = res["plant.q_true"] * grow
+    tau = res["controller.tau"] * grow
+    tau[-1, 0] = np.inf
+    sig["controller.tau"] = tau
+    return ClosedLoopResult(t, sig, status, res.message)
+
+
+def test_a_blown_up_run_gets_log_axes_and_finite_limits(models) -> None:
+    model = models["robot3d"]
+    fig = closed_loop_figure(_blown_up(model, 12, "diverged"), "scenario 3", model=model)
+    try:
+        by_label = {ax.get_ylabel(): ax for ax in fig.axes if ax.get_ylabel()}
+        for label in ("e = q_d − q [rad]", "e = q_d − q [m]", "τ [N·m]", "τ [N]"):
+            ax = by_label[label]
+            assert ax.get_yscale() == "symlog", label
+            ticks = [v for v in ax.get_yticks() if ax.get_ylim()[0] <= v <= ax.get_ylim()[1]]
+            assert 0.0 in ticks and len(ticks) <= 5, (label, ticks)
+            assert max(abs(v) for v in ticks) > 1e50  # the ticks reach the blow-up
+        norm = next(ax for lab, ax in by_label.items() if lab.startswith("‖e(t)‖₂"))
+        assert norm.get_yscale() == "symlog" and norm.get_ylim()[0] == 0.0  # a norm: nothing below 0
+        assert by_label["π̂ [SI, per product]"].get_yscale() == "linear"  # bounded: kept linear
+        for ax in fig.axes:
+            assert np.isfinite(ax.get_ylim()).all()
+    finally:
+        plt.close(fig)
+    # such numbers in a run that finished: linear axes (a figure of an ok run is unchanged)
+    model = models["planar"]
+    fig = closed_loop_figure(_blown_up(model, 4, "ok"), "scenario 1", model=model)
+    try:
+        assert {ax.get_yscale() for ax in fig.axes} == {"linear"}
+    finally:
+        plt.close(fig)
+
+
+def test_a_failed_fmu_step_is_said_in_full_in_the_title(models) -> None:
+    model = models["pendulum"]
+    res = _result(model, 1, 1, status="diverged")
+    why = "segment 1: δL must be > −L0 = -1 m (segment length L0 + δL > 0), got δL = -1.02341 m"
+    msg = f"t = 10 s: plant: Plant_robot3d_n4: step at t = 10 s failed: {why}"  # softfmu run's wording
+    fig = closed_loop_figure(ClosedLoopResult(res.t, res.signals, "diverged", msg), "scenario", model=model)
+    try:
+        title = fig._suptitle.get_text()
+        assert title.split("\n") == ["scenario", "DIVERGED at t = 10 s", f"plant: {why}"], title
+    finally:
+        plt.close(fig)
+
+
+def test_the_gravity_arrow_keeps_clear_of_the_robot(models) -> None:
+    """The arrow starts in the corner of the box farthest from the backbone (it was drawn over
+    the base of the hanging 3D robot)."""
+    model = models["planar"]
+    res = _result(model, 4, 4)
+    fig = shape_figure(model, res, n_shapes=5)
+    try:
+        ax = fig.axes[0]
+        (arrow,) = [c for c in ax.get_children() if c.get_gid() == "gravity"]
+        start, end = np.asarray(arrow.xyann), np.asarray(arrow.xy)
+        pts = np.vstack([model.backbone(res["plant.q_true"][i]) for i in (0, 50, 100, 150, 200)])
+        span = np.array([np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim())])
+        path = start + np.linspace(0, 1, 11)[:, None] * (end - start)
+        gap = np.min(np.linalg.norm((pts[:, None, :] - path[None]) / span, axis=2))
+        assert gap > 0.1, gap  # a tenth of the box at least between the arrow and any point
+    finally:
+        plt.close(fig)
+
+
+def test_free_response_figure_one_panel_per_kind(models) -> None:
+    """softfmu demo's free response: q and q̇ per coordinate kind (no "q [rad, m]" axis), each
+    coordinate by its name."""
+    from softfmu.plotting import free_response_figure
+
+    model = models["robot3d"]
+    t = np.linspace(0.0, 1.0, 21)
+    q = np.sin(np.outer(t, np.arange(1, 13)))
+    fig = free_response_figure(model, t, q, np.cos(np.outer(t, np.arange(1, 13))), "demo")
+    try:
+        assert [ax.get_ylabel() for ax in fig.axes] == ["q [rad]", "q̇ [rad/s]", "q [m]", "q̇ [m/s]"]
+        labels = [{ln.get_label() for ln in ax.get_lines()} for ax in fig.axes]
+        assert "Δx₁" in labels[0] and "δL₁" not in labels[0] and labels[2] == {f"δL{s}" for s in "₁₂₃₄"}
+    finally:
+        plt.close(fig)
+
+
+def test_accuracy_figure_names_the_unit(tmp_path, monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    import softfmu.plotting as plotting
+    from softfmu.scenarios.cli import _q_unit
+
+    seen = {}
+    monkeypatch.setattr(plotting, "_save", lambda fig, path: seen.setdefault("y", fig.axes[0].get_ylabel()))
+    pts = [
+        SimpleNamespace(rtol=r, atol=r, substeps_per_step=k, state_error=e)
+        for r, k, e in ((1e-3, 2, 1e-3), (1e-6, 9, 1e-6))
+    ]
+    study = {
+        "points": pts,
+        "scenario": "robot3d",
+        "variants": [],
+        "reference": {"rtol": 1e-10, "atol": 1e-12},
+    }
+    plotting.plot_accuracy(study, tmp_path / "a.png", 1e-3, _q_unit(load("robot3d")))
+    assert seen["y"] == "max |q_true − q_ref| over the run [rad and m combined]"
+    assert _q_unit(load("planar")) == "rad"
