@@ -54,6 +54,19 @@ def test_fast_velocity_term_equals_christoffel(n: int) -> None:
         assert np.abs(c_fast - c_chr).max() < 1e-12 * max(1.0, np.abs(c_chr).max())
 
 
+@pytest.mark.parametrize("n", [1, 2])
+def test_polarized_christoffel_equals_the_kernel(n: int) -> None:
+    """C by polarization of the terms kernel's C q̇ (what Model.C uses above 8 segments, where
+    no C kernel is built) = the C kernel, also at tiny and zero q̇."""
+    rng = np.random.default_rng(35 + n)
+    r = robot(n, params=random_params(n, rng))
+    for scale in (1.0, 1e-6, 0.0):
+        q, qd = random_state(n, rng)
+        qd *= scale
+        C, P = r.C(q, qd), r.C_polarized(q, qd)
+        assert np.abs(P - C).max() <= 1e-12 * max(np.abs(C).max(), 1e-300), scale
+
+
 @pytest.mark.parametrize("n", NS)
 def test_gravity_is_gradient_of_potential(n: int) -> None:
     rng = np.random.default_rng(40 + n)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from softfmu.cli import main
+from softfmu.errors import ParameterError
 from softfmu.scenarios import load
 from softfmu.scenarios.segments import damping_gains, robot3d_segments
 
@@ -40,35 +41,58 @@ def test_damping_gains_keep_the_spectral_radius() -> None:
     np.testing.assert_array_equal(damping_gains(B, 1e12), 0.5 * np.diag(B))
 
 
-@pytest.mark.integration  # compiles the 16-segment kernels when the cache lacks them (minutes)
-def test_sixteen_segments_through_fmus_equal_the_library(tmp_path: Path) -> None:
-    """``softfmu build --segments 16``, then the first second of robot3d_n16.ssp (Jacobi, 200
+@pytest.mark.integration  # compiles the kernels of n segments when the cache lacks them (minutes at n = 16)
+@pytest.mark.parametrize("n", [1, 16])
+def test_segments_through_fmus_equal_the_library(tmp_path: Path, n: int) -> None:
+    """``softfmu build --segments N``, then the first second of robot3d_nN.ssp (Jacobi, 200
     steps) through the pythonfmu and the native FMUs = the library's closed loop (1e-9 of each
-    signal's scale; the two FMU kinds run the same kernels)."""
+    signal's scale; the two FMU kinds run the same kernels).  n = 1: the smallest (no second
+    half for e0's sign change, 35 s at load 10); n = 16: the largest.  n = 2, 4, 8, 12 passed the
+    same check by hand (docs/performance.md)."""
     fmus, ssp = tmp_path / "fmus", tmp_path / "ssp"
-    assert main(["build", "--segments", "16", "--out", str(fmus), "--ssp-dir", str(ssp)]) == 0
-    sc = robot3d_segments(16)
+    assert main(["build", "--segments", str(n), "--out", str(fmus), "--ssp-dir", str(ssp)]) == 0
+    sc = robot3d_segments(n)
     sc.data["experiment"]["stop"] = 1.0
     lib = sc.run()
     assert lib.status == "ok"
-    for path in (ssp / "robot3d_n16.ssp", ssp / "native" / "robot3d_n16.ssp"):
+    for path in (ssp / f"robot3d_n{n}.ssp", ssp / "native" / f"robot3d_n{n}.ssp"):
         res, out = master(tmp_path, path, stop_time=1.0)
         assert res.status == "ok" and out["info"]["n_steps"] == 200
-        assert out["info"]["scenario_segments"] == 16
+        assert out["info"]["scenario_segments"] == n
         np.testing.assert_array_equal(res.t, lib.t)
         assert max_rel_error(res, lib) < 1e-9
 
 
+def test_variants_apply_on_top_of_the_rules() -> None:
+    """At n = 4 the sets ``paper`` and ``point_mass`` are the file's variants (``paper`` exactly:
+    its K_d = 13 wins over the rules; ``point_mass`` up to K_d's rounding); at n = 2 the paper's
+    gains stay, and the point-mass robot keeps the rod-inertia robot's K_d."""
+    paper, file = robot3d_segments(4, ("paper",)), load("robot3d", ["paper"])
+    assert {k: v for k, v in paper.data.items() if k != "title"} == {
+        k: v for k, v in file.data.items() if k != "title"
+    }
+    pm, file = robot3d_segments(4, ("point_mass",)), load("robot3d", ["point_mass"])
+    assert pm.data["plant"]["params"]["inertia"] == 0.0 == file.data["plant"]["params"]["inertia"]
+    np.testing.assert_allclose(pm.data["controller"]["Kd"], file.data["controller"]["Kd"], rtol=0.05)
+    two, two_pm = robot3d_segments(2, ["paper"]), robot3d_segments(2, ["point_mass"])
+    assert two.data["controller"]["Kd"] == 13.0 and two.h == 0.00025
+    assert two_pm.data["controller"]["Kd"] == robot3d_segments(2).data["controller"]["Kd"]
+    with pytest.raises(ParameterError, match="variant 'bogus'"):
+        robot3d_segments(2, ["bogus"])
+
+
 def test_segment_system_sources() -> None:
-    """robot3d_n1: one parameter set, the scenario's size in its annotation, FMUs of 1 segment;
-    its folder is not a committed source."""
+    """robot3d_n1: the 4-segment system's parameter sets (above 4 segments only nominal), the
+    scenario's size in its annotation, FMUs of 1 segment; its folder is not a committed source."""
     from lxml import etree
 
-    from softfmu.cosim.generate import SEGMENT_SYSTEM, generate, segment_system
+    from softfmu.cosim.generate import SEGMENT_SYSTEM, generate, parameter_sets, segment_system
     from softfmu.cosim.ssp import NS, SSD_NAME
 
     g = generate(segment_system(1))
-    assert g.sets == {"nominal": ()} and SEGMENT_SYSTEM.fullmatch(g.spec.name)
+    assert g.sets == {"nominal": (), "paper": ("paper",), "point_mass": ("point_mass",)}
+    assert SEGMENT_SYSTEM.fullmatch(g.spec.name)
+    assert parameter_sets(segment_system(5)) == {"nominal": ()}
     assert {r: s.identifier for r, s in g.fmus.items()} == {
         "controller": "SlotineLi_robot3d_n1",
         "plant": "Plant_robot3d_n1",
@@ -76,3 +100,6 @@ def test_segment_system_sources() -> None:
     }
     sf = etree.fromstring(g.files[SSD_NAME]).find(".//sf:Scenario", NS)
     assert sf is not None and sf.get("segments") == "1" and sf.get("name") == "robot3d"
+    paper = sf.find("sf:ParameterSet[@name='paper']", NS)
+    assert paper is not None and paper.get("stepSize") == "0.00025"
+    assert paper.get("algorithm") == "gauss-seidel"

@@ -77,7 +77,8 @@ class SystemSpec:
     scenario: str
     variants: tuple[str, ...] = ()
     #: > 0: scenario 3 on this many segments (:func:`softfmu.scenarios.segments.robot3d_segments`),
-    #: one parameter set (``nominal``); built by ``softfmu build --segments N``, not committed
+    #: with the parameter sets of the 4-segment system up to 4 segments (``nominal`` alone above);
+    #: built by ``softfmu build --segments N``, not committed
     segments: int = 0
 
 
@@ -106,14 +107,17 @@ def scenario_of(spec: SystemSpec, variants: tuple[str, ...]) -> Scenario:
     if spec.segments:
         from ..scenarios.segments import robot3d_segments
 
-        return robot3d_segments(spec.segments)
+        return robot3d_segments(spec.segments, variants)
     return load(spec.scenario, variants)
 
 
 def parameter_sets(spec: SystemSpec) -> dict[str, tuple[str, ...]]:
     """Set name → the scenario variants it loads (``nominal`` first)."""
     if spec.segments:
-        return {"nominal": ()}
+        from ..scenarios.segments import VARIANT_MAX_SEGMENTS
+
+        if spec.segments > VARIANT_MAX_SEGMENTS:
+            return {"nominal": ()}
     variants = load(spec.scenario).data.get("variants", {})
     out = {"nominal": spec.variants}
     for v, keys in variants.items():

@@ -162,9 +162,27 @@ class Model:
         return self.terms(q)["B"]
 
     def C(self, q: Any, qd: Any) -> np.ndarray:
-        """Coriolis matrix from the Christoffel symbols of B."""
-        C = self.kernels["C"](self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd"), self.p)[0]
-        return C.reshape(self.nq, self.nq)
+        """Coriolis matrix from the Christoffel symbols of B: the ``C`` kernel where the set
+        has one, else (the 3D robot above 8 segments) :meth:`C_polarized`."""
+        q, qd = self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd")
+        if "C" not in self.kernels.names:
+            return self.C_polarized(q, qd)
+        return self.kernels["C"](q, qd, self.p)[0].reshape(self.nq, self.nq)
+
+    def C_polarized(self, q: Any, qd: Any) -> np.ndarray:
+        """The Christoffel C from the ``terms`` kernel's C q̇ alone: C q̇ = Γ(q̇, q̇) is a
+        quadratic form in q̇ with Γ symmetric, and C e_j = Γ(e_j, q̇) = (Γ(q̇ + s e_j) −
+        Γ(q̇ − s e_j)) / (4 s) for any s ≠ 0 (exact up to rounding; s = max |q̇|): 2 nq calls."""
+        q, qd = self._vec(q, self.nq, "q"), self._vec(qd, self.nq, "qd")
+        s = float(np.abs(qd).max())
+        C = np.zeros((self.nq, self.nq))
+        if s == 0.0:
+            return C
+        for j in range(self.nq):
+            e = np.zeros(self.nq)
+            e[j] = s
+            C[:, j] = (self.terms(q, qd + e)["Cqd"] - self.terms(q, qd - e)["Cqd"]) / (4 * s)
+        return C
 
     def G(self, q: Any) -> np.ndarray:
         return self.terms(q)["G"]

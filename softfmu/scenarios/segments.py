@@ -15,6 +15,17 @@ extended from its pattern, everything else is the file's.
   robot as a whole bends as far as the 4-segment one (0.8 rad in all).  With a = 0.2 at n = 16
   (3.2 rad, the tip curling over the base) the loop diverged after 7.8 s at 5 ms (after 15.6 s
   with K_π relative); with a = 0.05 it tracks, RMS error 0.03 over its first 25 s.
+
+A variant of the file that only changes parameters (``paper``, ``point_mass``) applies on top
+of these rules, and what it sets wins over them: ``paper`` keeps the paper's Λ = 7, K_d = 13,
+K_π = 2 on every coordinate and column at 0.25 ms (Gauss–Seidel), ``point_mass`` the rules'
+gains on the plant without rod inertia (at n = 4 both are the file's variants up to K_d's
+rounding).  The n-segment systems carry them up to :data:`VARIANT_MAX_SEGMENTS` segments, where
+they are what they are at 4: beyond, the paper's gains at 0.25 ms are unstable (the linearised
+Gauss–Seidel loop at q = 0, π̂ = π(p): spectral radius 4.3 at n = 16, largest stable step
+0.09 ms, against 0.73 ms at n = 4, 1.5 ms at n = 2) and the point-mass B(0) loses every digit
+(cond 1.8e19 at n = 16, against 6.6e6 at n = 4).  Variants that change the loop
+(``continuous``, ``paper_continuous``) are the library's, not a parameter set.
 """
 
 from __future__ import annotations
@@ -30,6 +41,8 @@ from .scenario import Scenario, load
 
 #: the scenario these systems extend
 BASE = "robot3d"
+#: the systems of more segments carry only ``nominal`` (see the module docstring)
+VARIANT_MAX_SEGMENTS = 4
 
 
 def overrides(n: int, Kd: np.ndarray) -> dict[str, object]:
@@ -53,14 +66,24 @@ def overrides(n: int, Kd: np.ndarray) -> dict[str, object]:
     }
 
 
-def robot3d_segments(n: int) -> Scenario:
+def robot3d_segments(n: int, variants: tuple[str, ...] | list[str] = ()) -> Scenario:
     """Scenario 3 of n segments (1 ≤ n ≤ ROBOT3D_MAX_SEGMENTS; n = 4 differs from the file
-    only in K_d's rounding)."""
+    only in K_d's rounding), with the file's ``variants`` applied on top of the rules: a key a
+    variant sets is not overridden by them (K_d comes from the rod-inertia robot whatever the
+    variants)."""
     if not (isinstance(n, int) and 1 <= n <= ROBOT3D_MAX_SEGMENTS):
         raise ParameterError(f"The number of segments must be in 1..{ROBOT3D_MAX_SEGMENTS}, got {n!r}.")
+    variants = tuple(variants)
     probe = load(BASE, overrides=overrides(n, np.ones(3 * n)))
     model = probe.model_class("controller")(probe.controller_params())
-    return load(BASE, overrides=overrides(n, damping_gains(model.B(np.zeros(model.nq)), _radius_at_4())))
+    rules = overrides(n, damping_gains(model.B(np.zeros(model.nq)), _radius_at_4()))
+    known = load(BASE).data.get("variants", {})
+    for v in variants:
+        if v not in known:
+            load(BASE, [v])  # the error names the scenario's variants
+        for key in known[v]:
+            rules.pop(key, None)
+    return load(BASE, variants, overrides=rules)
 
 
 def _radius(B: np.ndarray, Kd: np.ndarray) -> float:
@@ -92,7 +115,7 @@ def of_run(info: dict[str, Any]) -> Scenario:
     """The scenario a co-simulation ran (its result's info: ``scenario``, ``scenario_variants``
     and, for the systems of :func:`robot3d_segments`, ``scenario_segments``)."""
     n = info.get("scenario_segments")
-    if isinstance(n, int) and n > 0:
-        return robot3d_segments(n)
     variants = info.get("scenario_variants") or []
+    if isinstance(n, int) and n > 0:
+        return robot3d_segments(n, [str(v) for v in variants])
     return load(str(info["scenario"]), [str(v) for v in variants])
