@@ -77,7 +77,8 @@ def _inverse_dynamics(f: dict[str, ca.Function], q: Any, qd: Any, qdr: Any, qddr
 
 
 def test_christoffel_from_the_recursion() -> None:
-    """½ ∂(C q̇)/∂q̇ (the C of n > 8) equals the Christoffel C by AD of B, and C q̇ (n = 2)."""
+    """½ ∂(C q̇)/∂q̇ (what Model.C_polarized forms for n > 8) equals the Christoffel C by AD of
+    B, and C q̇ (n = 2)."""
     from softfmu.symbolic.lagrangian import dynamics
 
     rng = np.random.default_rng(3)

@@ -17,11 +17,13 @@ Builder = Callable[[int], Built]
 
 #: the paper's augmented formulation (a cross-check) is built up to this many segments
 PAPER_MAX_SEGMENTS = 8
-#: the dense regressor Y and the Christoffel matrix C by AD of B are built up to this many
-#: segments: Y's columns grow like n³ (264 at n = 8, 1232 at n = 16, where Y alone is 1e6
-#: instructions), C by AD of B is 1.3e6 instructions at n = 16.  Beyond, the Slotine–Li law
-#: kernel takes Y π̂ and Yᵀσ from the regressor's structure without forming Y (``Yprod``,
-#: O(n³)), and C = ½ ∂(C q̇)/∂q̇ from the recursive C q̇ (O(n²))
+#: the dense regressor Y and the Christoffel matrix C are built up to this many segments:
+#: Y's columns grow like n³ (264 at n = 8, 1232 at n = 16, where Y alone is 1e6 instructions),
+#: C by AD of B is 1.3e6 instructions at n = 16.  Beyond, the Slotine–Li law kernel takes Y π̂
+#: and Yᵀσ from the regressor's structure without forming Y (``Yprod``, O(n³)), and the set
+#: has no C kernel: nothing the FMUs or the loops run needs it, and ``Model.C`` forms it from
+#: the terms kernel's C q̇ (``Model.C_polarized``; ½ ∂(C q̇)/∂q̇ as a kernel was 152k
+#: instructions at n = 16, docs/performance.md)
 DENSE_MAX_SEGMENTS = 8
 #: from this many segments on, dyn and step are MX graphs over per-segment functions
 #: (:class:`.recursive3d.SplitRecursion`): their code and compile time no longer grow with n
@@ -40,14 +42,6 @@ def _robot3d(n: int) -> Built:
     if n <= PAPER_MAX_SEGMENTS:
         fns.update(augmented.paper_functions(n, f"robot3d_n{n}"))
     dense = n <= DENSE_MAX_SEGMENTS
-    if not dense:
-        fns["C"] = ca.Function(
-            f"robot3d_n{n}_C",
-            [mech.q, mech.qd, mech.p],
-            [0.5 * ca.jacobian(terms.Cqd, mech.qd)],
-            ["q", "qd", "p"],
-            ["C"],
-        )
     reg, columns = regressor.for_model(mech, Robot3DParams, n, f"robot3d_n{n}", dense=dense)
     fns.update(reg)
     return fns, {"regressor_columns": columns}
