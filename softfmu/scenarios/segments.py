@@ -21,11 +21,13 @@ of these rules, and what it sets wins over them: ``paper`` keeps the paper's Λ 
 K_π = 2 on every coordinate and column at 0.25 ms (Gauss–Seidel), ``point_mass`` the rules'
 gains on the plant without rod inertia (at n = 4 both are the file's variants up to K_d's
 rounding).  The n-segment systems carry them up to :data:`VARIANT_MAX_SEGMENTS` segments, where
-they are what they are at 4: beyond, the paper's gains at 0.25 ms are unstable (the linearised
-Gauss–Seidel loop at q = 0, π̂ = π(p): spectral radius 4.3 at n = 16, largest stable step
-0.09 ms, against 0.73 ms at n = 4, 1.5 ms at n = 2) and the point-mass B(0) loses every digit
-(cond 1.8e19 at n = 16, against 6.6e6 at n = 4).  Variants that change the loop
-(``continuous``, ``paper_continuous``) are the library's, not a parameter set.
+they keep what they have at 4 (docs/performance.md, measured at n = 1, 2, 4, 8, 16): the
+paper's 0.25 ms is a third of the largest stable Gauss–Seidel step at n = 4 (the linearised
+loop at q = 0, π̂ = π(p): 0.73 ms; 1.5 ms at n = 2), two thirds of it at n = 8 (0.37 ms) and
+unstable at n = 16 (0.09 ms, spectral radius 4.3 at 0.25 ms); and the point-mass B(0), cond
+6.6e6 at n = 4, has cond 4.2e12 at n = 8 and 1.8e19 at n = 16 (singular to working precision).
+Variants that change the loop (``continuous``, ``paper_continuous``) are the library's, not a
+parameter set.
 """
 
 from __future__ import annotations
