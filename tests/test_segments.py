@@ -47,7 +47,7 @@ def test_segments_through_fmus_equal_the_library(tmp_path: Path, n: int) -> None
     """``softfmu build --segments N``, then the first second of robot3d_nN.ssp (Jacobi, 200
     steps) through the pythonfmu and the native FMUs = the library's closed loop (1e-9 of each
     signal's scale; the two FMU kinds run the same kernels).  n = 1: the smallest (no second
-    half for e0's sign change, 35 s at load 10); n = 16: the largest.  n = 2, 4, 8, 12 passed the
+    half for e0's sign change, 35-74 s at load 10-13); n = 16: the largest.  n = 2, 4, 8, 12 passed the
     same check by hand (docs/performance.md)."""
     fmus, ssp = tmp_path / "fmus", tmp_path / "ssp"
     assert main(["build", "--segments", str(n), "--out", str(fmus), "--ssp-dir", str(ssp)]) == 0
