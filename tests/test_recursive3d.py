@@ -134,9 +134,9 @@ def test_ldl_joint_factor_solves_and_forms_udu() -> None:
         Dv = M @ M.T + np.diag([1.0, scale, 1.0])
         Uv, uv = rng.normal(size=(6, 3)), rng.normal(size=3)
         x, udu = f(Dv, Uv, uv)
-        assert _rel(x, np.linalg.solve(Dv, uv)) <= 1e-12 * np.linalg.cond(Dv)
+        assert rel(x, np.linalg.solve(Dv, uv)) <= 1e-12 * np.linalg.cond(Dv)
         ref = Uv @ np.linalg.solve(Dv, Uv.T)
-        assert _rel(udu, ref) <= 1e-12 * np.linalg.cond(Dv)
+        assert rel(udu, ref) <= 1e-12 * np.linalg.cond(Dv)
 
 
 def test_inverse_dynamics_inverts_forward_dynamics() -> None:
