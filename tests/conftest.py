@@ -21,6 +21,8 @@ from softfmu.fmu.build import build_all
 from softfmu.fmu.env import host_env
 from softfmu.fmu.spec import plant_spec
 
+from .buildcache import cached_build
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -63,11 +65,12 @@ def robot(n: int, backend: str = "casadi", params: Robot3DParams | None = None) 
     return model("robot3d", n, backend, params)  # type: ignore[no-any-return]
 
 
-# -- FMUs, built once per test run (tests/test_fmus.py, tests/test_cosim.py, …) ------------------
+# -- FMUs and systems, built once and kept between runs (tests/buildcache.py) ---------------------
 def built_once(
     tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], list[Path]]
 ) -> list[Path]:
-    """``build(folder)``'s paths, built once per test run: with pytest-xdist the first worker
+    """``build(folder)``'s paths, built once per test run (the reference campaign; the FMUs and
+    systems are kept between runs, tests/buildcache.py): with pytest-xdist the first worker
     builds into a folder every worker of the run shares (under a file lock) and the others take
     its result; without it, into this session's temporary folder."""
     from softfmu.runtime.cachedir import locked
@@ -94,12 +97,12 @@ def specs() -> dict[str, FmuSpec]:
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec]) -> dict[str, Path]:
-    paths = built_once(tmp_path_factory, "fmus", lambda out: build_all(out, specs.values(), log=False))
+    paths = cached_build("fmus", lambda out: build_all(out, specs.values(), log=False))
     return {p.stem: p for p in paths}
 
 
 @pytest.fixture(scope="session")
-def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
+def ssps(fmus: dict[str, Path]) -> Path:
     """The folder with every generated system (``<name>/`` and ``<name>.ssp``)."""
     from softfmu.cosim.generate import build_ssps
 
@@ -107,7 +110,7 @@ def ssps(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Pat
         build_ssps(out, next(iter(fmus.values())).parent, log=None)
         return [out]
 
-    return built_once(tmp_path_factory, "ssp", build)[0]
+    return cached_build("ssp", build)[0]
 
 
 @pytest.fixture(scope="session")
@@ -123,7 +126,7 @@ def fmu_folders(request: pytest.FixtureRequest, fmus: dict[str, Path]) -> list[P
 
 
 @pytest.fixture(scope="session")
-def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folders: list[Path]) -> list[Path]:
+def ssp_folders(ssps: Path, fmu_folders: list[Path]) -> list[Path]:
     """Every folder of SSP systems: the pythonfmu ones and, with native FMUs, the native ones."""
     out = [ssps]
     if len(fmu_folders) > 1:
@@ -135,21 +138,19 @@ def ssp_folders(tmp_path_factory: pytest.TempPathFactory, ssps: Path, fmu_folder
             native_ssp.build_native_ssps(folder, fmu_folders[1], log=None)
             return [folder]
 
-        out += built_once(tmp_path_factory, "native_ssp", build)
+        out += cached_build("native_ssp", build)
     return out
 
 
 @pytest.fixture(scope="session")
-def native_fmus(
-    tmp_path_factory: pytest.TempPathFactory, specs: dict[str, FmuSpec], fmus: dict[str, Path]
-) -> dict[str, Path]:
+def native_fmus(specs: dict[str, FmuSpec], fmus: dict[str, Path]) -> dict[str, Path]:
     """The native twin of every FMU of ``fmus`` (tests/test_native.py)."""
     from softfmu.native.build import build_all_native, supported
 
     def build(out: Path) -> list[Path]:
         return build_all_native(fmus, out, [s for s in specs.values() if supported(s)], log=False)
 
-    return {p.stem: p for p in built_once(tmp_path_factory, "native", build)}
+    return {p.stem: p for p in cached_build("native", build)}
 
 
 # -- ECOS's C++ command line (tests/test_fmus.py, tests/test_cosim.py) ---------------------------
