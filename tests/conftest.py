@@ -236,8 +236,13 @@ def series(folder: Path) -> dict[int, dict[str, np.ndarray]]:
         return {r.idx: st.series(r) for r in st.records()}  # type: ignore[misc]
 
 
-def assert_same_results(a: Path, b: Path) -> None:
+def assert_same_results(a: Path, b: Path, part: bool = False) -> None:
+    """The campaigns in folders a and b stored the same runs with the same results (``part``:
+    a's runs are some of b's, e.g. the first of a campaign with fewer runs)."""
     ra, rb = rows(a), rows(b)
+    if part:
+        assert set(ra) <= set(rb)
+        rb = {i: rb[i] for i in ra}
     assert sorted(ra) == sorted(rb)
     assert ra == rb  # same status, parameters and metrics, to the last bit
     sa, sb = series(a), series(b)
@@ -268,7 +273,9 @@ def short_runs(tmp: Path, backend: str) -> tuple[dict[int, Any], dict[int, dict[
     from softfmu.campaign.spec import load
     from softfmu.campaign.store import Store
 
-    out = run_campaign(load(short_spec(tmp, backend)).with_runs(2), tmp / backend, progress=None)
+    out = run_campaign(
+        load(short_spec(tmp, backend)).with_runs(2), tmp / backend, progress=None, report=False
+    )
     assert out.counts == {"ok": 2}
     with Store(tmp / backend) as st:
         metrics = {r.idx: r.metrics for r in st.records()}

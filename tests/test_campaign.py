@@ -8,6 +8,7 @@ scenarios' full experiments.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -318,7 +319,7 @@ equals = false
 """,
         encoding="utf-8",
     )
-    out = run_campaign(load(p), tmp_path / "run", progress=None)
+    out = run_campaign(load(p), tmp_path / "run", progress=None, report=False)
     assert out.counts == {"ok": 1, "error": 2, "diverged": 1}
     assert out.passed is False
     with Store(tmp_path / "run") as st:
@@ -332,7 +333,7 @@ equals = false
         SHORT.format(backend="fmu").replace("stop_time = 5.0", "stop_time = 5.0\ntimeout = 0.05"),
         encoding="utf-8",
     )
-    out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None)
+    out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None, report=False)
     assert out.counts == {"crashed": 1}
     with Store(tmp_path / "timeout") as st:
         r = [r for r in st.records() if r.idx == 0][0]
@@ -350,6 +351,21 @@ def test_a_changed_campaign_does_not_mix_with_stored_runs(tmp_path: Path) -> Non
 
 
 # -- Dask ------------------------------------------------------------------------------------------
+def test_dask_threads_give_the_local_pool_results(tmp_path: Path, reference: Path) -> None:
+    """A campaign on a Dask scheduler with two in-process (thread) workers: its runs equal the
+    local pool's (the worker processes: the test below and tests/test_faults.py, integration)."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        spec = load(short_spec(tmp_path)).with_runs(2)
+        out = run_campaign(
+            spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=None, report=False
+        )
+    assert "Dask scheduler" in out.executor and out.counts == {"ok": 2}
+    assert_same_results(tmp_path / "dask", reference, part=True)
+
+
+@pytest.mark.integration  # ~45 s of CPU (two worker processes); the default tier: the threads above
 def test_dask_local_cluster_gives_the_local_pool_results(tmp_path: Path, reference: Path) -> None:
     from distributed import LocalCluster
 
@@ -363,7 +379,9 @@ def test_dask_local_cluster_gives_the_local_pool_results(tmp_path: Path, referen
 
 # -- the command -----------------------------------------------------------------------------------
 def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None:
-    spec = short_spec(tmp_path, "fmu")
+    """The command (library runs: the command on FMU runs is tests/test_faults.py's, killed and
+    resumed above)."""
+    spec = short_spec(tmp_path, "monolithic")
     cmd = [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", "c", "--runs", "1"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)  # a relative --out
     assert r.returncode == 0, r.stderr
@@ -410,7 +428,7 @@ def test_paper_claim_tracking_under_50_percent_parameter_errors(name: str, tmp_p
 
 
 # -- an SSP target (the co-simulation master of softfmu.cosim) -----------------------------------
-def test_ssp_campaign_through_the_master(tmp_path: Path) -> None:
+def test_ssp_campaign_through_the_master(tmp_path: Path, reference: Path) -> None:
     """A campaign on an SSP's FMU variables (``plant.m[*]``: every segment's mass) runs through
     ``softfmu.cosim.run_ssp``; its nominal run is the scenario's nominal run through the FMUs."""
     from softfmu.campaign.system import write_system
@@ -432,16 +450,13 @@ t_transient = 2.5
 """,
         encoding="utf-8",
     )
-    out = run_campaign(load(p), tmp_path / "ssp", progress=None)
+    out = run_campaign(load(p), tmp_path / "ssp", progress=None, report=False)
     assert out.counts == {"ok": 2}
     with Store(tmp_path / "ssp") as st:
         recs = {r.idx: r for r in st.records()}
     m = np.array(recs[0].params["plant.m[*]"])
     assert m.shape == (4,) and np.all((m >= 0.007) & (m <= 0.013)) and recs[0].metrics["rms_e"] > 0
-    scen = run_campaign(load(short_spec(tmp_path)).with_runs(1), tmp_path / "scenario", progress=None)
-    assert scen.counts == {"ok": 1}
-    with Store(tmp_path / "scenario") as st:
-        nominal = [r for r in st.records() if r.idx == -1][0].metrics
+    nominal = json.loads(rows(reference)[-1][2])  # the short campaign's nominal run (same scenario)
     for k in ("rms_e", "pi_hat_max", "tau_peak"):
         assert recs[-1].metrics[k] == pytest.approx(nominal[k], rel=1e-12), k
 

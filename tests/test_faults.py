@@ -504,7 +504,7 @@ def test_a_corrupt_index_is_refused_and_restart_starts_over(tmp_path: Path) -> N
     folder = tmp_path / "c"
     folder.mkdir()
     (folder / "runs.sqlite").write_bytes(b"this is not a database" * 100)
-    spec = short_spec(tmp_path)
+    spec = short_spec(tmp_path, "monolithic")  # the store's check: library runs suffice
     r = softfmu("campaign", str(spec), "--out", str(folder), "--runs", "1", "--quiet")
     assert r.returncode == 1 and "is damaged or not a campaign index" in r.stderr, r.stderr
     assert "use --restart to start over" in r.stderr and "Traceback" not in r.stderr
