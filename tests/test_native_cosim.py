@@ -120,6 +120,8 @@ def test_ecos_command_line_runs_the_native_ssp_without_environment_lines(
     np.testing.assert_allclose(got, res["plant.q_true[1]"], rtol=0, atol=1e-6)
 
 
+@pytest.mark.integration  # ~11 s of CPU (a native system built for the campaign); the default tier:
+# the same runs on the fmu back-end (tests/test_campaign.py) and every native system = the library
 def test_campaign_native_backend_equals_the_monolithic_runs(tmp_path: Path) -> None:
     """Campaign back-end ``native``: the short planar campaign's runs (nominal and 2 sampled)
     through the native FMUs = the library's closed loop."""

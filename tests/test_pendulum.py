@@ -311,12 +311,14 @@ def test_integrator_matches_radau(kind: str) -> None:
     1.7e-7 at the default rtol 1e-6; PCC 2.5e-10 and 2.6e-6."""
     p = AffinePendulumParams.uniform(k=4.0)
     r: Model = affine(params=p) if kind == "affine" else pcc(params=p.convert(PendulumParams))
+    # Radau's right-hand side from the compiled kernels (the same functions, 3x cheaper than the VM)
+    rc: Model = affine("c", p) if kind == "affine" else pcc("c", p.convert(PendulumParams))
     n = r.nq
     q0 = np.array([np.pi / 4, -np.pi / 4])[:n]
     tau = [0.3]
 
     def f(_t: float, x: np.ndarray) -> np.ndarray:
-        return np.r_[x[n:], r.forward_dynamics(x[:n], x[n:], tau)]
+        return np.r_[x[n:], rc.forward_dynamics(x[:n], x[n:], tau)]
 
     t = np.arange(31) * 0.1
     ref = solve_ivp(f, (0, t[-1]), np.r_[q0, np.zeros(n)], method="Radau", t_eval=t, rtol=1e-10, atol=1e-12)

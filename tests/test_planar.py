@@ -205,11 +205,11 @@ def test_integrator_matches_radau() -> None:
     ROS34PW2 interval steps against scipy Radau (rtol 1e-10, atol 1e-12).  Measured max |Δq|:
     9e-11 rad at rtol 1e-9, 9e-8 rad at the default rtol 1e-6 (4 segments: 2e-10, 9e-8)."""
     n = 2
-    r = planar(n)
+    r, rc = planar(n), planar(n, "c")  # Radau's right-hand side: the compiled kernels (same functions)
     q0, qd0 = np.array([0.6, -0.4]), np.zeros(n)
 
     def f(_t: float, x: np.ndarray) -> np.ndarray:
-        return np.r_[x[n:], r.forward_dynamics(x[:n], x[n:])]
+        return np.r_[x[n:], rc.forward_dynamics(x[:n], x[n:])]
 
     t = np.arange(7) * 0.05
     ref = solve_ivp(f, (0, t[-1]), np.r_[q0, qd0], method="Radau", t_eval=t, rtol=1e-10, atol=1e-12)
