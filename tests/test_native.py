@@ -28,6 +28,7 @@ from lxml import etree
 from softfmu.control.reference import Reference, ReferenceChannel
 from softfmu.fmu.spec import FmuSpec
 
+from . import importers as imp
 from .fmu_host import Fmu, task_run, task_simulate_one_twice, task_state
 from .test_fmus import (
     BAD,
@@ -47,11 +48,13 @@ def _md(path: Path) -> etree._Element:
         return etree.fromstring(z.read("modelDescription.xml"))
 
 
+@pytest.mark.parametrize("which", imp.TIERS)  # one FMU of each role here, the others in the integration tier
 def test_native_fmus_validate_and_keep_the_twins_variables(
-    fmus: dict[str, Path], native_fmus: dict[str, Path], tmp_path: Path
+    which: str, fmus: dict[str, Path], native_fmus: dict[str, Path], tmp_path: Path
 ) -> None:
     assert native_fmus
-    for name, path in native_fmus.items():
+    for path in imp.tier(list(native_fmus.values()), which):
+        name = path.stem
         assert validate_fmu(str(path)) == [], name  # XSD and fmpy's checks
         a, b = _md(fmus[name]), _md(path)
         for tag in (
