@@ -102,10 +102,14 @@ def test_omsimulator_runs_every_ssp_like_the_master(
     assert all(d <= OMS_BOUND for d, _ in report.values()), report
 
 
-def test_fmpy_simulate_twice_in_one_process(fmus: dict[str, Path], tmp_path: Path) -> None:
+@pytest.mark.parametrize("which", imp.TIERS)
+def test_fmpy_simulate_twice_in_one_process(which: str, fmus: dict[str, Path], tmp_path: Path) -> None:
     """fmpy.simulate_fmu twice on every plant and controller FMU in one process: finite and
-    identical results (the second run must not use the first run's deleted folder)."""
+    identical results (the second run must not use the first run's deleted folder).  Default
+    run: a plant and a controller; the integration tier: every other one."""
     paths = [p for p in imp.all_fmus(fmu_dir(fmus)) if not p.stem.startswith("Reference_")]
+    paths = imp.tier(paths, which)
+    assert paths
     h = {str(p): imp.default_step(p) for p in paths}
     res = run_host(HOST, {"task": "simulate_twice", "fmus": list(h), "h": h, "steps": 5}, tmp_path, 900)
     for path, (a, b) in res["runs"].items():
