@@ -563,12 +563,15 @@ def test_two_variants_and_many_instances_in_one_process(
     assert m["cycles"] == [want[(0.1, 0.2, 0.3)[i % 3]] for i in range(60)]
 
 
-def test_fmus_need_only_numpy_and_scipy(fmus: dict[str, Path], tmp_path: Path) -> None:
-    jobs = [{"task": "run", "fmu": str(p), "h": 1e-3, "inputs": [{}] * 2} for p in fmus.values()]
+@pytest.mark.parametrize("which", imp.TIERS)  # one FMU of each role here, the others in the integration tier
+def test_fmus_need_only_numpy_and_scipy(which: str, fmus: dict[str, Path], tmp_path: Path) -> None:
+    paths = imp.tier(list(fmus.values()), which)
+    jobs = [{"task": "run", "fmu": str(p), "h": 1e-3, "inputs": [{}] * 2} for p in paths]
     res = host(
         {"task": "runs", "jobs": jobs, "block": ["casadi", "control", "softfmu", "matplotlib"]}, tmp_path
     )
-    for p, r in zip(fmus, res["results"], strict=True):
+    assert paths and len(res["results"]) == len(paths)
+    for p, r in zip(paths, res["results"], strict=True):
         assert r["status"] == ["ok", "ok"], (p, r["messages"])
         assert not any("'casadi'" in m for _, m in r["messages"])
 
