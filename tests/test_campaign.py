@@ -379,8 +379,8 @@ def test_dask_local_cluster_gives_the_local_pool_results(tmp_path: Path, referen
 
 # -- the command -----------------------------------------------------------------------------------
 def test_command_runs_a_campaign_and_reports_the_verdict(tmp_path: Path) -> None:
-    """The command (library runs: the command on FMU runs is tests/test_faults.py's, killed and
-    resumed above)."""
+    """The command, on library runs (on FMU runs: the killed and resumed campaign above and
+    tests/test_faults.py's commands)."""
     spec = short_spec(tmp_path, "monolithic")
     cmd = [sys.executable, "-m", "softfmu.cli", "campaign", str(spec), "--out", "c", "--runs", "1"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)  # a relative --out
