@@ -319,7 +319,7 @@ equals = false
 """,
         encoding="utf-8",
     )
-    out = run_campaign(load(p), tmp_path / "run", progress=None, report=False)
+    out = run_campaign(load(p), tmp_path / "run", workers=1, progress=None, report=False)
     assert out.counts == {"ok": 1, "error": 2, "diverged": 1}
     assert out.passed is False
     with Store(tmp_path / "run") as st:
@@ -333,7 +333,7 @@ equals = false
         SHORT.format(backend="fmu").replace("stop_time = 5.0", "stop_time = 5.0\ntimeout = 0.05"),
         encoding="utf-8",
     )
-    out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", progress=None, report=False)
+    out = run_campaign(load(slow).with_runs(1), tmp_path / "timeout", workers=1, progress=None, report=False)
     assert out.counts == {"crashed": 1}
     with Store(tmp_path / "timeout") as st:
         r = [r for r in st.records() if r.idx == 0][0]
@@ -450,7 +450,7 @@ t_transient = 2.5
 """,
         encoding="utf-8",
     )
-    out = run_campaign(load(p), tmp_path / "ssp", progress=None, report=False)
+    out = run_campaign(load(p), tmp_path / "ssp", workers=1, progress=None, report=False)
     assert out.counts == {"ok": 2}
     with Store(tmp_path / "ssp") as st:
         recs = {r.idx: r for r in st.records()}

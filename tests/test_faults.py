@@ -116,7 +116,7 @@ def test_damaged_and_missing_series_are_run_again(
     s3 = folder / "series" / "run_000003.npz"
     s3.write_bytes(s3.read_bytes()[:100])  # truncated
     (folder / "series" / "run_000001.npz").unlink()  # deleted
-    out = run_campaign(load(short_spec(tmp_path)), folder, progress=None)
+    out = run_campaign(load(short_spec(tmp_path)), folder, workers=1, progress=None)
     err = capsys.readouterr().err
     assert "run 3: its series file series/run_000003.npz is damaged" in err
     assert "run 1: its series file series/run_000001.npz is missing" in err
