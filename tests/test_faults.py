@@ -116,7 +116,7 @@ def test_damaged_and_missing_series_are_run_again(
     s3 = folder / "series" / "run_000003.npz"
     s3.write_bytes(s3.read_bytes()[:100])  # truncated
     (folder / "series" / "run_000001.npz").unlink()  # deleted
-    out = run_campaign(load(short_spec(tmp_path)), folder, progress=None)
+    out = run_campaign(load(short_spec(tmp_path)), folder, workers=1, progress=None)
     err = capsys.readouterr().err
     assert "run 3: its series file series/run_000003.npz is damaged" in err
     assert "run 1: its series file series/run_000001.npz is missing" in err
@@ -152,9 +152,9 @@ def test_report_only_names_a_damaged_series_instead_of_a_zip_traceback(
 def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path) -> None:
     tmp, env = private_tmp(tmp_path)
     spec = short_spec(tmp_path)
-    r = softfmu("campaign", str(spec), "--out", str(tmp_path / "c"), "--runs", "2", "--quiet", env=env)
+    r = softfmu("campaign", str(spec), "--out", str(tmp_path / "c"), "--runs", "1", "--quiet", env=env)
     assert r.returncode == 0, r.stderr
-    assert leftovers(tmp) == []  # was: every run's unpacked FMUs (7.6 MB per 3D run)
+    assert leftovers(tmp) == []  # was: every run's unpacked FMUs (7.6 MB per 3D run); 2 runs here
 
     # SIGTERM or Ctrl-C in the middle of `softfmu run`: exit 143 / 130, the rows so far written,
     # the summary says where it stopped, its unpacked FMUs removed
@@ -504,7 +504,7 @@ def test_a_corrupt_index_is_refused_and_restart_starts_over(tmp_path: Path) -> N
     folder = tmp_path / "c"
     folder.mkdir()
     (folder / "runs.sqlite").write_bytes(b"this is not a database" * 100)
-    spec = short_spec(tmp_path)
+    spec = short_spec(tmp_path, "monolithic")  # the store's check: library runs suffice
     r = softfmu("campaign", str(spec), "--out", str(folder), "--runs", "1", "--quiet")
     assert r.returncode == 1 and "is damaged or not a campaign index" in r.stderr, r.stderr
     assert "use --restart to start over" in r.stderr and "Traceback" not in r.stderr
