@@ -160,7 +160,8 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
     # the summary says where it stopped, its unpacked FMUs removed
     for sig, rc in ((signal.SIGTERM, 143), (signal.SIGINT, 130)):
         out_dir = tmp_path / f"o{rc}"
-        cmd = [sys.executable, "-m", "softfmu.cli", "run", str(ssps / "planar.ssp"), "--stop-time", "200"]
+        # 1000 s of the planar system take ~12 s on a quiet machine: the signal lands while stepping
+        cmd = [sys.executable, "-m", "softfmu.cli", "run", str(ssps / "planar.ssp"), "--stop-time", "1000"]
         proc = subprocess.Popen(
             [*cmd, "--out", str(out_dir), "--no-plots"],
             cwd=ROOT,
@@ -169,10 +170,12 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
             stderr=subprocess.PIPE,
             text=True,
         )
-        t0 = time.monotonic()
-        while not list(tmp.glob("softfmu-*/fmu-*")) and time.monotonic() - t0 < 120:
+        csv = out_dir / "planar.csv"
+        t0 = time.monotonic()  # the CSV is opened once the FMUs are loaded and initialized
+        while not (csv.exists() and csv.stat().st_size) and proc.poll() is None and time.monotonic() - t0 < 120:
             time.sleep(0.05)
-        time.sleep(3.0)  # loading and initialization done, most likely stepping
+        time.sleep(0.5)
+        assert proc.poll() is None, "the run ended before the signal (the test proves nothing)"
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == rc, err
