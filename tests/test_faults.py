@@ -171,8 +171,12 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
             text=True,
         )
         csv = out_dir / "planar.csv"
-        t0 = time.monotonic()  # the CSV is opened once the FMUs are loaded and initialized
-        while not (csv.exists() and csv.stat().st_size) and proc.poll() is None and time.monotonic() - t0 < 120:
+        t0 = time.monotonic()  # the CSV gets its first rows once the FMUs are stepping
+
+        def waiting() -> bool:
+            return not (csv.exists() and csv.stat().st_size) and proc.poll() is None
+
+        while waiting() and time.monotonic() - t0 < 120:
             time.sleep(0.05)
         time.sleep(0.5)
         assert proc.poll() is None, "the run ended before the signal (the test proves nothing)"
