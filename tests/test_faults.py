@@ -149,6 +149,11 @@ def test_report_only_names_a_damaged_series_instead_of_a_zip_traceback(
 
 
 # -- 3. nothing left in TMPDIR ------------------------------------------------------------------
+def _stepping(csv: Path) -> bool:
+    """Whether ``softfmu run`` has written rows to its CSV (its first blocks of steps)."""
+    return csv.exists() and csv.stat().st_size > 0
+
+
 def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path) -> None:
     tmp, env = private_tmp(tmp_path)
     spec = short_spec(tmp_path)
@@ -172,11 +177,7 @@ def test_campaigns_and_runs_leave_no_temporary_files(ssps: Path, tmp_path: Path)
         )
         csv = out_dir / "planar.csv"
         t0 = time.monotonic()  # the CSV gets its first rows once the FMUs are stepping
-
-        def waiting() -> bool:
-            return not (csv.exists() and csv.stat().st_size) and proc.poll() is None
-
-        while waiting() and time.monotonic() - t0 < 120:
+        while not _stepping(csv) and proc.poll() is None and time.monotonic() - t0 < 120:
             time.sleep(0.05)
         time.sleep(0.5)
         assert proc.poll() is None, "the run ended before the signal (the test proves nothing)"
