@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import IO
 
 import softfmu
-from softfmu.runtime.cachedir import cache_root, compiler, locked
+from softfmu.runtime.cachedir import cache_root, compiler, locked, notice
 
 HERE = Path(__file__).resolve().parent
 #: the packages whose code ends up in, or makes, the built files
@@ -105,7 +105,10 @@ def cached_build(name: str, build: Callable[[Path], list[Path]]) -> list[Path]:
         if not marker.exists():
             shutil.rmtree(entry, ignore_errors=True)  # what an interrupted build left
             entry.mkdir()
+            notice(f"building the tests' {name} into {entry} (once for this code; later runs reuse it) ...")
+            t0 = time.monotonic()
             paths = [str(p.relative_to(entry)) for p in build(entry)]
+            notice(f"built the tests' {name} in {time.monotonic() - t0:.0f} s")
             marker.write_text(json.dumps(paths), encoding="utf-8")
         marker.touch()  # last used (the prune's age)
     return [entry / p for p in json.loads(marker.read_text(encoding="utf-8"))]

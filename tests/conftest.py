@@ -26,6 +26,29 @@ from .buildcache import cached_build
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Every build into the caches (a kernel compiled on the first run after a change, the
+    tests' FMUs) says so on the terminal as it starts, past pytest's capture (in each xdist
+    worker, whose standard error is the terminal's): a cold run is not minutes of silence."""
+    import threading
+
+    from softfmu.runtime import cachedir
+
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    prefix = f"[{worker}] " if worker else ""
+
+    def tell(what: str) -> None:
+        line = f"\n{prefix}softfmu: {what}"
+        capman = config.pluginmanager.getplugin("capturemanager")
+        if capman is None or threading.current_thread() is not threading.main_thread():
+            print(line, file=sys.stderr, flush=True)  # (a thread's: captured with its test)
+            return
+        with capman.global_and_fixture_disabled():
+            print(line, file=sys.stderr, flush=True)
+
+    cachedir.notice_hook = tell
+
+
 @pytest.fixture(scope="session")
 def rng_seed() -> int:
     return 20261213

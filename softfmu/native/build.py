@@ -41,6 +41,7 @@ from ..fmu.spec import FmuSpec
 from ..models import MODELS
 from ..runtime import cache as kcache
 from ..runtime.cache import KernelSet
+from ..runtime.cachedir import notice
 
 HERE = Path(__file__).resolve().parent
 C_DIR = HERE / "c"
@@ -269,6 +270,7 @@ def kernel_object(ks: KernelSet, key: str) -> tuple[Path, Path, str]:
                 fd, tmp = tempfile.mkstemp(suffix=".o", dir=obj.parent)
                 os.close(fd)
                 try:
+                    notice(f"compiling {ks.kind} n={ks.n} {key} for the native FMUs ...")
                     _run([_compiler(), *KERNEL_CFLAGS, "-c", "-o", tmp, str(src)], f"kernel {key}")
                     os.replace(tmp, obj)
                 finally:

@@ -19,7 +19,6 @@ import hashlib
 import json
 import os
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Literal
@@ -27,7 +26,7 @@ from typing import Any, Literal
 from ..errors import BuildError, NotFoundError, ParameterError
 from ..fileio import atomic_path, write_atomic
 from . import driver
-from .cachedir import cache_root, compiler, locked
+from .cachedir import cache_root, compiler, locked, notice
 from .kernel import CasadiFunction, CFunction, Function, Signature
 
 Backend = Literal["auto", "c", "casadi"]
@@ -106,6 +105,7 @@ class KernelSet:
         from ..symbolic import registry
 
         self.dir.mkdir(parents=True, exist_ok=True)
+        notice(f"building the {self.kind} n={self.n} functions symbolically (once, into {self.dir}) ...")
         fns, info = registry.build(self.kind, self.n)
         meta: dict[str, Any] = {"kind": self.kind, "n": self.n, "functions": {}, "info": info}
         for key, f in fns.items():
@@ -169,7 +169,7 @@ class KernelSet:
                 os.chdir(cwd)
             tmp_so = Path(tmp) / f"{key}.so"
             cmd = [cc, *CFLAGS, "-o", str(tmp_so), str(Path(tmp) / f"{key}.c")]
-            print(f"softfmu: compiling {self.kind} n={self.n} {key} ...", file=sys.stderr, flush=True)
+            notice(f"compiling {self.kind} n={self.n} {key} ...")
             proc = subprocess.run(cmd, capture_output=True, encoding="utf-8")
             if proc.returncode != 0:
                 raise BuildError(f"Compiling {key} failed:\n{proc.stderr[-2000:]}")

@@ -1,4 +1,5 @@
-"""The kernel cache's folder: where it is, the compiler that fills it, and its file lock.
+"""The kernel cache's folder: where it is, the compiler that fills it, its file lock, and the
+notice each build into it gives.
 
 Shared by the model kernels (:mod:`.cache`), the runtime's C library (:mod:`.driver`) and the
 native FMUs' object files (:mod:`softfmu.native.build`).
@@ -10,8 +11,21 @@ import contextlib
 import fcntl
 import os
 import shutil
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+#: where :func:`notice` writes; None: standard error (the tests route it past pytest's capture)
+notice_hook: Callable[[str], None] | None = None
+
+
+def notice(what: str) -> None:
+    """Say that a build into the cache starts (a first use on new code can take minutes; later
+    uses load what it leaves): one line ``softfmu: WHAT`` on standard error."""
+    if notice_hook is not None:
+        notice_hook(what)
+    else:
+        print(f"softfmu: {what}", file=sys.stderr, flush=True)
 
 
 def cache_root() -> Path:

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BuildError
-from .cachedir import cache_root, compiler, locked
+from .cachedir import cache_root, compiler, locked, notice
 
 _HERE = Path(__file__).resolve().parent
 #: the C sources compiled into the library, and the headers they include
@@ -90,6 +90,7 @@ def compile_library(dest: Path, cc: str) -> None:
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=dest.parent) as tmp:
         out = Path(tmp) / LIBRARY
+        notice(f"compiling the runtime library ({', '.join(f.name for f in SOURCES)}) ...")
         proc = subprocess.run(
             [cc, *CFLAGS, "-o", str(out), *map(str, SOURCES), "-lm"], capture_output=True, encoding="utf-8"
         )
