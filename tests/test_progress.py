@@ -10,6 +10,7 @@ import struct
 import sys
 import termios
 from collections.abc import Iterator
+from pathlib import Path
 from typing import TextIO
 
 import pytest
@@ -107,3 +108,25 @@ def test_quiet_draws_nothing_even_on_a_terminal(terminal: Terminal) -> None:
     resize(slave, 0, 0)
     run_bars(err, quiet=True)
     assert drawn(master) == []
+
+
+def test_a_build_into_the_cache_says_so_before_it_starts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Compiling into the cache can take minutes on new code: the notice comes first, on
+    standard error by default, or to the hook a host sets (the tests' terminal line)."""
+    from softfmu.runtime import cachedir, driver
+
+    cc = cachedir.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    so, said = tmp_path / "a.so", []
+    monkeypatch.setattr(cachedir, "notice_hook", lambda what: said.append((what, so.exists())))
+    driver.compile_library(so, cc)
+    names = ", ".join(f.name for f in driver.SOURCES)
+    assert said == [(f"compiling the runtime library ({names}) ...", False)]  # before, not after
+    assert so.is_file()
+
+    monkeypatch.setattr(cachedir, "notice_hook", None)
+    cachedir.notice("compiling x n=1 f ...")
+    assert capsys.readouterr().err == "softfmu: compiling x n=1 f ...\n"
