@@ -551,33 +551,37 @@ def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None,
     return _save(fig, path)
 
 
+#: one colour per distance ε of the pass (plot_singularity): dark, distinct, none pale on white
+_EPS_COLOURS = ("#1f4e9c", "#d95f02", "#1b9e77", "#7b3294", "#a6761d", "#e7298a")
+
+
 def plot_singularity(runs: dict[float, dict[str, Any]], path: Path, title: str = "") -> Path:
     """The straight-configuration crossing in both parameterizations (:func:`softfmu.models.
-    classical.straight_crossing`), one colour per distance ε of the pass."""
+    classical.straight_crossing`), one colour per distance ε of the pass; solid: the classical
+    (φ, θ, δL), dotted: the paper's (Δx, Δy, δL)."""
     fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
-    cmap = plt.get_cmap("viridis")
+    classical, paper = "(φ, θ, δL)", "(Δx, Δy, δL)"
     for i, (eps, r) in enumerate(sorted(runs.items(), reverse=True)):
-        c = cmap(i / max(1, len(runs) - 1))
+        c = _EPS_COLOURS[i % len(_EPS_COLOURS)]
         t, lab = r["t"], f"ε = {eps:g} rad"
-        axes[0, 0].plot(t, r["q_d"][:, 0], color=c, lw=1.2, label=f"Δx_1, {lab}")
-        axes[0, 0].plot(t, r["q_d"][:, 1], color=c, lw=1.0, ls="--", label=f"Δy_1, {lab}")
-        axes[0, 1].plot(t, r["qc_d"][:, 0], color=c, lw=1.2, label=f"φ_1, {lab}")
-        axes[0, 1].plot(t, r["qc_d"][:, 1], color=c, lw=1.0, ls="--", label=f"θ_1, {lab}")
-        axes[1, 0].semilogy(t, np.abs(r["qcd_d"][:, 0]), color=c, lw=1.2, label=f"|φ̇_1,d|, {lab}")
-        axes[1, 0].semilogy(t, np.abs(r["qcdd_d"][:, 0]), color=c, lw=1.0, ls="--", label=f"|φ̈_1,d|, {lab}")
-        axes[1, 1].semilogy(t, r["condB_c"], color=c, lw=1.2, label=f"cond B_c, {lab}")
-        axes[1, 1].semilogy(t, r["condB"], color=c, lw=1.0, ls=":", label=f"cond B, {lab}")
-        axes[2, 0].semilogy(t, np.abs(r["detA_c"]), color=c, lw=1.2, label=f"|det A_c,1|, {lab}")
-        axes[2, 0].semilogy(t, np.abs(r["detA"]), color=c, lw=1.0, ls=":", label=f"|det A_1|, {lab}")
-        axes[2, 1].semilogy(t, np.abs(r["tau_c"]).max(axis=1), color=c, lw=1.2, label=f"(φ, θ, δL), {lab}")
-        axes[2, 1].semilogy(
-            t, np.abs(r["tau"]).max(axis=1), color=c, lw=1.0, ls=":", label=f"(Δx, Δy, δL), {lab}"
-        )
-    axes[0, 0].set_ylabel("reference, (Δx, Δy, δL) [rad]")
-    axes[0, 1].set_ylabel("the same reference, (φ, θ, δL) [rad]")
-    axes[1, 0].set_ylabel("classical rates [rad/s, rad/s²]")
-    axes[1, 1].set_ylabel("condition number of B")
-    axes[2, 0].set_ylabel("|det| of segment 1's actuation")
+        axes[0, 0].plot(t, r["q_d"][:, 0], color=c, lw=1.2, label=f"Δx₁, {lab}")
+        axes[0, 0].plot(t, r["q_d"][:, 1], color=c, lw=1.0, ls="--", label=f"Δy₁, {lab}")
+        axes[0, 1].plot(t, r["qc_d"][:, 0], color=c, lw=1.2, label=f"φ₁, {lab}")
+        axes[0, 1].plot(t, r["qc_d"][:, 1], color=c, lw=1.0, ls="--", label=f"θ₁, {lab}")
+        rate, accel = np.abs(r["qcd_d"][:, 0]), np.abs(r["qcdd_d"][:, 0])
+        axes[1, 0].semilogy(t, rate, color=c, lw=1.2, label=f"|φ̇₁| [rad/s], {lab}")
+        axes[1, 0].semilogy(t, accel, color=c, lw=1.0, ls="--", label=f"|φ̈₁| [rad/s²], {lab}")
+        axes[1, 1].semilogy(t, r["condB_c"], color=c, lw=1.2, label=f"{classical}, {lab}")
+        axes[1, 1].semilogy(t, r["condB"], color=c, lw=1.0, ls=":", label=f"{paper}, {lab}")
+        axes[2, 0].semilogy(t, np.abs(r["detA_c"]), color=c, lw=1.2, label=f"{classical}, {lab}")
+        axes[2, 0].semilogy(t, np.abs(r["detA"]), color=c, lw=1.0, ls=":", label=f"{paper}, {lab}")
+        axes[2, 1].semilogy(t, np.abs(r["tau_c"]).max(axis=1), color=c, lw=1.2, label=f"{classical}, {lab}")
+        axes[2, 1].semilogy(t, np.abs(r["tau"]).max(axis=1), color=c, lw=1.0, ls=":", label=f"{paper}, {lab}")
+    axes[0, 0].set_ylabel("reference Δx₁, Δy₁ [rad]")
+    axes[0, 1].set_ylabel("the same reference as φ₁, θ₁ [rad]")
+    axes[1, 0].set_ylabel("reference rates of φ₁ [rad/s, rad/s²]")
+    axes[1, 1].set_ylabel("condition number of B [–]")
+    axes[2, 0].set_ylabel("|det| of segment 1's actuation block [–]")
     axes[2, 1].set_ylabel("max |τ| of the Slotine–Li law [N·m or N]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)

@@ -369,8 +369,8 @@ def _singularity(args: argparse.Namespace) -> int:
     path = plot_singularity(
         runs,
         out / "singularity.png",
-        "Segment 1 passing the straight shape at ε: Slotine–Li (Λ = 7, K_d = 13, exact model),\n"
-        "robot 0.01 rad behind on every Δx; (φ, θ, δL) of [10] against the paper's (Δx, Δy, δL)",
+        "Segment 1 passing the straight shape at ε: Slotine–Li (Λ = 7, K_d = 13, exact model), robot\n"
+        "0.01 rad behind on every Δx; solid: the classical (φ, θ, δL), dotted: the paper's (Δx, Δy, δL)",
     )
     print(f"wrote {path}")
     return 0
