@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -172,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("softfmu: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout's reader left (softfmu list | head): what it wanted, it has
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # (the flush at exit)
+        return 141  # 128 + SIGPIPE, as a shell reports a writer its pipe stopped
     finally:  # the process's temporary folder goes at exit (unpacked FMUs are reused until then)
         signal.signal(signal.SIGTERM, old)
 

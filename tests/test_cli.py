@@ -300,3 +300,19 @@ def test_run_of_a_missing_ssp_names_the_system_meant(
     )
     rc, _, err = cli(capsys, "run", "robot3d")  # not built here: no suggestion of a missing file
     assert rc == 1 and "Did you mean" not in err and err.count("\n") == 1
+
+
+def test_a_reader_that_stops_early_gets_no_traceback() -> None:
+    """``softfmu list | head -1``: the pipe closes before softfmu writes; it ends quietly with
+    128 + SIGPIPE, as a shell expects of a writer whose pipe stopped."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "softfmu.cli", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the interpreter has started: every write meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == ""
