@@ -40,8 +40,8 @@ _WHERE: dict[str, str] = {
     "Disturbance": "sim.plant",
     "simulate": "sim.closed_loop",
     "ClosedLoopResult": "sim.closed_loop",
-    "Metrics": "sim.closed_loop",
-    "metrics": "sim.closed_loop",
+    "Metrics": "sim.metrics",
+    "metrics": "sim.metrics",
     "loop_stability": "sim.stability",
     "max_stable_step": "sim.stability",
     # controllers and references
@@ -199,6 +199,7 @@ if TYPE_CHECKING:  # the same names for type checkers and editors
     from .scenarios.scenario import Scenario, parse_overrides
     from .scenarios.scenario import available as available_scenarios
     from .scenarios.scenario import load as load_scenario
-    from .sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
+    from .sim.closed_loop import ClosedLoopResult, simulate
+    from .sim.metrics import Metrics, metrics
     from .sim.plant import Disturbance, Noise, Plant, PlantState
     from .sim.stability import loop_stability, max_stable_step

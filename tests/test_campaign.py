@@ -520,3 +520,17 @@ stop_time = 0.1
     assert "<h1>Campaign &lt;b&gt;inject&lt;/b&gt;: no criteria</h1>" in page
     md = (tmp_path / "run" / "report.md").read_text()
     assert "<script>alert('description')</script>" in md  # Markdown is text: the description as written
+
+
+def test_the_process_of_an_fmu_run_imports_no_controller_and_no_scipy() -> None:
+    """What ``python -m softfmu.campaign.child`` imports before the FMUs load: the master, the
+    store and the metrics, not the library's controllers and scipy (half a second of each
+    native run's ~0.65 s; the pythonfmu FMUs import what they need themselves)."""
+    code = (
+        "import sys, softfmu.campaign.child, softfmu.campaign.ssp, softfmu.cosim.master, softfmu.cosim.ssp, "
+        "softfmu.sim.metrics, "
+        "softfmu.campaign.store; print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy' "
+        "or m.startswith('softfmu.control')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout[:500]

@@ -428,8 +428,9 @@ def test_library_loops_stream_their_rows_to_disk(
 ) -> None:
     from softfmu import recording
     from softfmu.scenarios import load as load_scenario
-    from softfmu.sim.closed_loop import ClosedLoopResult, metrics, simulate
+    from softfmu.sim.closed_loop import ClosedLoopResult, simulate
     from softfmu.sim.continuous import simulate_continuous
+    from softfmu.sim.metrics import metrics
 
     monkeypatch.setattr(recording, "CHUNK_BYTES", 8 * 8 * 64)
     sc = load_scenario("pendulum")

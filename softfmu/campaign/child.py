@@ -41,7 +41,7 @@ def _die_with_parent(parent: int | None) -> None:
 
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
-    from ..sim.closed_loop import metrics
+    from ..sim.metrics import metrics
     from .store import pack_series
 
     timings: dict[str, float] = {}

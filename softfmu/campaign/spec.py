@@ -32,7 +32,7 @@ A campaign is a TOML file::
 
     [[criteria]]
     name = "tracking after the transient"
-    metric = "rms_e"                # a field of softfmu.sim.closed_loop.Metrics, or pi_hat_rel
+    metric = "rms_e"                # a field of softfmu.sim.metrics.Metrics, or pi_hat_rel
     max = 0.08                      # or min = …, equals = false, max_vs_nominal = 2.0 (× the
                                     # nominal run's value: the target without varied values)
     fraction = 1.0                  # share of the runs that must pass (default: all)
@@ -71,7 +71,7 @@ from ..errors import ParameterError, unknown_name
 
 BACKENDS = ("fmu", "native", "monolithic", "ssp")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice", "index", "grid")
-#: softfmu.sim.closed_loop.Metrics, plus pi_hat_rel = pi_hat_max / ‖π(true plant)‖ (scenario targets)
+#: softfmu.sim.metrics.Metrics, plus pi_hat_rel = pi_hat_max / ‖π(true plant)‖ (scenario targets)
 METRICS = ("rms_e", "rms_e_dist", "e_dist_peak", "pi_hat_max", "pi_hat_rel", "tau_peak", "diverged")
 _TOP_KEYS = {"name", "description", "seed", "runs", "target", "overrides", "parameters", "metrics"}
 _TOP_KEYS |= {"criteria", "store"}

@@ -18,7 +18,8 @@ from ..errors import ParameterError, unknown_name
 from ..models import MODELS, Model
 from ..params import ModelParams
 from ..runtime.integrator import IntegratorSettings
-from ..sim.closed_loop import ClosedLoopResult, Metrics, metrics, simulate
+from ..sim.closed_loop import ClosedLoopResult, simulate
+from ..sim.metrics import Metrics, metrics
 from ..sim.plant import Disturbance, Noise, Plant
 from .keys import TABLES, check
 
@@ -337,7 +338,7 @@ class Scenario:
 
     def windows(self) -> dict[str, float]:
         """The metric windows: t_transient, t_dist (the disturbance onset, inf without one) and
-        t_recover [s] (:func:`softfmu.sim.closed_loop.metrics`)."""
+        t_recover [s] (:func:`softfmu.sim.metrics.metrics`)."""
         exp = self.experiment
         dist = self._section("plant").get("disturbance", {})
         t_dist = float(dist.get("start", math.inf)) if dist.get("magnitude", 0.0) else math.inf
