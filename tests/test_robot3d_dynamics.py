@@ -184,12 +184,20 @@ def test_params_roundtrip_and_frozen() -> None:
         p.m = [1.0] * 3  # type: ignore[misc]
 
 
-def test_library_before_meta_does_not_deadlock(tmp_path: object) -> None:
-    """Compiling a function of a fresh kernel set first builds its metadata (same lock)."""
+def test_library_before_meta_does_not_deadlock(tmp_path: object, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Compiling a function of a fresh kernel set first builds its metadata (same lock); each
+    build says so as it starts."""
     from pathlib import Path
 
+    from softfmu.runtime import cachedir
     from softfmu.runtime.cache import KernelSet
 
+    said: list[str] = []
+    monkeypatch.setattr(cachedir, "notice_hook", said.append)
     ks = KernelSet("robot3d", 1, "c", root=Path(str(tmp_path)))
     so = ks.library("energy")
     assert so.exists() and (ks.dir / "meta.json").exists()
+    assert said == [
+        f"building the robot3d n=1 functions symbolically (once, into {ks.dir}) ...",
+        "compiling robot3d n=1 energy ...",
+    ]
