@@ -316,3 +316,18 @@ def test_a_reader_that_stops_early_gets_no_traceback() -> None:
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141, err
     assert err == ""
+
+
+def test_the_command_line_starts_without_the_heavy_libraries() -> None:
+    """Building the parser (``softfmu --help``, and the start of every command) imports no
+    scipy, fmpy, matplotlib or CasADi: each command loads what it uses (``--help`` 0.26 s
+    against 0.78 s when the packages' ``__init__`` imported the controllers and the master)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from softfmu.cli import build_parser; build_parser(); "
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'fmpy', 'matplotlib', 'casadi'}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -7,8 +7,15 @@ reading and checking (:mod:`.ssp`), the systems generated from the scenario data
     res["plant.q_true"]            # (N+1, 12); res.t; res.status; res.to_csv("out.csv")
 """
 
-from .master import ALGORITHMS, CosimResult, LogMessage, applied_parameters, load_fmus, run_ssp
-from .ssp import SSPError, open_ssp
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .master import ALGORITHMS, CosimResult, LogMessage, applied_parameters, load_fmus, run_ssp
+    from .ssp import SSPError, open_ssp
+
 
 __all__ = [
     "ALGORITHMS",
@@ -20,3 +27,15 @@ __all__ = [
     "open_ssp",
     "run_ssp",
 ]
+
+#: where each name lives: imported on first use (the commands' modules import this package;
+#: ``softfmu --help`` need not load numpy and fmpy)
+_WHERE = {name: ("ssp" if name in ("SSPError", "open_ssp") else "master") for name in __all__}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'softfmu.cosim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value
