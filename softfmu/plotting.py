@@ -551,6 +551,58 @@ def plot_accuracy(study: dict[str, Any], path: Path, noise: float | None = None,
     return _save(fig, path)
 
 
+def compare_figure(
+    traces: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    rows: Sequence[Mapping[str, Any]],
+    model: Any,
+    windows: Mapping[str, float] | None = None,
+    title: str = "",
+) -> Figure:
+    """``softfmu scenario compare``'s runs in one figure: ‖e(t)‖₂ (the paper's Fig. 5 signal)
+    and max |τ(t)| of each controller, log scale, one colour per controller in both panels;
+    a diverged run ends where it stopped, marked ×, and says so in the legend."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    status = {str(r["controller"]): str(r.get("status", "")) for r in rows}
+    t_end = max((float(t[-1]) for t, _, _ in traces.values() if len(t)), default=0.0)
+    for i, (kind, (t, e2, tau)) in enumerate(traces.items()):
+        c, ok = f"C{i}", status.get(kind) == "ok"
+        how = "" if ok else f" ({status.get(kind) or 'stopped'} at {t[-1]:.3g} s)"
+        label = kind.replace("_", " ") + how
+        for ax, y in ((axes[0], e2), (axes[1], tau)):
+            y = _finite(np.asarray(y, dtype=float))
+            y = np.where(y > 0, y, np.nan)  # log scale: τ(t0) = 0 (the loop's one-sample delay) is a gap
+            ax.semilogy(t, y, color=c, lw=1.1, label=label)
+            last = np.flatnonzero(np.isfinite(y))
+            if not ok and last.size:  # where the run stopped
+                ax.plot(t[last[-1]], float(y[last[-1]]), "x", color=c, ms=8)
+    for r in rows:  # a controller that could not even be designed has no trace: say so
+        if str(r["controller"]) not in traces:
+            why = str(r.get("message", ""))[:60]
+            axes[0].plot([], [], " ", label=f"{r['controller']}: {r.get('status')} ({why})")
+    for k, ax in enumerate(axes):
+        _mark_events(ax, windows, t_end, False, label=k == 0)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"‖e(t)‖₂ [{model.error_unit()}]")
+    axes[1].set_ylabel(f"max |τ(t)| [{model.input_unit()}]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="best")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_compare(
+    traces: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    rows: Sequence[Mapping[str, Any]],
+    path: Path,
+    model: Any,
+    windows: Mapping[str, float] | None = None,
+    title: str = "",
+) -> Path:
+    """:func:`compare_figure`, written to ``path``."""
+    return _save(compare_figure(traces, rows, model, windows, title), path)
+
+
 #: one colour per distance ε of the pass (plot_singularity): dark, distinct, none pale on white
 _EPS_COLOURS = ("#1f4e9c", "#d95f02", "#1b9e77", "#7b3294", "#a6761d", "#e7298a")
 

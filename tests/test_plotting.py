@@ -295,3 +295,41 @@ def test_accuracy_figure_names_the_unit(tmp_path, monkeypatch) -> None:
     plotting.plot_accuracy(study, tmp_path / "a.png", 1e-3, _q_unit(load("robot3d")))
     assert seen["y"] == "max |q_true − q_ref| over the run [rad and m combined]"
     assert _q_unit(load("planar")) == "rad"
+
+
+def test_compare_figure_units_colours_and_the_diverged_runs(models) -> None:
+    """``softfmu scenario compare``'s figure: ‖e‖₂ and max |τ| with the plant's units, a colour
+    per controller shared by both panels, a diverged run marked where it stopped and named so
+    in the legend, a controller that could not be designed listed with its reason."""
+    from softfmu.plotting import compare_figure
+
+    t = np.linspace(0.0, 10.0, 101)
+    traces = {
+        "slotine_li": (t, 0.3 * np.exp(-t) + 0.01, np.r_[0.0, np.ones(100)]),  # τ(t0) = 0: a gap
+        "pd_plus": (t[:40], np.exp(t[:40]), np.exp(2 * t[:40])),
+    }
+    rows = [
+        {"controller": "slotine_li", "status": "ok"},
+        {"controller": "pd_plus", "status": "diverged"},
+        {"controller": "lqr", "status": "failed", "message": "no stabilizing solution"},
+    ]
+    windows = {"t_transient": 5.0, "t_dist": math.inf, "t_recover": 0.0}
+    fig = compare_figure(traces, rows, models["robot3d"], windows, "robot3d")
+    e_ax, tau_ax = fig.axes
+    assert e_ax.get_ylabel() == "‖e(t)‖₂ [rad and m combined]"
+    assert tau_ax.get_ylabel() == "max |τ(t)| [N·m and N]" and tau_ax.get_xlabel() == "t [s]"
+    assert e_ax.get_yscale() == tau_ax.get_yscale() == "log"
+    labels = e_ax.get_legend().get_texts()
+    names = [x.get_text() for x in labels]
+    assert "slotine li" in names and "pd plus (diverged at 3.9 s)" in names
+    assert "lqr: failed (no stabilizing solution)" in names
+    assert "RMS window [5, 10) s" in names
+    colours = [{ln.get_label(): ln.get_color() for ln in ax.get_lines()} for ax in fig.axes]
+    assert colours[0]["slotine li"] != colours[0]["pd plus (diverged at 3.9 s)"]
+    for ax, own in zip(fig.axes, colours, strict=True):  # both panels: a colour per controller, an ×
+        assert own["slotine li"] == colours[0]["slotine li"]
+        marks = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
+        assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(3.9)
+    tau_line = next(ln for ln in tau_ax.get_lines() if ln.get_label() == "slotine li")
+    assert np.isnan(tau_line.get_ydata()[0])  # not floored to a tiny value that squashes the axis
+    plt.close(fig)

@@ -167,10 +167,7 @@ def _units(spec: CampaignSpec) -> dict[str, str]:
     if model is None:
         q, tau, fields = "SI", "SI", {}
     else:
-        kinds = list(dict.fromkeys(model.coordinate_units()))
-        q = kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined"
-        force = {"rad": "N·m", "m": "N"}
-        tau = " and ".join(dict.fromkeys(force.get(k, "SI") for k in model.input_kinds()))
+        q, tau = model.error_unit(), model.input_unit()
         fields = {f"plant.params.{f.name}": f.unit for f in model.Params.FIELDS if f.unit}
     out = {m: q for m in ("rms_e", "rms_e_dist", "e_dist_peak", "q")}
     out |= {"pi_hat_max": "SI, per product", "pi_hat_rel": "× ‖π‖", "tau_peak": tau}

@@ -81,6 +81,17 @@ class Model:
         """The coordinate unit each input τ_i acts along (nu,): one input per coordinate."""
         return self.coordinate_units()
 
+    def error_unit(self) -> str:
+        """The unit of an error combined over the coordinates (an RMS, ‖e‖₂), for a label:
+        ``"rad"``, or ``"rad and m combined"`` (the 3D robot)."""
+        kinds = list(dict.fromkeys(self.coordinate_units()))
+        return kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined"
+
+    def input_unit(self) -> str:
+        """The unit of the inputs τ, for a label: ``"N·m"``, or ``"N·m and N"`` (the 3D robot)."""
+        force = {"rad": "N·m", "m": "N"}
+        return " and ".join(dict.fromkeys(force.get(k, "SI") for k in self.input_kinds()))
+
     def input_labels(self) -> tuple[str, ...]:
         """What each input τ_i is (nu,)."""
         return self.coordinate_labels()

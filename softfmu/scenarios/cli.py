@@ -77,16 +77,28 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from ..plotting import plot_compare
     from .compare import compare, markdown_table
+    from .scenario import load
 
-    rows = compare(args.name, args.variant, args.error, overrides=_overrides(args))
-    table = markdown_table(rows)
+    traces: dict[str, Any] = {}
+    rows = compare(args.name, args.variant, args.error, overrides=_overrides(args), traces=traces)
+    sc = load(args.name, args.variant, _overrides(args))
+    model = sc.plant_model()
+    table = markdown_table(rows, model.error_unit(), model.input_unit())
     print(table)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tag = "_".join([args.name, *args.variant])
     (out / f"{tag}_compare.md").write_text(table + "\n", encoding="utf-8")
     (out / f"{tag}_compare.json").write_text(json.dumps(rows, indent=2, default=float), encoding="utf-8")
+    title = (
+        f"{' '.join([sc.name, *args.variant])}: every controller with the model off by ×{args.error:g} "
+        "(each physical parameter)"
+    )
+    png = plot_compare(traces, rows, out / f"{tag}_compare.png", model, sc.windows(), title)
+    for f in (f"{tag}_compare.md", f"{tag}_compare.json", png.name):
+        print(f"wrote {out / f}")
     return 0
 
 
@@ -145,7 +157,9 @@ def _accuracy(args: argparse.Namespace) -> int:
     files = [
         out / f"{tag}_accuracy.md",
         out / f"{tag}_accuracy.json",
-        plot_accuracy(study, out / f"{tag}_accuracy.png", sc.noise().q_std or None, _q_unit(sc)),
+        plot_accuracy(
+            study, out / f"{tag}_accuracy.png", sc.noise().q_std or None, sc.plant_model().error_unit()
+        ),
     ]
     files[0].write_text(table + "\n", encoding="utf-8")
     study_json = dict(study, points=[p.as_dict() for p in study["points"]])
@@ -253,8 +267,10 @@ def _fmu_row(ssp: str, set_name: str, out: str, progress: bool, stop_time: float
 
 def _compare_block(name: str, variants: tuple[str, ...], error: float) -> str:
     from .compare import compare, markdown_table
+    from .scenario import load
 
-    table = markdown_table(compare(name, variants, error))
+    model = load(name, variants).plant_model()
+    table = markdown_table(compare(name, variants, error), model.error_unit(), model.input_unit())
     return "\n".join([f"### {name} {' '.join(variants)}", "", table, ""])
 
 
@@ -505,9 +521,3 @@ def add_commands(sub: Any) -> None:
                 help="factor on every physical parameter of the controllers' model",
             )
         c.set_defaults(func=func)
-
-
-def _q_unit(sc: Any) -> str:
-    """The unit of a scenario's coordinates: "rad", or "rad and m combined" (the 3D robot)."""
-    kinds = list(dict.fromkeys(sc.plant_model().coordinate_units()))
-    return kinds[0] if len(kinds) == 1 else " and ".join(kinds) + " combined"

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..sim.metrics import error_norm
 from .scenario import load
 
 CONTROLLERS = ("slotine_li", "pd", "pd_plus", "computed_torque", "lqr")
@@ -38,9 +39,11 @@ def compare(
     error: float = 1.5,
     controllers: Sequence[str] = CONTROLLERS,
     overrides: dict[str, Any] | None = None,
+    traces: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per controller: metrics of the scenario run with the nominal model off by
-    ``error`` (a factor on every physical parameter but gravity)."""
+    ``error`` (a factor on every physical parameter but gravity).  With ``traces``, each run's
+    (t, ‖e(t)‖₂, max |τ(t)|) is put there under the controller's name (the figure)."""
     base = load(name, variants, {**(overrides or {}), "controller.nominal_error": error})
     adaptive = base.controller()
     lam = np.asarray(getattr(adaptive, "Lambda"), dtype=float)  # noqa: B009
@@ -51,15 +54,21 @@ def compare(
         try:
             res = sc.run()
             m = sc.metrics(res).as_dict()
+            if traces is not None:
+                tau = np.abs(np.asarray(res["controller.tau"], dtype=float))
+                traces[kind] = (np.asarray(res.t), error_norm(res), tau.max(axis=1, initial=0.0))
             rows.append({"controller": kind, "status": res.status, "message": res.message, **m})
         except Exception as exc:  # a baseline that cannot even be designed is a result too
             rows.append({"controller": kind, "status": "failed", "message": str(exc)})
     return rows
 
 
-def markdown_table(rows: list[dict[str, Any]]) -> str:
+def markdown_table(rows: list[dict[str, Any]], q_unit: str = "SI", tau_unit: str = "SI") -> str:
+    """The rows as a Markdown table, each column with its unit (``q_unit``: the coordinates',
+    e.g. "rad and m combined"; ``tau_unit``: the inputs', e.g. "N·m and N")."""
     out = [
-        "| controller | status | RMS e (before dist.) | RMS e (after dist.) | max ‖π̂‖ | max abs τ |",
+        f"| controller | status | RMS e before the disturbance [{q_unit}] | RMS e after it [{q_unit}] "
+        f"| max ‖π̂‖ [SI, per product] | max abs τ [{tau_unit}] |",
         "|---|---|---|---|---|---|",
     ]
 
