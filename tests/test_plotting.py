@@ -278,7 +278,6 @@ def test_accuracy_figure_names_the_unit(tmp_path, monkeypatch) -> None:
     from types import SimpleNamespace
 
     import softfmu.plotting as plotting
-    from softfmu.scenarios.cli import _q_unit
 
     seen = {}
     monkeypatch.setattr(plotting, "_save", lambda fig, path: seen.setdefault("y", fig.axes[0].get_ylabel()))
@@ -292,9 +291,11 @@ def test_accuracy_figure_names_the_unit(tmp_path, monkeypatch) -> None:
         "variants": [],
         "reference": {"rtol": 1e-10, "atol": 1e-12},
     }
-    plotting.plot_accuracy(study, tmp_path / "a.png", 1e-3, _q_unit(load("robot3d")))
+    plotting.plot_accuracy(study, tmp_path / "a.png", 1e-3, load("robot3d").plant_model().error_unit())
     assert seen["y"] == "max |q_true − q_ref| over the run [rad and m combined]"
-    assert _q_unit(load("planar")) == "rad"
+    assert load("planar").plant_model().error_unit() == "rad"
+    assert load("robot3d").plant_model().input_unit() == "N·m and N"
+    assert load("planar").plant_model().input_unit() == "N·m"
 
 
 def test_compare_figure_units_colours_and_the_diverged_runs(models) -> None:
