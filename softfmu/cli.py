@@ -77,6 +77,43 @@ def _env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.0f} MB" if n >= 1e6 else f"{n / 1e3:.0f} kB"
+
+
+def _cache(args: argparse.Namespace) -> int:
+    import time
+
+    from .errors import ParameterError
+    from .runtime.cachedir import cache_root
+    from .runtime.cacheinfo import entries, prune
+
+    if args.older_than is not None and not (args.older_than >= 0):
+        raise ParameterError(f"--older-than must be a number of days ≥ 0, got {args.older_than:g}.")
+    if args.clear or args.prune:
+        gone = prune(everything=args.clear, older_than_days=args.older_than or 0.0)
+        what = "every entry" if args.clear else "the entries of other code versions"
+        print(f"{cache_root()}: removed {what}: {len(gone)}, {_mb(sum(e.bytes for e in gone))}")
+        return 0
+    found = entries()
+    cur = [e for e in found if e.current]
+    old = [e for e in found if not e.current and e.path.name != "tests"]
+    tests = [e for e in found if e.path.name == "tests"]
+    print(f"{cache_root()}: {len(found)} entries, {_mb(sum(e.bytes for e in found))}")
+    print(f"  built by this code version: {len(cur)}, {_mb(sum(e.bytes for e in cur))}")
+    if old:
+        day = time.strftime("%Y-%m-%d", time.localtime(max(e.last_change for e in old)))
+        print(
+            f"  of other code versions: {len(old)}, {_mb(sum(e.bytes for e in old))} (newest {day}); "
+            "softfmu cache --prune removes them"
+        )
+    if tests:
+        print(f"  the tests' builds (tests/, pruned by the tests): {_mb(tests[0].bytes)}")
+    for e in cur[: args.largest]:
+        print(f"    {_mb(e.bytes):>7}  {e.path.name}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``softfmu`` command's parser, every sub-command registered."""
     parser = argparse.ArgumentParser(prog="softfmu", description=DESCRIPTION)
@@ -144,6 +181,23 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_bench)
     e = sub.add_parser("env", help="print the environment lines C/C++ hosts need to run the FMUs")
     e.set_defaults(func=_env)
+    c = sub.add_parser(
+        "cache",
+        help="what the kernel cache (~/.cache/softfmu, $SOFTFMU_CACHE) holds; --prune removes old versions",
+        description="The compiled kernels are filed under a hash of the code that built them: each "
+        "code version used adds its own entries, old ones are never read again. Without options: "
+        "the cache's size, split into this code version's entries and the others'.",
+    )
+    c.add_argument("--prune", action="store_true", help="remove the entries of other code versions")
+    c.add_argument(
+        "--older-than",
+        type=float,
+        metavar="DAYS",
+        help="with --prune: only those unchanged for DAYS days",
+    )
+    c.add_argument("--clear", action="store_true", help="remove every entry (rebuilt on next use)")
+    c.add_argument("--largest", type=int, default=5, metavar="N", help="list this code's N largest entries")
+    c.set_defaults(func=_cache)
     from .scenarios.cli import add_commands as scenario_commands
 
     scenario_commands(sub)
