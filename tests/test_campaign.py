@@ -174,7 +174,7 @@ def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path
     proc.wait()
     before = rows(folder)
     assert stored <= len(before) < 7  # interrupted mid-way, what was stored stays
-    again = start_campaign(spec, folder)
+    again = start_campaign(spec, folder, "--no-report")  # (the report: the tests below)
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     after = rows(folder)

@@ -143,7 +143,8 @@ def test_report_only_names_a_damaged_series_instead_of_a_zip_traceback(
     assert "without --report-only to run them again" in r.stderr
     assert "BadZipFile" not in r.stderr and "Traceback" not in r.stderr
     assert "5/6 runs stored" in r.stdout
-    r = softfmu("campaign", str(short_spec(tmp_path)), "--out", str(folder), "--retry-failed", "--quiet")
+    again = ("--retry-failed", "--quiet", "--no-report")
+    r = softfmu("campaign", str(short_spec(tmp_path)), "--out", str(folder), *again)
     assert r.returncode == 0, r.stderr
     assert_same_results(folder, reference)
 
@@ -517,9 +518,10 @@ def test_a_corrupt_index_is_refused_and_restart_starts_over(tmp_path: Path) -> N
     r = softfmu("campaign", str(spec), "--out", str(folder), "--runs", "1", "--quiet")
     assert r.returncode == 1 and "is damaged or not a campaign index" in r.stderr, r.stderr
     assert "use --restart to start over" in r.stderr and "Traceback" not in r.stderr
-    r = softfmu("campaign", str(spec), "--out", str(folder), "--runs", "1", "--quiet", "--restart")
+    r = softfmu("campaign", str(spec), "--out", str(folder), "--runs", "1", "-q", "--restart", "--no-report")
     assert r.returncode == 0, r.stderr
     assert sorted(rows(folder)) == [-1, 0]
+    assert "verdict: PASS" in r.stdout and not (folder / "report.html").exists()  # judged, not reported
 
 
 def test_an_unwritable_folder_and_a_full_disk_give_one_clear_error(
@@ -553,6 +555,10 @@ def test_bad_worker_count_is_refused_by_name(tmp_path: Path) -> None:
     )
     assert r.returncode == 1 and "--workers must be a whole number >= 1, got -1" in r.stderr
     assert "Traceback" not in r.stderr
+    r = softfmu("campaign", str(short_spec(tmp_path)), "--report-only", "--no-report")
+    assert r.returncode == 1 and r.stderr == (
+        "softfmu: error: --no-report and --report-only exclude each other: give one.\n"
+    )
 
 
 # -- 9. summary.json is JSON ------------------------------------------------------------------------

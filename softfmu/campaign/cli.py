@@ -47,6 +47,12 @@ def add_commands(sub: Any) -> None:
     )
     c.add_argument("--retry-failed", action="store_true", help="run errored and crashed runs again")
     c.add_argument("--report-only", action="store_true", help="only rewrite the report from the stored runs")
+    c.add_argument(
+        "--no-report",
+        action="store_true",
+        help="run and judge, but write no report (report.html, report.md, runs.csv, summary.json, "
+        "figures; --report-only writes them later)",
+    )
     quiet_option(c)
     c.add_argument(
         "--bench",
@@ -97,6 +103,8 @@ def _campaign(args: argparse.Namespace) -> int:
     from .report import summarize, write_report
 
     spec = _load(args)
+    if args.no_report and args.report_only:
+        raise ParameterError("--no-report and --report-only exclude each other: give one.")
     if args.bench:
         from .bench import main as bench_main
 
@@ -136,6 +144,7 @@ def _campaign(args: argparse.Namespace) -> int:
             progress=None if args.quiet else sys.stderr,
             retry_failed=args.retry_failed,
             restart=args.restart,
+            report=not args.no_report,
         )
     except CampaignInterrupted as exc:
         o = exc.outcome
