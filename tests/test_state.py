@@ -35,9 +35,6 @@ from softfmu import (
 from .conftest import run_host
 
 HOST = Path(__file__).with_name("fmu_host.py")
-ROOT = Path(__file__).resolve().parent.parent
-#: the folders of other FMU kinds built from the same specs (skipped while absent)
-NATIVE = ROOT / "fmus" / "native"
 H, N1, N2 = 1e-3, 5, 7
 
 #: plant parameters of the rollback runs: noise on, the disturbance switched on mid-run
@@ -190,12 +187,10 @@ def _stateful(paths: list[Path]) -> list[Path]:
 
 
 @pytest.mark.parametrize("kind", ["pythonfmu", "native"])
-def test_fmu_rollback_is_exact(kind: str, fmus: dict[str, Path], tmp_path: Path) -> None:
-    if kind == "pythonfmu":
-        paths = _stateful(list(fmus.values()))
-    else:
-        paths = _stateful(list(NATIVE.glob("*.fmu")))
-        if not paths:
-            pytest.skip(f"no native FMUs in {NATIVE}")
+def test_fmu_rollback_is_exact(kind: str, request: pytest.FixtureRequest, tmp_path: Path) -> None:
+    """Both kinds, from the tests' builds (the native ones were read from fmus/native, which a
+    clean clone has not built: that half skipped in CI)."""
+    built = request.getfixturevalue("fmus" if kind == "pythonfmu" else "native_fmus")
+    paths = _stateful(list(built.values()))
     assert len(paths) >= 4
     assert _rollback_failures(paths, tmp_path) == []
