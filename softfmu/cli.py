@@ -90,6 +90,10 @@ def _cache(args: argparse.Namespace) -> int:
 
     if args.older_than is not None and not (args.older_than >= 0):
         raise ParameterError(f"--older-than must be a number of days ≥ 0, got {args.older_than:g}.")
+    if args.older_than is not None and not args.prune:
+        raise ParameterError("--older-than applies to --prune: give both (e.g. --prune --older-than 30).")
+    if args.largest < 0:
+        raise ParameterError(f"--largest must be a whole number ≥ 0, got {args.largest}.")
     if args.clear or args.prune:
         gone = prune(everything=args.clear, older_than_days=args.older_than or 0.0)
         what = "every entry" if args.clear else "the entries of other code versions"

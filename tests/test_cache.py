@@ -72,3 +72,7 @@ def test_a_negative_age_is_refused_by_name(cache: Path, capsys: pytest.CaptureFi
     assert main(["cache", "--prune", "--older-than", "-1"]) == 1
     assert capsys.readouterr().err == "softfmu: error: --older-than must be a number of days ≥ 0, got -1.\n"
     assert (cache / "driver-0123456789abcdef").exists()
+    assert main(["cache", "--older-than", "5"]) == 1  # without --prune it would do nothing
+    assert "--older-than applies to --prune: give both" in capsys.readouterr().err
+    assert main(["cache", "--largest", "-2"]) == 1
+    assert capsys.readouterr().err == "softfmu: error: --largest must be a whole number ≥ 0, got -2.\n"
