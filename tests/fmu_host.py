@@ -15,7 +15,6 @@ import sys
 import time
 import traceback
 from collections.abc import Callable
-from ctypes import byref
 from pathlib import Path
 from typing import Any
 
@@ -29,15 +28,10 @@ class Fmu:
     _extracted: dict[str, tuple[Any, str]] = {}
 
     def __init__(self, path: str, name: str = "inst") -> None:
-        from fmpy import calloc, extract, free, read_model_description
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-        from fmpy.logging import addLoggerProxy
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        from softfmu.cosim.master import _FmiLog
 
         if path not in self._extracted:
             self._extracted[path] = (read_model_description(path), extract(path))
@@ -45,21 +39,19 @@ class Fmu:
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
-        self.messages: list[tuple[str, str]] = []
-
-        def on_log(env: Any, instance: Any, status: int, category: Any, message: bytes) -> None:
-            self.messages.append((LABELS[status], message.decode()))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(on_log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
-        self._cb = cb
+        # the master's logger: one callback for the process, each message to its instance (fmpy's
+        # proxy keeps one target; a callback per instance dangled once freed, in threads a segfault)
+        self._log = _FmiLog(None)
+        cb = self._log.callbacks
         self.fmu = FMU2Slave(
             guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name
         )
         self.fmu.instantiate(callbacks=cb, loggingOn=True)
+
+    @property
+    def messages(self) -> list[tuple[str, str]]:
+        """(status, text) of every message this instance logged."""
+        return [(m.status, m.message) for m in self._log.messages]
 
     def set(self, values: dict[str, Any]) -> None:
         reals = {k: v for k, v in values.items() if self.types[k] == "Real"}

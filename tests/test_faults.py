@@ -620,6 +620,38 @@ def test_a_bad_mass_reads_the_same_in_the_library_and_both_fmu_kinds(ssp_folders
             assert str(fmu.value).endswith(f": {text}"), (folder, str(fmu.value))
 
 
+def test_runs_in_threads_get_their_own_fmu_messages(ssp_folders: list[Path]) -> None:
+    """fmpy's logger proxy keeps one target per process: six runs at once in threads, every
+    other one with a bad mass of its own, each reports its own FMU's message (the master routes
+    them by componentEnvironment; with a callback per run they went to the last run registered,
+    and a freed one crashed the process)."""
+    import threading
+
+    from softfmu.cosim import run_ssp
+    from softfmu.errors import FMUError
+
+    if len(ssp_folders) < 2:
+        pytest.skip("no native FMUs on this platform")
+    ssp = next(ssp_folders[1].rglob("planar.ssp"))
+    out: dict[int, str] = {}
+
+    def run(i: int) -> None:
+        bad = {"plant.m[1]": -1.0 - i} if i % 2 else {}
+        try:
+            out[i] = run_ssp(ssp, stop_time=0.2, overrides=bad, log=None).status
+        except FMUError as exc:
+            out[i] = str(exc)
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i in range(6):
+        own = "ok" if i % 2 == 0 else f"m must be > 0 kg, got {-1 - i}."
+        assert out[i].endswith(own), (i, out[i])
+
+
 def test_a_run_that_diverges_at_t0_says_so(
     ssps: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -29,9 +29,12 @@ from __future__ import annotations
 
 import contextlib
 import fnmatch
+import functools
+import itertools
 import logging
 import math
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from ctypes import byref, c_double, c_int
 from dataclasses import dataclass
@@ -424,6 +427,30 @@ def _loop_settings(
 _FAILED = ("discard", "error", "fatal")
 
 
+#: the runs' logs by token (the componentEnvironment their FMUs pass back with every message)
+_LOGS: dict[int, weakref.ref[_FmiLog]] = {}
+_TOKENS = itertools.count(1)
+
+
+def _dispatch(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
+    """The one logger callback of the process. fmpy's logger proxy (which formats the
+    variadic message) keeps a single target for the whole process: with a callback per run, a
+    second run, in a thread or after the first, redirected the first run's messages to itself,
+    and once it was freed an FMU's next message called freed memory (a segfault). This one
+    lives as long as the process and hands each message to its run by ``env``."""
+    ref = _LOGS.get(env or 0)
+    log = ref() if ref is not None else None
+    if log is not None:
+        log._on_log(env, instance, status, category, message)
+
+
+@functools.cache
+def _dispatcher() -> Any:
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+    return fmi2CallbackLoggerTYPE(_dispatch)  # kept for the life of the process (the cache)
+
+
 class _FmiLog:
     """The FMUs' logger callback: every message kept (``messages``) and passed to ``log``;
     ``of(instance)`` joins the instance's errors since the last ``clear``."""
@@ -434,17 +461,19 @@ class _FmiLog:
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
         )
         from fmpy.logging import addLoggerProxy
 
         self.messages: list[LogMessage] = []
         self.pending: list[LogMessage] = []
         self._log = log
+        token = next(_TOKENS)
+        _LOGS[token] = weakref.ref(self, lambda _: _LOGS.pop(token, None))
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        cb.logger = _dispatcher()
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = token
         addLoggerProxy(byref(cb))
         self.callbacks = cb
 
