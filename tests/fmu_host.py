@@ -8,6 +8,7 @@ flushing (pythonfmu's exit-time heap corruption, docs/fmus.md).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -15,6 +16,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable
+from ctypes import byref
 from pathlib import Path
 from typing import Any
 
@@ -22,16 +24,41 @@ LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
 
 # -- fmpy ------------------------------------------------------------------------------------
+_MESSAGES: dict[int, list[tuple[str, str]]] = {}  # each instance's messages, by its token
+_TOKENS = itertools.count(1)  # (next() is atomic: instances made in threads get distinct ones)
+
+
+def _on_log(env: Any, instance: Any, status: int, category: Any, message: bytes) -> None:
+    box = _MESSAGES.get(env or 0)
+    if box is not None:
+        box.append((LABELS[status], message.decode()))
+
+
+_LOGGER: list[Any] = []  # the one logger callback of the process, created on first use
+
+
+def _logger() -> Any:
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(_on_log))
+    return _LOGGER[0]
+
+
 class Fmu:
     """One fmpy instance with logging on; ``messages`` collects (status, text)."""
 
     _extracted: dict[str, tuple[Any, str]] = {}
 
     def __init__(self, path: str, name: str = "inst") -> None:
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
-        from softfmu.cosim.master import _FmiLog
+        from fmpy import calloc, extract, free, read_model_description
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
+        from fmpy.logging import addLoggerProxy
 
         if path not in self._extracted:
             self._extracted[path] = (read_model_description(path), extract(path))
@@ -39,10 +66,19 @@ class Fmu:
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
-        # the master's logger: one callback for the process, each message to its instance (fmpy's
-        # proxy keeps one target; a callback per instance dangled once freed, in threads a segfault)
-        self._log = _FmiLog(None)
-        cb = self._log.callbacks
+        # as the master's logger (this host may not import softfmu): one callback for the process,
+        # each message to its instance by componentEnvironment (fmpy's proxy keeps one target; a
+        # callback per instance dangled once freed: in threads, a segfault)
+        self._messages: list[tuple[str, str]] = []
+        token = next(_TOKENS)
+        _MESSAGES[token] = self._messages
+        cb = fmi2CallbackFunctions()
+        cb.logger = _logger()
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = token
+        addLoggerProxy(byref(cb))
+        self._cb = cb
         self.fmu = FMU2Slave(
             guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name
         )
@@ -51,7 +87,7 @@ class Fmu:
     @property
     def messages(self) -> list[tuple[str, str]]:
         """(status, text) of every message this instance logged."""
-        return [(m.status, m.message) for m in self._log.messages]
+        return self._messages
 
     def set(self, values: dict[str, Any]) -> None:
         reals = {k: v for k, v in values.items() if self.types[k] == "Real"}
