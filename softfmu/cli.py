@@ -101,8 +101,8 @@ def _cache(args: argparse.Namespace) -> int:
         return 0
     found = entries()
     cur = [e for e in found if e.current]
-    old = [e for e in found if not e.current and e.path.name != "tests"]
-    tests = [e for e in found if e.path.name == "tests"]
+    old = [e for e in found if not e.current and not e.tests]
+    tests = [e for e in found if e.tests]
     print(f"{cache_root()}: {len(found)} entries, {_mb(sum(e.bytes for e in found))}")
     print(f"  built by this code version: {len(cur)}, {_mb(sum(e.bytes for e in cur))}")
     if old:

@@ -20,6 +20,9 @@ from pathlib import Path
 
 from .cachedir import cache_root, locked
 
+#: the folder of the tests' builds (tests/buildcache.py)
+TESTS = "tests"
+
 
 @dataclass(frozen=True)
 class Entry:
@@ -27,6 +30,11 @@ class Entry:
     bytes: int
     current: bool  #: built by this code version (what this checkout loads)
     last_change: float  #: newest modification time of its files (s since the epoch)
+
+    @property
+    def tests(self) -> bool:
+        """The tests' builds (``tests/``): never current, pruned by the tests themselves."""
+        return self.path.name == TESTS
 
 
 def current_tags() -> tuple[str, ...]:
@@ -69,7 +77,7 @@ def entries(root: Path | None = None) -> list[Entry]:
     for p in root.iterdir():
         if p.is_dir():
             size, newest = _size(p)
-            out.append(Entry(p, size, p.name != "tests" and _current(p.name, tags), newest))
+            out.append(Entry(p, size, p.name != TESTS and _current(p.name, tags), newest))
     return sorted(out, key=lambda e: e.bytes, reverse=True)
 
 
@@ -78,7 +86,6 @@ def remove(entry: Entry) -> None:
     with locked(entry.path):
         shutil.rmtree(entry.path, ignore_errors=True)
     entry.path.with_suffix(".lock").unlink(missing_ok=True)
-    entry.path.with_suffix(".use").unlink(missing_ok=True)
 
 
 def prune(everything: bool = False, older_than_days: float = 0.0, root: Path | None = None) -> list[Entry]:
@@ -87,7 +94,7 @@ def prune(everything: bool = False, older_than_days: float = 0.0, root: Path | N
     cutoff = time.time() - older_than_days * 86400.0
 
     def old(e: Entry) -> bool:
-        return not e.current and e.path.name != "tests" and e.last_change <= cutoff
+        return not e.current and not e.tests and e.last_change <= cutoff
 
     gone = [e for e in entries(root) if everything or old(e)]
     for e in gone:
