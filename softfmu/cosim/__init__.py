@@ -9,8 +9,9 @@ reading and checking (:mod:`.ssp`), the systems generated from the scenario data
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from .master import ALGORITHMS, CosimResult, LogMessage, applied_parameters, load_fmus, run_ssp
@@ -32,10 +33,4 @@ __all__ = [
 #: ``softfmu --help`` need not load numpy and fmpy)
 _WHERE = {name: ("ssp" if name in ("SSPError", "open_ssp") else "master") for name in __all__}
 
-
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module 'softfmu.cosim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_attributes(__name__, globals(), _WHERE)

@@ -41,6 +41,7 @@ RUNTIME_FILES = (
     "dopri5.py",
     "errors.py",
     "fileio.py",
+    "lazy.py",
     "params.py",
     "models/__init__.py",
     "models/base.py",

@@ -9,7 +9,9 @@ leaves open is a value in the file with a ``# choice:`` comment saying why.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from .scenario import Scenario, available, load
@@ -17,13 +19,6 @@ if TYPE_CHECKING:
 __all__ = ["Scenario", "available", "load"]
 
 
-def __getattr__(name: str) -> Any:
-    """``Scenario``, ``available``, ``load`` on first use: ``softfmu --help``, ``list``, ``info``
-    and ``run`` do not import the controllers (and scipy) through the commands' modules."""
-    if name not in __all__:
-        raise AttributeError(f"module 'softfmu.scenarios' has no attribute {name!r}")
-    from . import scenario
-
-    value = getattr(scenario, name)
-    globals()[name] = value
-    return value
+#: imported on first use: ``softfmu --help``, ``list``, ``info`` and ``run`` do not import the
+#: controllers (and scipy) through the commands' modules
+__getattr__ = lazy_attributes(__name__, globals(), dict.fromkeys(__all__, "scenario"))
